@@ -1,0 +1,3 @@
+from tridentnet.cli import main
+
+raise SystemExit(main())
