@@ -1,0 +1,384 @@
+"""Snapping and shortest routes on a :class:`~tridentnet.globalplan.road_graph.RoadGraph`.
+
+A query point is snapped to the nearest drivable road segment by perpendicular projection (a KD-tree over
+≤ 10 m pieces of every segment finds the candidates). The route runs from the start projection to the goal
+projection: the partial edge after the start, whole edges found by a compiled Dijkstra
+(``scipy.sparse.csgraph.dijkstra``) from a virtual source node, and the partial edge before the goal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from tridentnet.errors import TridentnetError
+from tridentnet.globalplan.road_graph import RoadGraph
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Index pieces are at most this long (metres): a candidate segment lies within the query radius + half of it.
+_INDEX_PIECE_M = 10.0
+#: With a heading, a road whose allowed direction agrees with it is preferred over a nearer one that does
+#: not, if it is at most this much farther (metres) and inside the snap radius (e.g. dual carriageways).
+_HEADING_PREFERENCE_M = 20.0
+
+
+@dataclass(frozen=True)
+class SnapOption:
+    """A place on a directed edge: ``edge`` index and arc length ``s_m`` from the edge's start (metres)."""
+
+    edge: int
+    s_m: float
+
+
+@dataclass(frozen=True)
+class Snap:
+    """A query point projected onto the road graph.
+
+    Attributes:
+        query_xy_m: (2,) the query point, local metres.
+        xy_m: (2,) its perpendicular projection onto the nearest drivable segment, local metres.
+        distance_m: distance between the two, metres.
+        options: the directed edges (and arc positions) on which the projection may be driven from / to.
+    """
+
+    query_xy_m: FloatArray
+    xy_m: FloatArray
+    distance_m: float
+    options: tuple[SnapOption, ...]
+
+
+@dataclass
+class Route:
+    """A drivable route from a start projection to a goal projection.
+
+    Attributes:
+        length_m: length along the route, metres.
+        osm_node_ids: OSM ids of every OSM node the route passes, in order.
+        polyline_local_m: (M, 2) route polyline, local metres (starts at the start projection, ends at the goal
+            projection).
+        polyline_latlon: (M, 2) the same in (lat, lon) degrees.
+        polyline_flags: (M,) uint8 node flags (CROSSING, SIGNAL, STOP, GIVE_WAY) of each polyline point; 0 for
+            the two projections.
+        start_snap_m: distance from the start query point to the road, metres.
+        goal_snap_m: distance from the goal query point to the road, metres.
+        cumulative_m: (M,) arc length of each polyline point from the start, metres.
+        edges: directed edge indices traversed (partial first and last included).
+    """
+
+    length_m: float
+    osm_node_ids: list[int]
+    polyline_local_m: FloatArray
+    polyline_latlon: FloatArray
+    polyline_flags: npt.NDArray[np.uint8]
+    start_snap_m: float
+    goal_snap_m: float
+    cumulative_m: FloatArray = field(repr=False)
+    edges: list[int] = field(default_factory=list, repr=False)
+
+    def project(
+        self, xy_m: npt.ArrayLike, near_s_m: float | None = None, window_m: float | None = None
+    ) -> tuple[float, float]:
+        """Perpendicular projection of a point onto the route polyline.
+
+        Args:
+            xy_m: (2,) point, local metres.
+            near_s_m: if given with ``window_m``, only the part of the route within ``window_m`` of this arc
+                length is searched (cheap tracking of a moving vehicle; resolves self-approaching routes).
+            window_m: half-width of that search window along the route, metres.
+
+        Returns:
+            (s_m, distance_m): arc length of the projection from the route start, and the distance to it.
+        """
+        p = np.asarray(xy_m, dtype=np.float64)
+        pts, cum = self.polyline_local_m, self.cumulative_m
+        if len(pts) == 1:
+            return 0.0, float(np.hypot(*(p - pts[0])))
+        lo, hi = 0, len(pts) - 1
+        if near_s_m is not None and window_m is not None:
+            lo = max(0, int(np.searchsorted(cum, near_s_m - window_m, side="right")) - 1)
+            hi = min(len(pts) - 1, int(np.searchsorted(cum, near_s_m + window_m, side="left")) + 1)
+            hi = max(hi, lo + 1)
+        a, b = pts[lo:hi], pts[lo + 1 : hi + 1]
+        ab = b - a
+        seg_len2 = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(seg_len2, 1e-18), 0.0, 1.0)
+        foot = a + t[:, None] * ab
+        d = np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1])
+        k = int(np.argmin(d))
+        s = cum[lo + k] + t[k] * math.sqrt(seg_len2[k])
+        return float(s), float(d[k])
+
+    def points_at(self, s_m: npt.ArrayLike) -> FloatArray:
+        """Points (..., 2) at arc lengths ``s_m`` (...,) along the route (clamped to its ends), local metres."""
+        s = np.clip(np.asarray(s_m, dtype=np.float64), 0.0, self.cumulative_m[-1])
+        x = np.interp(s, self.cumulative_m, self.polyline_local_m[:, 0])
+        y = np.interp(s, self.cumulative_m, self.polyline_local_m[:, 1])
+        return np.stack([x, y], axis=-1)
+
+    def to_json_dict(self) -> dict:
+        """The ``route --json`` document."""
+        return {
+            "length_m": float(self.length_m),
+            "osm_node_ids": [int(i) for i in self.osm_node_ids],
+            "polyline_latlon": self.polyline_latlon.tolist(),
+            "polyline_local_m": self.polyline_local_m.tolist(),
+            "start_snap_m": float(self.start_snap_m),
+            "goal_snap_m": float(self.goal_snap_m),
+        }
+
+
+def _cumulative(points: FloatArray) -> FloatArray:
+    out = np.zeros(len(points))
+    if len(points) > 1:
+        np.cumsum(np.hypot(*(points[1:] - points[:-1]).T), out=out[1:])
+    return out
+
+
+class Router:
+    """Snaps points to the drivable graph and finds shortest routes between them.
+
+    Args:
+        graph: the road graph (its CSR matrix and a KD-tree over its segments are built once, here).
+        snap_radius_m: a start or goal farther than this from every drivable road is refused.
+    """
+
+    def __init__(self, graph: RoadGraph, snap_radius_m: float = 50.0) -> None:
+        if snap_radius_m <= 0:
+            raise TridentnetError(f"snap radius must be positive, got {snap_radius_m}")
+        self.graph = graph
+        self.snap_radius_m = float(snap_radius_m)
+        self._csr, self._csr_edge = graph.csr()
+        n = graph.n_nodes
+        self._n = n
+        self._base_indptr = self._csr.indptr.astype(np.int64)
+        self._base_indices = self._csr.indices.astype(np.int64)
+        self._base_data = self._csr.data.astype(np.float64)
+        self._build_segment_index()
+
+    def _build_segment_index(self) -> None:
+        g = self.graph
+        phys = g.physical_edges()
+        starts, stops = g.edge_point_offsets[phys], g.edge_point_offsets[phys + 1]
+        nseg = stops - starts - 1
+        seg_edge = np.repeat(phys, nseg)
+        # index of segment start point in point arrays
+        first = np.repeat(starts - np.concatenate([[0], np.cumsum(nseg)[:-1]]), nseg) + np.arange(nseg.sum())
+        a, b = g.point_xy_m[first], g.point_xy_m[first + 1]
+        s0 = g.point_s_m[first]
+        length = np.hypot(*(b - a).T)
+        npieces = np.maximum(1, np.ceil(length / _INDEX_PIECE_M).astype(np.int64))
+        seg_of_piece = np.repeat(np.arange(len(a)), npieces)
+        k = np.arange(npieces.sum()) - np.repeat(np.cumsum(npieces) - npieces, npieces)
+        t_mid = (k + 0.5) / npieces[seg_of_piece]
+        mids = a[seg_of_piece] + t_mid[:, None] * (b - a)[seg_of_piece]
+        self._seg_a, self._seg_b, self._seg_edge, self._seg_s0 = a, b, seg_edge, s0
+        self._piece_seg = seg_of_piece
+        self._piece_half_m = float((length / npieces).max() / 2.0) if len(length) else 0.0
+        self._tree = cKDTree(mids)
+
+    # ----------------------------------------------------------------------------------------------- snapping
+    def _point_name(self, what: str, xy_m: FloatArray) -> str:
+        lat, lon = self.graph.projection.to_latlon(xy_m)
+        return f"{what} ({lat:.6f}, {lon:.6f})"
+
+    def _candidates(self, p: FloatArray, radius_m: float) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
+        """Segments that may lie within ``radius_m`` of p: (segment ids, distances, t along segment)."""
+        pieces = self._tree.query_ball_point(p, radius_m + self._piece_half_m + 1e-6)
+        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)])
+        a, b = self._seg_a[segs], self._seg_b[segs]
+        ab = b - a
+        len2 = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(len2, 1e-18), 0.0, 1.0)
+        foot = a + t[:, None] * ab
+        d = np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1])
+        return segs, d, t
+
+    def snap(self, xy_m: npt.ArrayLike, yaw_rad: float | None = None, what: str = "point") -> Snap:
+        """Project a point onto the nearest drivable segment within the snap radius.
+
+        Args:
+            xy_m: (2,) point, local metres.
+            yaw_rad: optional heading (radians, CCW from east). On a two-way road only the direction within 90°
+                of it is kept; without it both directions are options. One-way roads only in their direction.
+            what: name used in error messages ("start", "goal").
+
+        Raises:
+            TridentnetError: no drivable road within the snap radius (the message gives the nearest distance).
+        """
+        p = np.asarray(xy_m, dtype=np.float64).reshape(2)
+        if not np.all(np.isfinite(p)):
+            raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
+        segs, d, t = self._candidates(p, self.snap_radius_m)
+        inside = d <= self.snap_radius_m
+        if not inside.any():
+            d_mid, _ = self._tree.query(p)
+            _, d_all, _ = self._candidates(p, float(d_mid))
+            raise TridentnetError(
+                f"{self._point_name(what, p)}: no drivable road within {self.snap_radius_m:g} m "
+                f"(nearest {float(d_all.min()):.1f} m)"
+            )
+        segs, d, t = segs[inside], d[inside], t[inside]
+        edge = self._seg_edge[segs]
+        twin = self.graph.edge_twin[edge]
+        direction = self._seg_b[segs] - self._seg_a[segs]
+        if yaw_rad is not None:
+            heading = np.array([math.cos(yaw_rad), math.sin(yaw_rad)])
+            agree = direction @ heading
+            compatible = (agree >= 0.0) | (twin >= 0)
+            penalty = np.where(compatible & (d <= d.min() + _HEADING_PREFERENCE_M), 0.0, 1e6)
+            # among equally near segments (e.g. at a node), take the one best aligned with the heading
+            align = np.abs(agree) / np.maximum(np.hypot(*direction.T), 1e-12)
+            score = d + penalty - 1e-6 * align
+        else:
+            score = d
+        k = int(np.argmin(score))
+        seg, e = int(segs[k]), int(edge[k])
+        seg_len = float(np.hypot(*direction[k]))
+        s_fwd = float(self._seg_s0[seg] + t[k] * seg_len)
+        foot = self._seg_a[seg] + t[k] * direction[k]
+        options: list[SnapOption] = []
+        fwd_ok = yaw_rad is None or float(direction[k] @ heading) >= 0.0 or twin[k] < 0
+        if fwd_ok:
+            options.append(SnapOption(e, s_fwd))
+        if twin[k] >= 0 and (yaw_rad is None or not fwd_ok):
+            tw = int(twin[k])
+            options.append(SnapOption(tw, float(self.graph.edge_length_m[tw] - s_fwd)))
+        return Snap(p, foot, float(d[k]), tuple(options))
+
+    # ------------------------------------------------------------------------------------------------ routing
+    def route(self, start_xy_m: npt.ArrayLike, goal_xy_m: npt.ArrayLike, start_yaw_rad: float | None = None) -> Route:
+        """Shortest drivable route from the start projection to the goal projection.
+
+        Args:
+            start_xy_m: (2,) start, local metres.
+            goal_xy_m: (2,) goal, local metres.
+            start_yaw_rad: optional start heading (radians, CCW from east), see :meth:`snap`.
+
+        Raises:
+            TridentnetError: start or goal too far from any drivable road, or the goal unreachable from the start.
+        """
+        start = self.snap(start_xy_m, start_yaw_rad, what="start")
+        goal = self.snap(goal_xy_m, None, what="goal")
+        return self.route_between(start, goal)
+
+    def route_latlon(
+        self,
+        start_latlon: tuple[float, float],
+        goal_latlon: tuple[float, float],
+        start_heading_deg: float | None = None,
+    ) -> Route:
+        """:meth:`route` with (lat, lon) degrees and a compass heading (degrees clockwise from north)."""
+        proj = self.graph.projection
+        yaw = None if start_heading_deg is None else math.pi / 2.0 - math.radians(start_heading_deg)
+        return self.route(proj.to_local(*start_latlon), proj.to_local(*goal_latlon), yaw)
+
+    def route_between(self, start: Snap, goal: Snap) -> Route:
+        """Shortest route between two snapped points (see :meth:`snap`)."""
+        g = self.graph
+        n = self._n
+        # Virtual source node n: an edge to the head of every start option, weighted by the partial edge length.
+        heads: dict[int, tuple[float, SnapOption]] = {}
+        for opt in start.options:
+            v = int(g.edge_to[opt.edge])
+            cost = float(g.edge_length_m[opt.edge] - opt.s_m)
+            if v not in heads or cost < heads[v][0]:
+                heads[v] = (cost, opt)
+        cols = np.fromiter(heads.keys(), dtype=np.int64, count=len(heads))
+        order = np.argsort(cols)
+        cols = cols[order]
+        vals = np.array([heads[int(c)][0] for c in cols], dtype=np.float64)
+        indptr = np.concatenate([self._base_indptr, [self._base_indptr[-1] + len(cols)]])
+        mat = sp.csr_matrix(
+            (np.concatenate([self._base_data, vals]), np.concatenate([self._base_indices, cols]), indptr),
+            shape=(n + 1, n + 1),
+        )
+        dist, pred = dijkstra(mat, directed=True, indices=n, return_predecessors=True)
+
+        best_cost = math.inf
+        best: tuple[str, SnapOption, SnapOption | None] | None = None
+        for gopt in goal.options:
+            c = float(dist[g.edge_from[gopt.edge]] + gopt.s_m)
+            if c < best_cost:
+                best_cost, best = c, ("graph", gopt, None)
+            for sopt in start.options:
+                if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9:
+                    c = max(0.0, gopt.s_m - sopt.s_m)
+                    if c < best_cost:
+                        best_cost, best = c, ("same", gopt, sopt)
+        if best is None or not math.isfinite(best_cost):
+            raise TridentnetError(
+                f"{self._point_name('goal', goal.query_xy_m)} unreachable from "
+                f"{self._point_name('start', start.query_xy_m)}"
+            )
+        kind, gopt, sopt = best
+        if kind == "same":
+            assert sopt is not None
+            edges = [gopt.edge]
+            s_first, s_last = sopt.s_m, gopt.s_m
+        else:
+            nodes = [int(g.edge_from[gopt.edge])]
+            while nodes[-1] != n:
+                nodes.append(int(pred[nodes[-1]]))
+            nodes.reverse()  # n, v0, v1, ..., u_goal
+            sopt = heads[nodes[1]][1]
+            edges = [sopt.edge]
+            for a, b in zip(nodes[1:-1], nodes[2:], strict=True):
+                lo, hi = self._base_indptr[a], self._base_indptr[a + 1]
+                pos = lo + int(np.searchsorted(self._base_indices[lo:hi], b))
+                edges.append(int(self._csr_edge[pos]))
+            edges.append(gopt.edge)
+            s_first, s_last = sopt.s_m, gopt.s_m
+        return self._assemble(edges, s_first, s_last, start, goal, best_cost)
+
+    def _assemble(
+        self, edges: list[int], s_first: float, s_last: float, start: Snap, goal: Snap, length_m: float
+    ) -> Route:
+        g = self.graph
+        xy_parts: list[FloatArray] = [start.xy_m[None, :]]
+        id_parts: list[npt.NDArray[np.int64]] = []
+        flag_parts: list[npt.NDArray[np.uint8]] = [np.zeros(1, np.uint8)]
+        for i, e in enumerate(edges):
+            lo, hi = g.edge_point_offsets[e], g.edge_point_offsets[e + 1]
+            s = g.point_s_m[lo:hi]
+            keep = np.ones(hi - lo, dtype=bool)
+            if i == 0:
+                keep &= s > s_first + 1e-9
+            else:
+                keep[0] = False  # the node already ends the previous edge
+            if i == len(edges) - 1:
+                keep &= s < s_last - 1e-9
+            idx = np.flatnonzero(keep) + lo
+            xy_parts.append(g.point_xy_m[idx])
+            id_parts.append(g.point_osm_ids[idx])
+            flag_parts.append(g.point_flags[idx])
+        xy_parts.append(goal.xy_m[None, :])
+        flag_parts.append(np.zeros(1, np.uint8))
+        xy = np.concatenate(xy_parts)
+        flags = np.concatenate(flag_parts)
+        ids = np.concatenate(id_parts) if id_parts else np.zeros(0, np.int64)
+        # drop zero-length steps (a projection that falls on a node), keeping the node's id and flags
+        step = np.hypot(*(xy[1:] - xy[:-1]).T)
+        keep = np.ones(len(xy), dtype=bool)
+        keep[1:] = step >= 1e-9
+        merged = np.zeros(int(keep.sum()), dtype=np.uint8)
+        np.bitwise_or.at(merged, np.cumsum(keep) - 1, flags)
+        xy, flags = xy[keep], merged
+        cum = _cumulative(xy)
+        return Route(
+            length_m=float(length_m),
+            osm_node_ids=[int(i) for i in ids],
+            polyline_local_m=xy,
+            polyline_latlon=g.projection.to_latlon(xy),
+            polyline_flags=flags,
+            start_snap_m=start.distance_m,
+            goal_snap_m=goal.distance_m,
+            cumulative_m=cum,
+            edges=list(edges),
+        )
