@@ -64,7 +64,7 @@ class OsmDrivableData:
 
     ways: list[DrivableWay] = field(default_factory=list)
     node_flags: dict[int, int] = field(default_factory=dict)  # OSM node id -> flag bits
-    skipped_ways: int = 0  # drivable ways that reference nodes missing from the file
+    skipped_ways: int = 0  # drivable ways that reference nodes missing from the file, or have < 2 distinct nodes
 
 
 def is_drivable(tags: osmium.osm.TagList) -> bool:
@@ -136,7 +136,8 @@ def read_drivable_ways(path: str | Path) -> OsmDrivableData:
             if not all(n.location.valid() for n in refs):
                 data.skipped_ways += 1
                 continue
-            if len(refs) < 2:
+            if len({n.ref for n in refs}) < 2:  # a way cut down to one node by an extract: nothing to drive
+                data.skipped_ways += 1
                 continue
             ids = np.fromiter((n.ref for n in refs), dtype=np.int64, count=len(refs))
             lat = np.fromiter((n.location.lat for n in refs), dtype=np.float64, count=len(refs))

@@ -91,6 +91,9 @@ class GlobalPlanRenderer:
     def route_ahead(self, pose: Pose2, route: Route, progress_m: float | None = None) -> npt.NDArray[np.float64]:
         """(k, 2) part of the route polyline ahead of the ego's projection onto it, local metres.
 
+        It starts half a route thickness ahead of the projection: the round end of the drawn line then reaches
+        back exactly to the ego, and no route pixel lies behind it.
+
         Args:
             pose: ego pose in the local frame.
             route: the route.
@@ -98,7 +101,11 @@ class GlobalPlanRenderer:
                 :class:`~tridentnet.globalplan.replan.Replanner`); otherwise the nearest projection is used.
         """
         s0 = route.project(pose.xy)[0] if progress_m is None else float(progress_m)
+        # start half a line thickness ahead, so the round cap of the thick line ends at the ego, not behind it
+        s0 += 0.5 * self.route_thickness_px * self.resolution_m_per_px
         cum = route.cumulative_m
+        if s0 >= cum[-1]:
+            return route.polyline_local_m[-1:]
         i = int(np.searchsorted(cum, s0, side="right"))
         return np.concatenate([route.points_at(s0)[None, :], route.polyline_local_m[i:]])
 

@@ -44,7 +44,8 @@ class RoadGraph:
         point_flags: (P,) uint8 node flags of each geometry point.
         point_s_m: (P,) float64 arc length of each point from the start of its edge, metres.
         n_ways: number of drivable ways used.
-        skipped_ways: drivable ways skipped because they reference nodes missing from the file.
+        skipped_ways: drivable ways skipped because they reference nodes missing from the file (or keep fewer
+            than two distinct nodes, as ways cut by an extract do).
         source: the file the graph was read from (or None).
     """
 
@@ -152,7 +153,7 @@ def load_road_graph(path: str | Path, projection: LocalProjection | None = None)
         InputFileError: missing/unreadable file, not OSM, or no drivable roads in it.
     """
     data = read_drivable_ways(path)
-    ways = [w for w in data.ways if len(np.unique(w.node_ids)) >= 2]
+    ways = data.ways
     if not ways:
         raise InputFileError(path, "no drivable roads (no way with a drivable highway tag and all its nodes)")
     lat = np.concatenate([w.lat_deg for w in ways])
