@@ -1,0 +1,97 @@
+"""Running a model over dataset samples: numpy ↔ torch adapters, batch iteration and latency timing.
+
+The model is anything with ``predict(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]`` returning
+"best_xy" (B,H,2), "best_cov" (B,H,2,2), "modes_xy" (B,K,H,2), "modes_cov" (B,K,H,2,2), "mode_probs" (B,K)
+(``TridentNet.predict``; see docs/architecture.md). Images travel as uint8 class ids.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from collections.abc import Mapping
+
+import numpy as np
+import torch
+
+#: Keys of a dataset batch that the model reads (the rest stays on the numpy side).
+MODEL_INPUT_KEYS: tuple[str, ...] = ("semantic", "plan", "route_points", "waypoints")
+PREDICTION_KEYS: tuple[str, ...] = ("best_xy", "best_cov", "modes_xy", "modes_cov", "mode_probs")
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """"auto" → CUDA when present, else the CPU; otherwise the named device."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def model_device(model) -> torch.device:
+    try:
+        return next(model.parameters()).device
+    except (AttributeError, StopIteration):
+        return torch.device("cpu")
+
+
+def batch_to_torch(batch: Mapping[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
+    """The model's inputs of a numpy batch as tensors on ``device`` (dtypes kept: uint8 images, float32)."""
+    return {k: torch.from_numpy(np.ascontiguousarray(batch[k])).to(device) for k in MODEL_INPUT_KEYS if k in batch}
+
+
+def outputs_to_numpy(outputs: Mapping[str, object]) -> dict[str, np.ndarray]:
+    """Model outputs as float64 numpy arrays (tensors detached and moved to the CPU)."""
+    out = {}
+    for k, v in outputs.items():
+        if isinstance(v, torch.Tensor):
+            out[k] = v.detach().float().cpu().numpy().astype(np.float64)
+        elif isinstance(v, np.ndarray):
+            out[k] = v.astype(np.float64)
+    return out
+
+
+def supports_posterior(model) -> bool:
+    """True if ``model.predict`` takes ``use_posterior`` (decoding under q(z|m, y) from the batch's waypoints)."""
+    try:
+        return "use_posterior" in inspect.signature(model.predict).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def predict_numpy(model, batch: Mapping[str, np.ndarray], use_posterior: bool = False) -> dict[str, np.ndarray]:
+    """``model.predict`` on a numpy batch, under ``torch.inference_mode``, outputs back as numpy."""
+    tb = batch_to_torch(batch, model_device(model))
+    with torch.inference_mode():
+        out = model.predict(tb, use_posterior=True) if use_posterior else model.predict(tb)
+    return outputs_to_numpy(out)
+
+
+def batch_indices(n: int, batch_size: int) -> list[np.ndarray]:
+    return [np.arange(i, min(i + batch_size, n)) for i in range(0, n, batch_size)]
+
+
+def time_inference_ms(model, split, n_frames: int = 20, warmup: int = 3) -> dict[str, float]:
+    """Latency of ``model.predict`` at batch 1 (all K modes), over ``n_frames`` frames spread over the split.
+
+    Returns:
+        {"median_ms", "p90_ms", "mean_ms", "n_frames"}; data loading and the host copy are excluded, the
+        transfer to the model's device and a CUDA synchronise are included.
+    """
+    n = len(split)
+    if n == 0:
+        return {"median_ms": float("nan"), "p90_ms": float("nan"), "mean_ms": float("nan"), "n_frames": 0}
+    idx = np.unique(np.linspace(0, n - 1, num=min(n, n_frames + warmup)).astype(np.int64))
+    device = model_device(model)
+    samples = [split.get([int(i)]) for i in idx]
+    times = []
+    with torch.inference_mode():
+        for j, s in enumerate(samples):
+            t0 = time.perf_counter()
+            tb = batch_to_torch(s, device)
+            model.predict(tb)
+            if device.type == "cuda":
+                torch.cuda.synchronize(device)
+            if j >= min(warmup, len(samples) - 1):
+                times.append((time.perf_counter() - t0) * 1e3)
+    t = np.asarray(times)
+    return {"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)), "mean_ms": float(t.mean()),
+            "n_frames": len(t)}
