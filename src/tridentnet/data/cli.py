@@ -1,0 +1,113 @@
+"""``tridentnet dataset build | info | export | import``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from tridentnet.errors import TridentnetError
+
+
+def _add_rule_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", help="h10s3 (10 waypoints 3 m apart) or h15s2 (15 waypoints 2 m apart)")
+    p.add_argument("--horizon", type=int, help="H, the number of waypoints (with --spacing)")
+    p.add_argument("--spacing", type=float, help="S, metres between waypoints (with --horizon)")
+
+
+def _config(args: argparse.Namespace, default_preset: str | None = None):
+    from tridentnet.data.build import resolve_config
+
+    preset = args.preset
+    if preset is None and args.horizon is None and args.spacing is None:
+        preset = default_preset
+    extra = {}
+    if getattr(args, "split_seed", None) is not None:
+        extra["split_seed"] = args.split_seed
+    return resolve_config(preset, args.horizon, args.spacing, **extra)
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from tridentnet.data.build import build_dataset
+
+    cfg = _config(args)
+    if args.workers is not None and args.workers < 1:
+        raise TridentnetError(f"--workers must be at least 1, got {args.workers}")
+    m = build_dataset(args.world, args.out, cfg, workers=args.workers, progress=not args.quiet)
+    n_drives = f"{len(m['splits']['train'])} / {len(m['splits']['test'])} drives"
+    print(f"{args.out}: {m['n_train']} train / {m['n_test']} test samples "
+          f"(H={m['horizon']}, S={m['spacing_m']:g} m; {n_drives})")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from tridentnet.data.store import DatasetReader
+
+    info = DatasetReader(args.dataset).info()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{args.dataset}: H={info['horizon']}, S={info['spacing_m']:g} m")
+    print(f"  train: {info['n_train']} samples from {len(info['train_drives'])} drives")
+    print(f"  test:  {info['n_test']} samples from {len(info['test_drives'])} drives")
+    for split in ("train", "test"):
+        counts = ", ".join(f"{k} {v}" for k, v in info["manoeuvres"][split].items())
+        print(f"  {split} manoeuvres: {counts}")
+    return 0
+
+
+def _check_format(fmt: str) -> None:
+    if fmt != "avl-v1":
+        raise TridentnetError(f"unknown dataset format {fmt!r} (supported: avl-v1)")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from tridentnet.data.avl_v1 import export_avl_v1
+
+    _check_format(args.format)
+    out = export_avl_v1(args.dataset, args.out, progress=not args.quiet)
+    print(f"{out}: written in the avl-v1 layout")
+    return 0
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from tridentnet.data.avl_v1 import import_avl_v1
+
+    _check_format(args.format)
+    m = import_avl_v1(args.source, args.out, _config(args, default_preset="h10s3"), progress=not args.quiet)
+    print(f"{args.out}: {m['n_train']} train / {m['n_test']} test samples imported from {args.source}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("dataset", help="build, inspect, export and import training datasets")
+    sub = p.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+    b = sub.add_parser("build", help="build a dataset from a world folder (resumable)")
+    b.add_argument("--world", required=True, help="world folder (manifest.json, roads.osm, semantic.png, drives/)")
+    b.add_argument("--out", required=True, help="dataset folder to create or resume")
+    _add_rule_options(b)
+    b.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, CPUs))")
+    b.add_argument("--split-seed", type=int, default=None, help="seed of the train/test drive split (default 0)")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=_cmd_build)
+
+    i = sub.add_parser("info", help="summary of a dataset")
+    i.add_argument("dataset", help="dataset folder")
+    i.add_argument("--json", action="store_true", help="print JSON")
+    i.set_defaults(func=_cmd_info)
+
+    e = sub.add_parser("export", help="write a dataset in another layout")
+    e.add_argument("dataset", help="dataset folder")
+    e.add_argument("--format", required=True, help="avl-v1")
+    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=_cmd_export)
+
+    m = sub.add_parser("import", help="convert a dataset in another layout into tridentnet's")
+    m.add_argument("source", help="folder in the given layout")
+    m.add_argument("--format", required=True, help="avl-v1")
+    m.add_argument("--out", required=True, help="dataset folder to write")
+    _add_rule_options(m)
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    m.set_defaults(func=_cmd_import)
