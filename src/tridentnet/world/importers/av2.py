@@ -10,7 +10,7 @@ Frames. The AV2 city frame is metric: UTM (WGS84, the city's zone) minus the UTM
 origin (``CITY_ORIGINS``). The world's local frame is tridentnet's transverse Mercator around a point at the
 centre of the data, so city xy → UTM → lat/lon → local is applied point by point (pyproj), and yaw is turned by
 the UTM grid convergence (a constant rotation across a log's few hundred metres; its scale error 3e-4 and
-rotation ~0.6° at PIT are thereby removed). The lat/lon written in ``roads.osm`` are true WGS84, so a user's
+rotation ~0.65° at PIT are thereby removed). The lat/lon written in ``roads.osm`` are true WGS84, so a user's
 real OSM extract (``--osm``) lies where the roads are.
 
 The ego-vehicle frame of AV2 has its origin at the rear axle, as tridentnet's drives do. Other vehicles' tracks
