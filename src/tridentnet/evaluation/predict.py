@@ -57,6 +57,20 @@ def supports_posterior(model) -> bool:
         return False
 
 
+def recognition_probs_numpy(model, batch: Mapping[str, np.ndarray]) -> np.ndarray | None:
+    """q(z | m, y) of the model's recognition network, (B, K), from ``model(batch)["posterior_logits"]``
+    (the training forward, given the batch's "waypoints"); None if the model's forward offers no such output."""
+    if not isinstance(model, torch.nn.Module) or "waypoints" not in batch:
+        return None
+    tb = batch_to_torch(batch, model_device(model))
+    with torch.inference_mode():
+        out = model(tb)
+    logits = out.get("posterior_logits") if isinstance(out, Mapping) else None
+    if logits is None:
+        return None
+    return torch.softmax(logits.float(), dim=-1).cpu().numpy().astype(np.float64)
+
+
 def predict_numpy(model, batch: Mapping[str, np.ndarray], use_posterior: bool = False) -> dict[str, np.ndarray]:
     """``model.predict`` on a numpy batch, under ``torch.inference_mode``, outputs back as numpy."""
     tb = batch_to_torch(batch, model_device(model))

@@ -19,7 +19,13 @@ from tqdm import tqdm
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation import baselines as bl
 from tridentnet.evaluation import metrics as mt
-from tridentnet.evaluation.predict import batch_indices, predict_numpy, supports_posterior, time_inference_ms
+from tridentnet.evaluation.predict import (
+    batch_indices,
+    predict_numpy,
+    recognition_probs_numpy,
+    supports_posterior,
+    time_inference_ms,
+)
 from tridentnet.evaluation.report import (
     metrics_document,
     model_label,
@@ -67,14 +73,31 @@ class EvaluationResult:
         return {k: self.arrays[k] for k in keys}
 
 
-def _posterior_outputs(model, batch: dict, out: dict, use_model: bool) -> dict:
-    """Posterior-best-mode trajectory (+ the posterior weights) of a batch."""
-    if use_model:
+#: How the posterior-best-mode baseline got its posterior, by source.
+POSTERIOR_SOURCES = {
+    "predict": "model q(z|m,y) via predict(use_posterior=True)",
+    "recognition": "model recognition network q(z|m,y)",
+    "bayes": "exact p(z|m,y) from the decoded mixture",
+}
+
+
+def _posterior_source(model, batch: dict) -> str:
+    if supports_posterior(model):
+        return "predict"
+    return "recognition" if recognition_probs_numpy(model, batch) is not None else "bayes"
+
+
+def _posterior_outputs(model, batch: dict, out: dict, source: str) -> dict:
+    """Posterior-best-mode trajectory of a batch, with the posterior weights and the modes they weigh."""
+    if source == "predict":
         post = predict_numpy(model, batch, use_posterior=True)
         return {"xy": post["best_xy"], "probs": post.get("mode_probs", out["mode_probs"]),
                 "modes_xy": post.get("modes_xy", out["modes_xy"]), "modes_cov": post.get("modes_cov", out["modes_cov"])}
-    gt = np.asarray(batch["waypoints"], dtype=np.float64)
-    probs = mt.posterior_mode_probs(out["modes_xy"], out["modes_cov"], out["mode_probs"], gt)
+    if source == "recognition":
+        probs = recognition_probs_numpy(model, batch)
+    else:
+        gt = np.asarray(batch["waypoints"], dtype=np.float64)
+        probs = mt.posterior_mode_probs(out["modes_xy"], out["modes_cov"], out["mode_probs"], gt)
     xy, _ = bl.select_modes(out["modes_xy"], probs)
     return {"xy": xy, "probs": probs, "modes_xy": out["modes_xy"], "modes_cov": out["modes_cov"]}
 
@@ -91,7 +114,7 @@ def _check_outputs(out: dict, n: int, horizon: int) -> None:
 def _pass(model, split, indices: np.ndarray, horizon: int, spacing_m: float, batch_size: int,
           perturbation: Perturbation | None, lane_offset_m: float, full: bool, desc: str, progress: bool) -> dict:
     """One pass over ``indices`` of ``split``; returns per-sample arrays (see EvaluationResult.arrays)."""
-    use_model_posterior = full and supports_posterior(model)
+    source = None
     acc: dict[str, list] = {}
 
     def put(key, value):
@@ -118,7 +141,9 @@ def _pass(model, split, indices: np.ndarray, horizon: int, spacing_m: float, bat
         put("compliance_model", mt.per_sample_compliance(out["best_xy"], sem))
         if not full:
             continue
-        post = _posterior_outputs(model, batch, out, use_model_posterior)
+        source = source or _posterior_source(model, batch)
+        acc["posterior_source"] = [np.array([source])]
+        post = _posterior_outputs(model, batch, out, source)
         put("posterior_xy_ego", post["xy"])
         put("posterior_probs", post["probs"])
         put("posterior_modes_xy", post["modes_xy"])
@@ -132,6 +157,18 @@ def _pass(model, split, indices: np.ndarray, horizon: int, spacing_m: float, bat
         put("constant_heading_xy_ego", const_xy)
         put("compliance_constant", mt.per_sample_compliance(const_xy, sem))
     return {k: np.concatenate(v) for k, v in acc.items()}
+
+
+def predict_with_baselines(
+    model, split, indices: np.ndarray, horizon: int, spacing_m: float, batch_size: int = 32,
+    lane_offset_m: float = bl.DEFAULT_LANE_OFFSET_M, progress: bool = True,
+) -> dict[str, np.ndarray]:
+    """Model outputs, posterior best mode and baselines on ``indices`` of ``split`` (the arrays of
+    :class:`EvaluationResult`, plus per-sample compliance "compliance_<model|posterior|route|constant>")."""
+    a = _pass(model, split, np.asarray(indices, dtype=np.int64), horizon, spacing_m, batch_size, None,
+              lane_offset_m, True, "predict", progress)
+    a.pop("posterior_source", None)
+    return a
 
 
 def _scores(a: dict, xy_key: str, compliance_key: str, modes: tuple[str, str, str] | None) -> dict:
@@ -200,9 +237,7 @@ def evaluate_model(
         entry["per_manoeuvre"] = mt.per_manoeuvre(ps, man, manoeuvre_names)
         baselines[bname] = entry
     baselines["route_following"]["n_without_route"] = int(a["route_fell_back"].sum())
-    baselines["posterior_best_mode"]["posterior"] = (
-        "model q(z|m,y)" if supports_posterior(model) else "exact p(z|m,y) from the decoded mixture"
-    )
+    baselines["posterior_best_mode"]["posterior"] = POSTERIOR_SOURCES[str(a.pop("posterior_source")[0])]
 
     robustness = {}
     if perturbations:
@@ -229,13 +264,17 @@ def evaluate_model(
     return EvaluationResult(doc, report_markdown(doc, name, title), name, arrays)
 
 
-def load_run_model(run_dir: str | Path, device: str = "auto"):
-    """``load_checkpoint(run_dir)`` with the model moved to ``device`` and put in eval mode: (model, cfg, meta)."""
+def load_run_model(run_dir: str | Path, device: str = "auto", reader=None):
+    """``load_checkpoint(run_dir)`` on ``device`` in eval mode, refused (one line naming each difference) when a
+    ``reader``'s dataset differs in horizon, spacing or inputs: (model, cfg, meta)."""
     from tridentnet.evaluation.predict import resolve_device
-    from tridentnet.train.checkpoint import load_checkpoint
+    from tridentnet.train.checkpoint import check_compatible, load_checkpoint
 
-    model, cfg, meta = load_checkpoint(run_dir)
-    model = model.to(resolve_device(device))
+    model, cfg, meta = load_checkpoint(run_dir, device=resolve_device(device))
+    if reader is not None:
+        from tridentnet.train.torch_data import dataset_spec
+
+        check_compatible(meta, dataset_spec(reader), where=str(reader.root))
     model.eval()
     return model, cfg, meta
 
@@ -265,7 +304,7 @@ def evaluate_run(
 
     reader = DatasetReader(data_dir)
     view = reader.split(split)
-    model, _cfg, _meta = load_run_model(run_dir, device)
+    model, _cfg, _meta = load_run_model(run_dir, device, reader)
     kwargs.setdefault("manoeuvre_names", reader.manoeuvre_names)
     kwargs.setdefault("title", f"{Path(data_dir).name}, {split} split ({len(view)} samples), "
                                f"H{reader.horizon}-S{reader.spacing_m:g}")

@@ -1,0 +1,79 @@
+"""Reading a training run's curves: ``RUN/history.json`` (per epoch) and ``RUN/tensorboard/`` (per step).
+
+``history.json`` (written by ``tridentnet.train.loop``) is a list of ``{"epoch", "step", "train": {term: value},
+"val": {metric: value}}``. TensorBoard event files under the run hold the same train terms per optimiser step
+(tags ``train/<term>``). Curves are keyed by tag (``train/loss``, ``val/ade``, ...) and indexed by step.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from tridentnet.errors import InputFileError
+
+Curves = dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def curves_from_history(path: str | Path) -> Curves:
+    """Tag → (steps, values) from a history.json; InputFileError if it is not one."""
+    p = Path(path)
+    try:
+        history = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputFileError(p, f"unreadable training history ({exc})") from exc
+    if not isinstance(history, list):
+        raise InputFileError(p, "training history is not a list of epochs")
+    acc: dict[str, tuple[list, list]] = {}
+    for i, h in enumerate(history):
+        if not isinstance(h, dict):
+            raise InputFileError(p, f"epoch entry {i} is not an object")
+        x = h.get("step", h.get("epoch", i + 1))
+        for part in ("train", "val"):
+            for k, v in (h.get(part) or {}).items():
+                if isinstance(v, (int, float)) and np.isfinite(v):
+                    steps, values = acc.setdefault(f"{part}/{k}", ([], []))
+                    steps.append(float(x))
+                    values.append(float(v))
+    return {tag: (np.asarray(s), np.asarray(v)) for tag, (s, v) in acc.items()}
+
+
+def curves_from_tensorboard(run_dir: str | Path, prefix: str = "train/") -> Curves:
+    """Tag → (steps, values) of the scalars under ``run_dir`` (recursively) whose tag starts with ``prefix``."""
+    files = sorted(Path(run_dir).rglob("events.out.tfevents.*"))
+    if not files:
+        return {}
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc: dict[str, dict[float, float]] = {}
+    for f in files:
+        ea = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        ea.Reload()
+        for tag in ea.Tags().get("scalars", []):
+            if tag.startswith(prefix):
+                for ev in ea.Scalars(tag):
+                    acc.setdefault(tag, {})[float(ev.step)] = float(ev.value)
+    out = {}
+    for tag, d in acc.items():
+        steps = np.array(sorted(d))
+        out[tag] = (steps, np.array([d[s] for s in steps]))
+    return out
+
+
+def read_training_curves(run_dir: str | Path) -> Curves:
+    """The run's curves: per-step train terms from TensorBoard where present, else per epoch from history.json,
+    and the per-epoch validation metrics; {} when the run holds neither."""
+    run = Path(run_dir)
+    if run.is_file():
+        run = run.parent.parent if run.parent.name == "checkpoints" else run.parent
+    curves: Curves = {}
+    hist = run / "history.json"
+    if hist.is_file():
+        curves.update(curves_from_history(hist))
+    tb = curves_from_tensorboard(run)
+    if tb:
+        curves = {k: v for k, v in curves.items() if not k.startswith("train/")}
+        curves.update(tb)
+    return curves
