@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
@@ -160,6 +159,10 @@ class Router:
         self._base_indptr = self._csr.indptr.astype(np.int64)
         self._base_indices = self._csr.indices.astype(np.int64)
         self._base_data = self._csr.data.astype(np.float64)
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(self._base_indptr))
+        keys = rows * n + self._base_indices
+        order = np.argsort(keys)
+        self._csr_key_sorted, self._csr_edge_sorted = keys[order], self._csr_edge[order]
         self._build_segment_index()
 
     def _build_segment_index(self) -> None:
@@ -191,7 +194,7 @@ class Router:
     def _candidates(self, p: FloatArray, radius_m: float) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
         """Segments that may lie within ``radius_m`` of p: (segment ids, distances, t along segment)."""
         pieces = self._tree.query_ball_point(p, radius_m + self._piece_half_m + 1e-6)
-        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)])
+        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)]) if len(pieces) else np.zeros(0, int)
         a, b = self._seg_a[segs], self._seg_b[segs]
         ab = b - a
         len2 = np.einsum("ij,ij->i", ab, ab)
@@ -215,11 +218,14 @@ class Router:
         p = np.asarray(xy_m, dtype=np.float64).reshape(2)
         if not np.all(np.isfinite(p)):
             raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
-        segs, d, t = self._candidates(p, self.snap_radius_m)
+        # The nearest piece midpoint lies on a segment, so the nearest segment is within that distance; the
+        # heading preference looks a little farther.
+        d_mid = float(self._tree.query(p)[0])
+        reach = min(self.snap_radius_m, d_mid + (_HEADING_PREFERENCE_M if yaw_rad is not None else 0.0))
+        segs, d, t = self._candidates(p, max(reach, 0.0))
         inside = d <= self.snap_radius_m
         if not inside.any():
-            d_mid, _ = self._tree.query(p)
-            _, d_all, _ = self._candidates(p, float(d_mid))
+            _, d_all, _ = self._candidates(p, d_mid)
             raise TridentnetError(
                 f"{self._point_name(what, p)}: no drivable road within {self.snap_radius_m:g} m "
                 f"(nearest {float(d_all.min()):.1f} m)"
@@ -280,89 +286,74 @@ class Router:
         return self.route(proj.to_local(*start_latlon), proj.to_local(*goal_latlon), yaw)
 
     def route_between(self, start: Snap, goal: Snap) -> Route:
-        """Shortest route between two snapped points (see :meth:`snap`)."""
-        g = self.graph
-        n = self._n
-        # Virtual source node n: an edge to the head of every start option, weighted by the partial edge length.
-        heads: dict[int, tuple[float, SnapOption]] = {}
-        for opt in start.options:
-            v = int(g.edge_to[opt.edge])
-            cost = float(g.edge_length_m[opt.edge] - opt.s_m)
-            if v not in heads or cost < heads[v][0]:
-                heads[v] = (cost, opt)
-        cols = np.fromiter(heads.keys(), dtype=np.int64, count=len(heads))
-        order = np.argsort(cols)
-        cols = cols[order]
-        vals = np.array([heads[int(c)][0] for c in cols], dtype=np.float64)
-        indptr = np.concatenate([self._base_indptr, [self._base_indptr[-1] + len(cols)]])
-        mat = sp.csr_matrix(
-            (np.concatenate([self._base_data, vals]), np.concatenate([self._base_indices, cols]), indptr),
-            shape=(n + 1, n + 1),
-        )
-        dist, pred = dijkstra(mat, directed=True, indices=n, return_predecessors=True)
+        """Shortest route between two snapped points (see :meth:`snap`).
 
-        best_cost = math.inf
-        best: tuple[str, SnapOption, SnapOption | None] | None = None
-        for gopt in goal.options:
-            c = float(dist[g.edge_from[gopt.edge]] + gopt.s_m)
-            if c < best_cost:
-                best_cost, best = c, ("graph", gopt, None)
-            for sopt in start.options:
-                if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9:
-                    c = max(0.0, gopt.s_m - sopt.s_m)
-                    if c < best_cost:
-                        best_cost, best = c, ("same", gopt, sopt)
+        Dijkstra runs on the precomputed CSR matrix from the head node of each start option (one, or two on a
+        two-way road without a heading), first bounded by a distance limit a few times the straight-line
+        distance (a compiled search that stops early), then unbounded if the goal was not reached.
+        """
+        g = self.graph
+        heads = np.array([g.edge_to[o.edge] for o in start.options], dtype=np.int64)
+        offsets = np.array([g.edge_length_m[o.edge] - o.s_m for o in start.options])
+        tails = np.array([g.edge_from[o.edge] for o in goal.options], dtype=np.int64)
+        s_goal = np.array([o.s_m for o in goal.options])
+        straight_m = float(np.hypot(*(goal.xy_m - start.xy_m)))
+        best_cost, best = math.inf, None
+        pred = None
+        for limit in (2.0 * straight_m + 500.0, 8.0 * straight_m + 4000.0, math.inf):
+            dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
+            # total[i, j]: start option i → goal option j through the graph
+            total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
+            i, j = np.unravel_index(int(np.argmin(total)), total.shape)
+            best_cost, best = float(total[i, j]), ("graph", int(i), int(j))
+            if math.isfinite(best_cost) and best_cost - offsets.min() <= limit:
+                break
+        for i, sopt in enumerate(start.options):
+            for j, gopt in enumerate(goal.options):
+                if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9 and gopt.s_m - sopt.s_m < best_cost:
+                    best_cost, best = max(0.0, gopt.s_m - sopt.s_m), ("same", i, j)
         if best is None or not math.isfinite(best_cost):
             raise TridentnetError(
                 f"{self._point_name('goal', goal.query_xy_m)} unreachable from "
                 f"{self._point_name('start', start.query_xy_m)}"
             )
-        kind, gopt, sopt = best
+        kind, i, j = best
+        sopt, gopt = start.options[i], goal.options[j]
         if kind == "same":
-            assert sopt is not None
             edges = [gopt.edge]
-            s_first, s_last = sopt.s_m, gopt.s_m
         else:
-            nodes = [int(g.edge_from[gopt.edge])]
-            while nodes[-1] != n:
-                nodes.append(int(pred[nodes[-1]]))
-            nodes.reverse()  # n, v0, v1, ..., u_goal
-            sopt = heads[nodes[1]][1]
-            edges = [sopt.edge]
-            for a, b in zip(nodes[1:-1], nodes[2:], strict=True):
-                lo, hi = self._base_indptr[a], self._base_indptr[a + 1]
-                pos = lo + int(np.searchsorted(self._base_indices[lo:hi], b))
-                edges.append(int(self._csr_edge[pos]))
-            edges.append(gopt.edge)
-            s_first, s_last = sopt.s_m, gopt.s_m
-        return self._assemble(edges, s_first, s_last, start, goal, best_cost)
+            assert pred is not None
+            row = pred[i] if pred.ndim == 2 else pred
+            nodes = [int(tails[j])]
+            while nodes[-1] != heads[i]:
+                nodes.append(int(row[nodes[-1]]))
+            hops = np.asarray(nodes[::-1], dtype=np.int64)
+            keys = hops[:-1] * self._n + hops[1:]
+            mid = self._csr_edge_sorted[np.searchsorted(self._csr_key_sorted, keys)]
+            edges = [sopt.edge, *mid.tolist(), gopt.edge]
+        return self._assemble(edges, sopt.s_m, gopt.s_m, start, goal, best_cost)
 
     def _assemble(
         self, edges: list[int], s_first: float, s_last: float, start: Snap, goal: Snap, length_m: float
     ) -> Route:
         g = self.graph
-        xy_parts: list[FloatArray] = [start.xy_m[None, :]]
-        id_parts: list[npt.NDArray[np.int64]] = []
-        flag_parts: list[npt.NDArray[np.uint8]] = [np.zeros(1, np.uint8)]
-        for i, e in enumerate(edges):
-            lo, hi = g.edge_point_offsets[e], g.edge_point_offsets[e + 1]
-            s = g.point_s_m[lo:hi]
-            keep = np.ones(hi - lo, dtype=bool)
-            if i == 0:
-                keep &= s > s_first + 1e-9
-            else:
-                keep[0] = False  # the node already ends the previous edge
-            if i == len(edges) - 1:
-                keep &= s < s_last - 1e-9
-            idx = np.flatnonzero(keep) + lo
-            xy_parts.append(g.point_xy_m[idx])
-            id_parts.append(g.point_osm_ids[idx])
-            flag_parts.append(g.point_flags[idx])
-        xy_parts.append(goal.xy_m[None, :])
-        flag_parts.append(np.zeros(1, np.uint8))
+        e = np.asarray(edges, dtype=np.int64)
+        lo, hi = g.edge_point_offsets[e], g.edge_point_offsets[e + 1]
+        lo = lo + (np.arange(len(e)) > 0)  # a later edge's first point is the previous edge's last
+        counts = hi - lo
+        idx = np.repeat(lo - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        s_pt = g.point_s_m[idx]
+        first_n = counts[0]
+        keep = np.ones(len(idx), dtype=bool)
+        keep[:first_n] = s_pt[:first_n] > s_first + 1e-9
+        last_lo = len(idx) - counts[-1]
+        keep[last_lo:] &= s_pt[last_lo:] < s_last - 1e-9
+        idx = idx[keep]
+        xy_parts = [start.xy_m[None, :], g.point_xy_m[idx], goal.xy_m[None, :]]
+        ids = g.point_osm_ids[idx]
+        flag_parts = [np.zeros(1, np.uint8), g.point_flags[idx], np.zeros(1, np.uint8)]
         xy = np.concatenate(xy_parts)
         flags = np.concatenate(flag_parts)
-        ids = np.concatenate(id_parts) if id_parts else np.zeros(0, np.int64)
         # drop zero-length steps (a projection that falls on a node), keeping the node's id and flags
         step = np.hypot(*(xy[1:] - xy[:-1]).T)
         keep = np.ones(len(xy), dtype=bool)
@@ -373,7 +364,7 @@ class Router:
         cum = _cumulative(xy)
         return Route(
             length_m=float(length_m),
-            osm_node_ids=[int(i) for i in ids],
+            osm_node_ids=ids.tolist(),
             polyline_local_m=xy,
             polyline_latlon=g.projection.to_latlon(xy),
             polyline_flags=flags,
