@@ -101,7 +101,7 @@ def test_training_curves_from_history_and_tensorboard(tmp_path):
     curves = read_training_curves(tmp_path)
     assert len(curves["train/loss"][0]) == 20  # per step from TensorBoard
     assert curves["train/loss"][1][-1] == pytest.approx(2.0, abs=1e-6)
-    assert "val/ade" in curves and "train/kl" not in curves
+    assert "val/ade" in curves and curves["train/kl"][0].tolist() == [10.0, 20.0]  # per epoch where TB has none
 
 
 def test_bad_history_is_one_clear_error(tmp_path):

@@ -28,6 +28,9 @@ EGO_RGB = (255, 0, 0)
 PLAN_LUT_RGB = np.array([[0, 0, 0], [255, 255, 255], [0, 255, 0]] + [[128, 128, 128]] * 253, dtype=np.uint8)
 EGO_BOX_PX = 10
 CAPTION_PX = 22
+#: Loss-curve subplots, in this order first; throughput and learning rate are left out.
+CURVE_ORDER: tuple[str, ...] = ("loss", "nll", "kl", "mse", "mi", "ade", "fde", "min_ade", "modes_used")
+SKIPPED_CURVES: frozenset[str] = frozenset({"samples_per_s", "lr"})
 
 
 def pixels_from_ego(xy_ego_m: np.ndarray, resolution_m_per_px: float, ego_pixel_uv: tuple[float, float]) -> np.ndarray:
@@ -201,8 +204,10 @@ def plot_loss_curves(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: 
     plt = _pyplot()
     groups: dict[str, list[str]] = {}
     for tag in curves:
-        groups.setdefault(tag.split("/")[-1], []).append(tag)
-    names = sorted(groups)[:12]
+        name = tag.split("/")[-1]
+        if name not in SKIPPED_CURVES:
+            groups.setdefault(name, []).append(tag)
+    names = sorted(groups, key=lambda g: (CURVE_ORDER.index(g) if g in CURVE_ORDER else len(CURVE_ORDER), g))[:12]
     cols = min(3, max(1, len(names)))
     rows = -(-len(names) // cols) if names else 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
@@ -213,6 +218,7 @@ def plot_loss_curves(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: 
             steps, values = curves[tag]
             ax.plot(steps, values, marker="o" if len(steps) < 30 else None, ms=3, label=tag)
         ax.set_title(name, fontsize=9)
+        ax.set_xlabel("optimiser step", fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     if not names:

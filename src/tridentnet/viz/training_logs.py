@@ -63,8 +63,8 @@ def curves_from_tensorboard(run_dir: str | Path, prefix: str = "train/") -> Curv
 
 
 def read_training_curves(run_dir: str | Path) -> Curves:
-    """The run's curves: per-step train terms from TensorBoard where present, else per epoch from history.json,
-    and the per-epoch validation metrics; {} when the run holds neither."""
+    """The run's curves: per epoch from history.json, each tag replaced by TensorBoard's per-step values where
+    those are denser; {} when the run holds neither."""
     run = Path(run_dir)
     if run.is_file():
         run = run.parent.parent if run.parent.name == "checkpoints" else run.parent
@@ -72,8 +72,7 @@ def read_training_curves(run_dir: str | Path) -> Curves:
     hist = run / "history.json"
     if hist.is_file():
         curves.update(curves_from_history(hist))
-    tb = curves_from_tensorboard(run)
-    if tb:
-        curves = {k: v for k, v in curves.items() if not k.startswith("train/")}
-        curves.update(tb)
+    for tag, (steps, values) in curves_from_tensorboard(run).items():
+        if tag not in curves or len(steps) > len(curves[tag][0]):
+            curves[tag] = (steps, values)  # per-step logs replace per-epoch means where they are denser
     return curves
