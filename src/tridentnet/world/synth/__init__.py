@@ -61,22 +61,26 @@ def generate_world(
     """Build a synthetic world in memory; ``progress`` None shows a bar for the campus preset only."""
     p = get_preset(preset) if isinstance(preset, str) else preset
     show = (p.name == "campus") if progress is None else progress
+    with tqdm(total=3, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
+        return _generate(p, seed, origin_latlon, bar)
+
+
+def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar: tqdm) -> SynthWorld:
     projection = LocalProjection(float(origin_latlon[0]), float(origin_latlon[1]))
-    with tqdm(total=3, desc=f"world synth {p.name}", unit="step", disable=not show, leave=False) as bar:
-        bar.set_postfix_str("roads")
-        net = build_road_network(p, _rng(seed, 0))
-        bar.set_postfix_str("drives")
-        planner, planned = plan_drives(net, p, _rng(seed, 1))
-        drives = [d.log for d in planned]
-        bar.update(1)
-        bar.set_postfix_str("OSM")
-        xml = osm_xml(net, projection, _rng(seed, 3))
-        config = repr(sorted(asdict(p).items())) + repr((int(seed), tuple(origin_latlon), GENERATOR_VERSION))
-        world_id = f"synth-{p.name}-{seed}-{hashlib.sha256(config.encode()).hexdigest()[:12]}"
-        bar.update(1)
-        bar.set_postfix_str("semantic map")
-        smap = rasterize(net, p, _rng(seed, 2), world_id)
-        bar.update(1)
+    bar.set_postfix_str("roads")
+    net = build_road_network(p, _rng(seed, 0))
+    bar.set_postfix_str("drives")
+    planner, planned = plan_drives(net, p, _rng(seed, 1))
+    drives = [d.log for d in planned]
+    bar.update(1)
+    bar.set_postfix_str("OSM")
+    xml = osm_xml(net, projection, _rng(seed, 3))
+    config = repr(sorted(asdict(p).items())) + repr((int(seed), tuple(origin_latlon), GENERATOR_VERSION))
+    world_id = f"synth-{p.name}-{seed}-{hashlib.sha256(config.encode()).hexdigest()[:12]}"
+    bar.update(1)
+    bar.set_postfix_str("semantic map")
+    smap = rasterize(net, p, _rng(seed, 2), world_id)
+    bar.update(1)
     stats = {
         "roads": len(net.roads),
         "road_km": round(sum(r.length_m for r in net.roads) / 1000.0, 3),
@@ -116,5 +120,10 @@ def synthesize_world(
 ) -> Path:
     """Generate a synthetic world and write it to ``out_dir`` (world format v1). Returns the folder."""
     p = get_preset(preset)
-    world = generate_world(p, seed, origin_latlon, progress)
-    return write_world(out_dir, world.manifest, world.semantic_map, world.drives, osm_xml=world.osm_xml)
+    show = (p.name == "campus") if progress is None else progress
+    with tqdm(total=4, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
+        world = _generate(p, seed, origin_latlon, bar)
+        bar.set_postfix_str("writing")
+        root = write_world(out_dir, world.manifest, world.semantic_map, world.drives, osm_xml=world.osm_xml)
+        bar.update(1)
+    return root

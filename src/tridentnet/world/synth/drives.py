@@ -38,6 +38,8 @@ BULB_RADIUS_M = 11.5
 JOIN_RADIUS_M = 9.0
 JOIN_LEAD_M = 6.0
 FUTURE_NEEDED_M = 30.0
+#: random candidate routes drawn for each drive; the one that best balances left / right / straight is kept.
+N_CANDIDATES = 24
 
 
 @dataclass
@@ -63,6 +65,9 @@ class DrivePlanner:
         self.lanes = [net.edge_lane(e) for e in self.edges]
         self.lane_s = [arc_length_m(p) for p in self.lanes]
         self.kind = {j.id: j.kind for j in net.junctions}
+        pairs = list(zip(self.lanes, self.lane_s, strict=True))
+        self.h_start = np.array([_heading_between(p, s, 0.0, 6.0) for p, s in pairs])  # (n_edges,) rad
+        self.h_end = np.array([_heading_between(p, s, s[-1] - 6.0, s[-1]) for p, s in pairs])
         n = len(self.edges)
         rows, cols, w = [], [], []
         for e in self.edges:
@@ -109,11 +114,8 @@ class DrivePlanner:
         pieces: list[np.ndarray] = []
         joins: list[np.ndarray] = []  # corner points between pieces k and k+1 (possibly none)
         stop_points: list[np.ndarray] = []
-        manoeuvres: list[str] = []
         n = len(drive.edges)
-        heading_in_group: float | None = None
         for k, eid in enumerate(drive.edges):
-            e = self.edges[eid]
             lane, s = self.lanes[eid], self.lane_s[eid]
             s0 = drive.start_s_m if k == 0 else self._trim_after(drive.edges[k - 1], eid)
             s1 = drive.goal_s_m if k == n - 1 else s[-1] - self._trim_before(eid, drive.edges[k + 1])
@@ -125,20 +127,10 @@ class DrivePlanner:
                 kind = self.kind[node]
                 if kind == "dead_end":
                     joins.append(_uturn_polygon(prev, self.net.junctions[node].xy_m))
-                    manoeuvres.append("u_turn")
                 else:
                     x = _tangent_crossing(prev, piece)
                     joins.append(np.zeros((0, 2)) if x is None else x[None, :])
-                    # manoeuvre: ring passages are one manoeuvre from the approach to the exit
-                    ring_in = kind == "ring" and self.net.roads[e.road].kind == "ring"
-                    ring_out = kind == "ring" and self.net.roads[pe.road].kind == "ring"
-                    h_prev = _end_heading(prev)
-                    if ring_in and not ring_out:
-                        heading_in_group = h_prev
-                    elif ring_out and not ring_in:
-                        manoeuvres.append(_classify(heading_in_group, _start_heading(piece)))
-                    elif kind == "intersection":
-                        manoeuvres.append(_classify(h_prev, _start_heading(piece)))
+                    if kind == "intersection":
                         ctrl = self.net.junctions[node].control
                         if ctrl == "stop" or (ctrl == "signals" and rng.random() < 0.4):
                             stop_points.append(prev[-1])
@@ -152,8 +144,29 @@ class DrivePlanner:
             stops.append(float(s_path[i]))
         drive.path_xy_m = path
         drive.stops_s_m = sorted(stops)
-        drive.manoeuvres = manoeuvres
+        drive.manoeuvres = self.manoeuvres(drive.edges)
         return drive
+
+    def manoeuvres(self, route: list[int]) -> list[str]:
+        """One label per junction passage of a route: left / right / straight (by the heading change between
+        the lanes' ends, ±35° straight; a roundabout passage counts once, approach to exit), u_turn at dead ends."""
+        out: list[str] = []
+        h_in_ring: float | None = None
+        for a, b in zip(route[:-1], route[1:], strict=True):
+            node = self.edges[a].head
+            kind = self.kind[node]
+            if kind == "dead_end":
+                out.append("u_turn")
+            elif kind == "intersection":
+                out.append(_classify(self.h_end[a], self.h_start[b]))
+            else:
+                ring_a = self.net.roads[self.edges[a].road].kind == "ring"
+                ring_b = self.net.roads[self.edges[b].road].kind == "ring"
+                if ring_b and not ring_a:
+                    h_in_ring = self.h_end[a]
+                elif ring_a and not ring_b:
+                    out.append(_classify(h_in_ring, self.h_start[b]))
+        return out
 
     def _trim_after(self, prev: int, cur: int) -> float:
         """Arc length where edge ``cur``'s lane piece starts after coming from ``prev``."""
@@ -200,8 +213,8 @@ def plan_drives(
     ):
         force_uturn = bool(into_dead_end) and len(drives) % preset.uturn_every == preset.uturn_every - 1
         best, best_score = None, np.inf
-        for _ in range(200):
-            if best is not None and _ >= 8:
+        for attempt in range(400):
+            if best is not None and attempt >= N_CANDIDATES:
                 break
             pool = into_dead_end if force_uturn else starts
             e0 = int(pool[int(rng.integers(len(pool)))])
@@ -218,16 +231,16 @@ def plan_drives(
             length = (planner.lane_s[e0][-1] - s0) + float(planner.dist[e0, e1]) - (planner.lane_s[e1][-1] - s1)
             if not (preset.route_length_m[0] <= length <= preset.route_length_m[1]):
                 continue
-            cand = planner.build_path(PlannedDrive(route, s0, s1), np.random.default_rng(rng.integers(2**32)))
             c = dict(counts)
-            for m in cand.manoeuvres:
+            for m in planner.manoeuvres(route):
                 c[m] += 1
             trio = np.array([c["left"], c["right"], c["straight"]], dtype=np.float64)
             score = float(trio.max() - trio.min()) / max(trio.sum(), 1.0)
             if score < best_score - 1e-12:
-                best, best_score = cand, score
+                best, best_score = PlannedDrive(route, s0, s1), score
         if best is None:
             break
+        planner.build_path(best, np.random.default_rng(rng.integers(2**32)))
         for m in best.manoeuvres:
             counts[m] += 1
         best.seed = int(rng.integers(2**32))
@@ -262,6 +275,12 @@ def _cut(p: np.ndarray, s: np.ndarray, s0: float, s1: float) -> np.ndarray:
     a = np.array([np.interp(s0, s, p[:, 0]), np.interp(s0, s, p[:, 1])])
     b = np.array([np.interp(s1, s, p[:, 0]), np.interp(s1, s, p[:, 1])])
     return np.vstack([a, p[inner], b])
+
+
+def _heading_between(p: np.ndarray, s: np.ndarray, s0: float, s1: float) -> float:
+    a = np.array([np.interp(s0, s, p[:, 0]), np.interp(s0, s, p[:, 1])])
+    b = np.array([np.interp(s1, s, p[:, 0]), np.interp(s1, s, p[:, 1])])
+    return float(np.arctan2(b[1] - a[1], b[0] - a[0]))
 
 
 def _end_heading(p: np.ndarray) -> float:

@@ -45,8 +45,8 @@ PRESETS: dict[str, SynthPreset] = {
         name="campus", size_m=2000.0, spacing_m=(150.0, 200.0), remove_edge_fraction=0.15,
         bend_radius_m=(15.0, 60.0), bump_fraction=0.25, bump_radius_m=(50.0, 150.0), ring_radius_m=(16.0, 22.0),
         n_dead_ends=12, spur_length_m=(45.0, 60.0), oneway_fraction=0.15, min_oneways=4, unmarked_fraction=0.15,
-        control_probs=(0.4, 0.35, 0.25), min_drives=12, max_drives=200, target_usable_frames=11000,
-        route_length_m=(350.0, 1100.0), uturn_every=4,
+        control_probs=(0.4, 0.35, 0.25), min_drives=16, max_drives=200, target_usable_frames=12000,
+        route_length_m=(200.0, 600.0), uturn_every=4,
     ),
 }
 

@@ -16,7 +16,7 @@ import numpy as np
 from tridentnet.scene.classes import CROSSWALK, LANE_MARKING, ROAD, SIDEWALK, UNKNOWN, VEGETATION
 from tridentnet.scene.semantic_map import SemanticMap
 from tridentnet.world.dynamics import arc_length_m
-from tridentnet.world.synth.drives import BULB_RADIUS_M, uturn_centre
+from tridentnet.world.synth.drives import BULB_RADIUS_M, RING_APPROACH_TRIM_M, RING_ARC_TRIM_M, uturn_centre
 from tridentnet.world.synth.presets import SynthPreset
 from tridentnet.world.synth.road_network import RoadNetwork, offset_polyline
 
@@ -74,13 +74,16 @@ def map_extent(net: RoadNetwork, margin_m: float, res: float = RESOLUTION_M_PER_
     return x_min, y_max, w, h
 
 
-def rasterize(net: RoadNetwork, preset: SynthPreset, rng: np.random.Generator, world_id: str = "") -> SemanticMap:
-    """The semantic map of ``net`` (true geometry + noise), deterministic in ``rng``."""
+def rasterize(
+    net: RoadNetwork, preset: SynthPreset, rng: np.random.Generator, world_id: str = "", noise: bool = True
+) -> SemanticMap:
+    """The semantic map of ``net`` (true geometry, plus automatic-map noise unless ``noise`` is False),
+    deterministic in ``rng``."""
     x_min, y_max, w, h = map_extent(net, preset.map_margin_m)
     cv = _Canvas(x_min, y_max, w, h, RESOLUTION_M_PER_PX)
     area_km2 = (w * h) * RESOLUTION_M_PER_PX**2 / 1e6
     x_max, y_min = x_min + w * RESOLUTION_M_PER_PX, y_max - h * RESOLUTION_M_PER_PX
-    _vegetation_patches(cv, rng, int(round(110 * area_km2)), (x_min, y_min, x_max, y_max))
+    _vegetation_patches(cv, rng, int(round(260 * area_km2)), (x_min, y_min, x_max, y_max))
     road_margin = {r.id: 0.5 for r in net.roads}
     # Verges (planted strips) and sidewalks with gaps, under the road surface.
     for r in net.roads:
@@ -103,11 +106,7 @@ def rasterize(net: RoadNetwork, preset: SynthPreset, rng: np.random.Generator, w
     for r in net.roads:
         extra = 1.0 if r.kind == "ring" else 0.0
         cv.polyline(r.centre_xy_m, ROAD, r.width_m + extra)
-    for j in net.junctions:
-        if j.kind == "intersection":
-            cv.disk(j.xy_m, net.trim_m[j.id] + 1.0, ROAD)
-        elif j.kind == "ring":
-            cv.disk(j.xy_m, 10.0, ROAD)
+    cv.fill([_junction_area(net, j.id) for j in net.junctions if j.kind in ("intersection", "ring")], ROAD)
     for c in dead_ends:
         cv.disk(c, BULB_RADIUS_M, ROAD)
     if net.roundabout is not None:
@@ -163,8 +162,35 @@ def rasterize(net: RoadNetwork, preset: SynthPreset, rng: np.random.Generator, w
                 q = p + n * off
                 stripes.append(np.array([q - u * 1.5, q + u * 1.5, q + u * 1.5 + n * 0.55, q - u * 1.5 + n * 0.55]))
     cv.fill(stripes, CROSSWALK)
-    _noise(cv, rng, area_km2)
+    if noise:
+        _noise(cv, rng, area_km2)
     return SemanticMap.north_up(cv.img, x_min, y_max, RESOLUTION_M_PER_PX, world_id)
+
+
+def _junction_area(net: RoadNetwork, j_id: int) -> np.ndarray:
+    """(K, 2) convex polygon of a junction's paved area: the hull of its arms' cross-sections, taken just
+    beyond where the lanes stop (intersections) or where the turn paths join the ring (ring nodes)."""
+    j = net.junctions[j_id]
+    pts = [j.xy_m]
+    for rid in net.incident_roads(j_id):
+        r = net.roads[rid]
+        if j.kind == "intersection":
+            at = net.trim_m[j_id] + 0.5
+        else:
+            at = RING_ARC_TRIM_M + 1.5 if r.kind == "ring" else RING_APPROACH_TRIM_M + 1.5
+        ends = []
+        if r.end == j_id:
+            ends.append(r.centre_xy_m)
+        if r.start == j_id:
+            ends.append(r.centre_xy_m[::-1])
+        for c in ends:
+            s = arc_length_m(c)
+            p, u = _point_dir(c, s, s[-1] - at)
+            n = np.array([-u[1], u[0]])
+            half = 0.5 * r.width_m + (0.5 if r.kind == "ring" else 0.0)
+            pts += [p + n * half, p - n * half]
+    hull = cv2.convexHull(np.array(pts, dtype=np.float32).reshape(-1, 1, 2)).reshape(-1, 2)
+    return hull.astype(np.float64)
 
 
 def _paint_trim(net: RoadNetwork, j: int) -> float:
@@ -232,7 +258,7 @@ def _vegetation_patches(cv: _Canvas, rng: np.random.Generator, n: int, box: tupl
         c = np.array([rng.uniform(box[0], box[2]), rng.uniform(box[1], box[3])])
         k = int(rng.integers(6, 11))
         ang = np.sort(rng.uniform(0.0, 2 * np.pi, k))
-        rad = rng.uniform(8.0, 35.0) * rng.uniform(0.6, 1.0, k)
+        rad = rng.uniform(10.0, 45.0) * rng.uniform(0.6, 1.0, k)
         polys.append(c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]))
     cv.fill(polys, VEGETATION)
 
