@@ -25,6 +25,7 @@ points (all zeros, valid 0).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -35,7 +36,7 @@ from tqdm import tqdm
 from tridentnet.data.build import BuildConfig, DriveSamples, ShardWriter, plan_drive_samples, write_manifest
 from tridentnet.data.store import FORMAT_VERSION, DatasetReader
 from tridentnet.errors import InputFileError, TridentnetError
-from tridentnet.io import atomic_save_npy, atomic_write_bytes, atomic_write_json
+from tridentnet.io import atomic_write_json
 from tridentnet.scene.classes import PALETTE_RGB, UNKNOWN
 from tridentnet.world.format import DriveLog
 
@@ -148,14 +149,22 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
                 with np.load(sdir / "drive.npz", allow_pickle=False) as z:
                     xy, yaw, speed = z["xy_m"], z["yaw_rad"], z["speed_mps"]
                 seq = out / shard.drive_id
-                atomic_save_npy(seq / "poses.npy", poses7_from_xy_yaw(xy, yaw))
-                atomic_save_npy(seq / "speed.npy", speed.astype(np.float64))
+                tmp = out / f".tmp-{shard.drive_id}"
+                if tmp.exists():
+                    shutil.rmtree(tmp)
+                (tmp / "semantic").mkdir(parents=True)
+                (tmp / "routed").mkdir()
+                np.save(tmp / "poses.npy", poses7_from_xy_yaw(xy, yaw), allow_pickle=False)
+                np.save(tmp / "speed.npy", speed.astype(np.float64), allow_pickle=False)
                 for k, j in enumerate(shard.frames["frame"]):
-                    p = seq / "semantic" / f"{int(j)}.png"
-                    atomic_write_bytes(p, _png_bytes(semantic_to_bgr(np.asarray(shard.arrays["semantic"][k])), p))
-                    p = seq / "routed" / f"{int(j)}.png"
-                    atomic_write_bytes(p, _png_bytes(plan_to_bgr(np.asarray(shard.arrays["plan"][k])), p))
+                    p = tmp / "semantic" / f"{int(j)}.png"
+                    p.write_bytes(_png_bytes(semantic_to_bgr(np.asarray(shard.arrays["semantic"][k])), p))
+                    p = tmp / "routed" / f"{int(j)}.png"
+                    p.write_bytes(_png_bytes(plan_to_bgr(np.asarray(shard.arrays["plan"][k])), p))
                     bar.update(1)
+                if seq.exists():
+                    shutil.rmtree(seq)
+                os.replace(tmp, seq)  # a sequence appears whole or not at all
                 sequences.append({"name": shard.drive_id, "split": split, "n_frames": len(speed),
                                   "n_images": shard.n})
     index = {"format": FORMAT, "written_by": "tridentnet", "horizon": reader.horizon, "spacing_m": reader.spacing_m,
