@@ -65,6 +65,9 @@ class DrivePlanner:
         self.lanes = [net.edge_lane(e) for e in self.edges]
         self.lane_s = [arc_length_m(p) for p in self.lanes]
         self.kind = {j.id: j.kind for j in net.junctions}
+        by_road: dict[tuple[int, int], int] = {(e.road, e.sign): e.id for e in self.edges}
+        #: directed edge id -> the same road driven the other way (two-way roads only)
+        self.reverse = {e.id: by_road[(e.road, -e.sign)] for e in self.edges if (e.road, -e.sign) in by_road}
         pairs = list(zip(self.lanes, self.lane_s, strict=True))
         self.h_start = np.array([_heading_between(p, s, 0.0, 6.0) for p, s in pairs])  # (n_edges,) rad
         self.h_end = np.array([_heading_between(p, s, s[-1] - 6.0, s[-1]) for p, s in pairs])
@@ -221,14 +224,22 @@ def plan_drives(
             e1 = int(starts[int(rng.integers(len(starts)))])
             if planner.edges[e1].road == planner.edges[e0].road:
                 continue
-            route = planner.route(e0, e1)
-            if route is None:
-                continue
             lo0, hi0 = planner.usable_range(e0)
             lo1, hi1 = planner.usable_range(e1)
             s0 = float(rng.uniform(lo0, hi0))
             s1 = float(rng.uniform(lo1, hi1))
-            length = (planner.lane_s[e0][-1] - s0) + float(planner.dist[e0, e1]) - (planner.lane_s[e1][-1] - s1)
+            # The goal is a place on a road: arrive in whichever direction is shorter (as a router would).
+            options = [(e1, s1)]
+            rev = planner.reverse.get(e1)
+            if rev is not None:
+                options.append((rev, float(np.clip(planner.lane_s[rev][-1] - s1, *planner.usable_range(rev)))))
+            length, e1, s1 = min(
+                ((planner.lane_s[e0][-1] - s0) + float(planner.dist[e0, g]) - (planner.lane_s[g][-1] - sg), g, sg)
+                for g, sg in options
+            )
+            route = planner.route(e0, e1) if np.isfinite(length) else None
+            if route is None:
+                continue
             if not (preset.route_length_m[0] <= length <= preset.route_length_m[1]):
                 continue
             c = dict(counts)
