@@ -1,9 +1,10 @@
 """Baselines evaluated beside the model on the same samples (pure numpy).
 
 - **route following**: the OSM route as the vehicle sees it from its noisy GPS pose (the dataset's structured
-  ``route_points``, GPS ego frame, taken as the ego frame since that is all the vehicle knows), moved right by
-  half a lane perpendicular to the route, then resampled every S metres by the ground truth's straight-line
-  rule starting from the ego origin. A route that ends before H waypoints (the destination) is continued
+  ``route_points``, previous and next rows joined, GPS ego frame, taken as the ego frame since that is all the
+  vehicle knows), moved right by half a lane perpendicular to the route, entered at the ego's projection onto
+  the nearest stretch that runs within 90° of the heading, then resampled every S metres by the ground truth's
+  straight-line rule starting from the ego origin. A route that ends before H waypoints (the destination) is continued
   straight along its last segment; a sample without any valid route point falls back to constant heading.
 - **constant heading**: straight ahead, waypoint i at (S·i, 0).
 - **posterior best mode**: the model's mode with the largest posterior probability given the ground truth
@@ -93,23 +94,30 @@ def offset_polyline_right(path_xy: np.ndarray, offset_m: float, max_miter: float
     return path + offset_m * n_vert
 
 
-def _project_point(path: np.ndarray, point: np.ndarray) -> tuple[int, np.ndarray]:
-    """Nearest point of a polyline to ``point``: (segment index, the point (2,))."""
+def _project_point(path: np.ndarray, point: np.ndarray, heading_xy: np.ndarray | None = None) -> tuple[int, np.ndarray]:
+    """Nearest point of a polyline to ``point``: (segment index, the point (2,)).
+
+    With ``heading_xy`` (2,), segments running within 90° of it are preferred (the nearest of those; the nearest
+    of all only if none does), as the router snaps a pose with a heading: on an out-and-back route (a U-turn at a
+    dead end) the vehicle is on the outbound leg, not on the return leg beside it.
+    """
     a, b = path[:-1], path[1:]
     ab = b - a
     denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
     u = np.clip(np.sum((point - a) * ab, axis=1) / denom, 0.0, 1.0)
     proj = a + u[:, None] * ab
-    j = int(np.argmin(np.linalg.norm(proj - point, axis=1)))
+    dist = np.linalg.norm(proj - point, axis=1)
+    if heading_xy is not None:
+        agrees = ab @ np.asarray(heading_xy, dtype=np.float64) > 0.0
+        if agrees.any():
+            dist = np.where(agrees, dist, np.inf)
+    j = int(np.argmin(dist))
     return j, proj[j]
 
 
 def _route_polyline(route_points: np.ndarray) -> np.ndarray | None:
-    """The route around the ego, (M, 2): the newest valid previous point then the valid next points."""
-    valid = route_points[:, 2] > 0.5
-    prev = route_points[:N_PREVIOUS_ROUTE_POINTS][valid[:N_PREVIOUS_ROUTE_POINTS], :2]
-    nxt = route_points[N_PREVIOUS_ROUTE_POINTS:][valid[N_PREVIOUS_ROUTE_POINTS:], :2]
-    pts = np.concatenate([prev[-1:], nxt]).astype(np.float64) if len(nxt) else prev.astype(np.float64)
+    """The route around the ego, (M, 2): its valid previous then next points, consecutive duplicates dropped."""
+    pts = route_points[route_points[:, 2] > 0.5, :2].astype(np.float64)
     if len(pts) < 2:
         return None
     keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
@@ -138,7 +146,7 @@ def route_following_one(
         return None
     path = offset_polyline_right(path, lane_offset_m)
     origin = np.zeros(2)
-    j, start = _project_point(path, origin)
+    j, start = _project_point(path, origin, heading_xy=np.array([1.0, 0.0]))
     ahead = np.concatenate([start[None], path[j + 1 :]])
     tail = path[-1] - path[-2]
     tail /= np.linalg.norm(tail)
