@@ -1,0 +1,171 @@
+"""TridentNet: a conditional VAE with a categorical latent that generates the next H ego-frame waypoints.
+
+    m = (plan, semantic crop)  →  h_m (map code)
+    p(z | m)      = softmax(prior(h_m))                       z ∈ {1 … K}
+    q(z | m, y)   = softmax(posterior([h_m, BiLSTM(y)]))      (training only)
+    p(y | m, z)   = Π_t N(y_t; μ_t, Σ_t),  (μ_t, Σ_t) from a GRU fed [z, h_m, μ_{t−1}]
+
+All K modes are decoded in one batched pass (K is folded into the batch); nothing is sampled in training.
+Frames and units: every position is in the ego frame (x forward, y left, rear axle), metres.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from tridentnet.model.config import NUM_PLAN_CODES, ModelConfig
+from tridentnet.model.encoders import ClassFractions, ConvEncoder, FutureEncoder, RoutePointsEncoder
+
+
+def bounded_logits(raw: torch.Tensor, bound: float) -> torch.Tensor:
+    """Mean-centre logits over the last axis and bound them softly to ±bound (``bound · tanh(x / bound)``).
+
+    The reference clips at ±2.5; the tanh keeps the same range without a zero-gradient region.
+    """
+    centred = raw - raw.mean(dim=-1, keepdim=True)
+    return bound * torch.tanh(centred / bound)
+
+
+def covariance_from(sigma_m: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
+    """Per-axis σ (..., 2) metres and correlation ρ (...) → covariance (..., 2, 2) m²."""
+    sx, sy = sigma_m[..., 0], sigma_m[..., 1]
+    cxy = rho * sx * sy
+    return torch.stack([torch.stack([sx * sx, cxy], -1), torch.stack([cxy, sy * sy], -1)], -2)
+
+
+class TridentNet(nn.Module):
+    """The CVAE. Build with a :class:`ModelConfig`; ``TridentNet(cfg)`` is all a checkpoint needs.
+
+    Batches are dicts of tensors: "semantic" (B, 400, 400) uint8 class ids; "plan" (B, 200, 200) uint8 codes
+    (when ``plan_encoder == "raster"``); "route_points" (B, 50, 6) float32 (when "route_points"); and for
+    training "waypoints" (B, H, 2) float32 ego metres.
+    """
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        K, D = cfg.num_modes, cfg.map_code_dim
+        self.semantic_fractions = ClassFractions(
+            cfg.num_classes, cfg.semantic_size_px // cfg.semantic_input_px, cfg.drop_background
+        )
+        self.semantic_encoder = ConvEncoder(cfg.semantic_channels, cfg.semantic_input_px, cfg.conv_channels,
+                                            cfg.conv_kernels, cfg.conv_stride, cfg.image_feature_dim)
+        features = cfg.image_feature_dim
+        self.plan_fractions: ClassFractions | None = None
+        self.plan_encoder: nn.Module | None = None
+        if cfg.plan_encoder == "raster":
+            self.plan_fractions = ClassFractions(NUM_PLAN_CODES, cfg.plan_size_px // cfg.plan_input_px,
+                                                 cfg.drop_background)
+            self.plan_encoder = ConvEncoder(cfg.plan_channels, cfg.plan_input_px, cfg.conv_channels,
+                                            cfg.conv_kernels, cfg.conv_stride, cfg.image_feature_dim)
+            features += cfg.image_feature_dim
+        elif cfg.plan_encoder == "route_points":
+            self.plan_encoder = RoutePointsEncoder(cfg.route_points_rows, cfg.route_points_hidden,
+                                                   cfg.image_feature_dim)
+            features += cfg.image_feature_dim
+        self.fusion = nn.Sequential(
+            nn.Linear(features, cfg.fusion_hidden), nn.LeakyReLU(0.01), nn.Linear(cfg.fusion_hidden, D),
+            nn.LeakyReLU(0.01),
+        )
+        self.prior = nn.Linear(D, K)
+        self.future_encoder = FutureEncoder(cfg.future_hidden)
+        self.posterior = nn.Linear(D + self.future_encoder.out_dim, K)
+        self.decoder_init = nn.Linear(K + D, cfg.decoder_hidden)
+        self.decoder = nn.GRUCell(K + D + 2, cfg.decoder_hidden)
+        self.decoder_out = nn.Linear(cfg.decoder_hidden, 5)  # μ (2), σ (2) before softplus, ρ before tanh
+        self.register_buffer("mode_onehots", torch.eye(K), persistent=False)
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        for m in self.modules():
+            if isinstance(m, (nn.Linear, nn.Conv2d)):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+        # Start with σ ≈ 1 m (softplus(0.54) + 0.05 ≈ 1) and, in delta mode, one step straight ahead.
+        with torch.no_grad():
+            self.decoder_out.bias[2:4].fill_(0.54)
+            self.decoder_out.weight[:2].mul_(0.1)
+            if self.cfg.position_mode == "delta":
+                self.decoder_out.bias[0].fill_(1.0)
+
+    # ------------------------------------------------------------------ encoders
+    def encode_map(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Map code h_m (B, map_code_dim) from the batch's images (and/or route points)."""
+        feats = [self.semantic_encoder(self.semantic_fractions(batch["semantic"]))]
+        if self.plan_fractions is not None:
+            feats.append(self.plan_encoder(self.plan_fractions(batch["plan"])))
+        elif self.plan_encoder is not None:
+            feats.append(self.plan_encoder(batch["route_points"].float()))
+        return self.fusion(torch.cat(feats, dim=-1))
+
+    def prior_logits(self, map_code: torch.Tensor) -> torch.Tensor:
+        """log p(z | m) up to a constant, (B, K)."""
+        return bounded_logits(self.prior(map_code), self.cfg.logit_bound)
+
+    def posterior_logits(self, map_code: torch.Tensor, waypoints_xy_m: torch.Tensor) -> torch.Tensor:
+        """log q(z | m, y) up to a constant, (B, K); waypoints (B, H, 2) ego metres."""
+        code = torch.cat([map_code, self.future_encoder(waypoints_xy_m)], dim=-1)
+        return bounded_logits(self.posterior(code), self.cfg.logit_bound)
+
+    # ------------------------------------------------------------------ decoder
+    def decode(self, map_code: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Decode every mode of every sample in one batched pass.
+
+        Args:
+            map_code: (B, D).
+
+        Returns:
+            mu_xy_m (B, K, H, 2) ego metres, sigma_m (B, K, H, 2) metres (≥ sigma_min_m), rho (B, K, H) in
+            (−rho_max, rho_max).
+        """
+        cfg = self.cfg
+        B, D = map_code.shape
+        K, H = cfg.num_modes, cfg.horizon
+        z = self.mode_onehots.to(map_code.dtype).unsqueeze(0).expand(B, K, K)
+        zc = torch.cat([z, map_code.unsqueeze(1).expand(B, K, D)], dim=-1).reshape(B * K, K + D)
+        h = torch.tanh(self.decoder_init(zc))
+        mu = map_code.new_zeros(B * K, 2)
+        outs = []
+        scale = cfg.step_scale_m
+        for _ in range(H):  # a loop over time steps only; samples and modes are in the batch
+            h = self.decoder(torch.cat([zc, mu * (1.0 / (scale * H))], dim=-1), h)
+            o = self.decoder_out(h)
+            mu = mu + scale * o[:, :2] if cfg.position_mode == "delta" else scale * o[:, :2]
+            outs.append(torch.cat([mu, o[:, 2:]], dim=-1))
+        out = torch.stack(outs, dim=1).view(B, K, H, 5)
+        sigma = nn.functional.softplus(out[..., 2:4]) + cfg.sigma_min_m
+        rho = cfg.rho_max * torch.tanh(out[..., 4])
+        return out[..., :2], sigma, rho
+
+    # ------------------------------------------------------------------ entry points
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Everything the loss needs.
+
+        Returns:
+            "prior_logits" (B, K); "posterior_logits" (B, K) when the batch has "waypoints"; "modes_xy"
+            (B, K, H, 2) ego metres; "modes_sigma" (B, K, H, 2) metres; "modes_rho" (B, K, H).
+        """
+        map_code = self.encode_map(batch)
+        mu, sigma, rho = self.decode(map_code)
+        out = {"prior_logits": self.prior_logits(map_code), "modes_xy": mu, "modes_sigma": sigma, "modes_rho": rho}
+        if "waypoints" in batch:
+            out["posterior_logits"] = self.posterior_logits(map_code, batch["waypoints"].float())
+        return out
+
+    @torch.inference_mode()
+    def predict(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Inference: the most likely mode z* = argmax p(z|m) and the whole mixture.
+
+        Returns:
+            "best_xy" (B, H, 2) ego metres, "best_cov" (B, H, 2, 2) m², "modes_xy" (B, K, H, 2),
+            "modes_cov" (B, K, H, 2, 2), "mode_probs" (B, K) = p(z | m), "best_mode" (B,) int64.
+        """
+        map_code = self.encode_map(batch)
+        mu, sigma, rho = self.decode(map_code)
+        probs = torch.softmax(self.prior_logits(map_code), dim=-1)
+        cov = covariance_from(sigma, rho)
+        best = probs.argmax(dim=-1)
+        idx = torch.arange(len(best), device=best.device)
+        return {"best_xy": mu[idx, best], "best_cov": cov[idx, best], "modes_xy": mu, "modes_cov": cov,
+                "mode_probs": probs, "best_mode": best}

@@ -1,0 +1,116 @@
+"""The TridentNet training loss (paper eq. 7) with the measures that keep the K modes in use.
+
+    loss = −Σ_z q(z|m,y) · (1/H) Σ_t log N(y_t; μ_{z,t}, Σ_{z,t})     exact enumeration of the K modes
+           + β · max(KL(q ‖ p), free_bits)                             β annealed from 0 (see kl_weight_at)
+           + mse_weight · (1/H) Σ_t ‖y_t − μ_{z*,t}‖²                  z* the most likely mode
+           − mi_weight · I(y; z)                                        I = H(E_b q) − E_b H(q) (Trajectron++)
+
+Every term is returned for logging. Positions in ego metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+
+from tridentnet.config import ConfigError
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Weights of the loss terms.
+
+    Attributes:
+        kl_weight: final β of the KL term.
+        kl_anneal_steps: optimizer steps over which β rises from 0 to kl_weight (linear); 0 = constant.
+        free_bits: floor of the batch-mean KL (nats); below it the KL exerts no pull (free bits).
+        mi_weight: weight of the mutual information I(y; z) under q, subtracted (keeps modes in use).
+        mse_weight: weight of the MSE of the most likely mode (paper eq. 7).
+        mse_mode: which distribution picks the most likely mode in training: "prior" p(z|m) (the paper's z*) or
+            "posterior" q(z|m,y).
+        loglik_max: optional per-step upper clamp of the log-likelihood (the reference uses 6); None = off.
+    """
+
+    kl_weight: float = 1.0
+    kl_anneal_steps: int = 200
+    free_bits: float = 0.07
+    mi_weight: float = 1.0
+    mse_weight: float = 1.0
+    mse_mode: Literal["prior", "posterior"] = "prior"
+    loglik_max: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("kl_weight", "free_bits", "mi_weight", "mse_weight"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name}: must be ≥ 0, got {getattr(self, name)}")
+        if self.kl_anneal_steps < 0:
+            raise ConfigError(f"kl_anneal_steps: must be ≥ 0, got {self.kl_anneal_steps}")
+
+    def kl_weight_at(self, step: int) -> float:
+        """β at optimizer step ``step`` (0-based)."""
+        if self.kl_anneal_steps == 0:
+            return self.kl_weight
+        return self.kl_weight * min(1.0, step / self.kl_anneal_steps)
+
+
+def gaussian_log_prob(xy: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
+    """log N(xy; μ, Σ) of bivariate normals with per-axis σ and correlation ρ.
+
+    Args:
+        xy: (..., 2) points; mu (..., 2); sigma (..., 2) > 0; rho (...) in (−1, 1). Broadcastable.
+
+    Returns:
+        (...) log densities (per m²).
+    """
+    d = (xy - mu) / sigma
+    dx, dy = d[..., 0], d[..., 1]
+    one_m_r2 = 1.0 - rho * rho
+    quad = (dx * dx + dy * dy - 2.0 * rho * dx * dy) / one_m_r2
+    return -LOG_2PI - torch.log(sigma).sum(-1) - 0.5 * torch.log(one_m_r2) - 0.5 * quad
+
+
+def tridentnet_loss(out: dict[str, torch.Tensor], waypoints_xy_m: torch.Tensor, cfg: LossConfig,
+                    kl_weight: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The loss of one batch.
+
+    Args:
+        out: the model's forward output ("prior_logits", "posterior_logits" (B, K), "modes_xy" (B, K, H, 2),
+            "modes_sigma" (B, K, H, 2), "modes_rho" (B, K, H)).
+        waypoints_xy_m: ground truth (B, H, 2) ego metres.
+        cfg: the weights.
+        kl_weight: the current β (see :meth:`LossConfig.kl_weight_at`).
+
+    Returns:
+        (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi", "kl_weight", "modes_used" (the
+        perplexity exp(H(E_b q)) of the batch's mean posterior, 1 … K), all detached scalars.
+    """
+    y = waypoints_xy_m.unsqueeze(1)  # (B, 1, H, 2)
+    ll = gaussian_log_prob(y, out["modes_xy"], out["modes_sigma"], out["modes_rho"])  # (B, K, H)
+    if cfg.loglik_max is not None:
+        ll = ll.clamp(max=cfg.loglik_max)
+    ll_mode = ll.mean(-1)  # (B, K)
+    log_q = torch.log_softmax(out["posterior_logits"], dim=-1)
+    log_p = torch.log_softmax(out["prior_logits"], dim=-1)
+    q = log_q.exp()
+    nll = -(q * ll_mode).sum(-1).mean()
+    kl = (q * (log_q - log_p)).sum(-1).mean()
+    kl_term = kl.clamp(min=cfg.free_bits) if cfg.free_bits > 0 else kl
+    q_mean = q.mean(0)
+    h_marginal = -(q_mean * torch.log(q_mean.clamp_min(1e-12))).sum()
+    h_conditional = -(q * log_q).sum(-1).mean()
+    mi = h_marginal - h_conditional
+    picker = out["prior_logits"] if cfg.mse_mode == "prior" else out["posterior_logits"]
+    best = picker.argmax(-1)
+    best_xy = out["modes_xy"][torch.arange(len(best), device=best.device), best]  # (B, H, 2)
+    mse = ((best_xy - waypoints_xy_m) ** 2).sum(-1).mean()
+    total = nll + kl_weight * kl_term + cfg.mse_weight * mse - cfg.mi_weight * mi
+    terms = {
+        "loss": total.detach(), "nll": nll.detach(), "kl": kl.detach(), "mse": mse.detach(), "mi": mi.detach(),
+        "kl_weight": torch.tensor(float(kl_weight)), "modes_used": h_marginal.detach().exp(),
+    }
+    return total, terms

@@ -1,0 +1,364 @@
+"""The training loop, readable top to bottom: :func:`train_one_epoch`, :func:`evaluate`, :func:`main`.
+
+A run folder::
+
+    RUN/config.yaml              the resolved configuration
+    RUN/checkpoints/last.pt      end of the latest epoch, with optimizer/scheduler/RNG state (for --resume)
+    RUN/checkpoints/best.pt      lowest validation ADE so far
+    RUN/history.json             per-epoch training terms and validation metrics
+    RUN/loss_curves.png          the same as curves
+    RUN/tensorboard/             event files (``tensorboard --logdir RUN/tensorboard``)
+
+The same command runs under ``torchrun --nproc_per_node=N`` (see :mod:`tridentnet.train.distributed`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import random
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from tridentnet.config import apply_overrides, dump_yaml, from_dict
+from tridentnet.data.store import DatasetReader
+from tridentnet.errors import TridentnetError
+from tridentnet.io import atomic_write_bytes, atomic_write_json
+from tridentnet.model.cvae import TridentNet
+from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
+from tridentnet.train.checkpoint import check_compatible, read_checkpoint, save_checkpoint, unwrap
+from tridentnet.train.config import OptimConfig, TrainConfig
+from tridentnet.train.distributed import DistContext, all_reduce_sum, barrier, init_distributed, shutdown
+from tridentnet.train.torch_data import dataset_spec, eval_loader, train_loader, train_val_datasets
+
+
+# ---------------------------------------------------------------------------------------------------- pieces
+def lr_factor(step: int, total_steps: int, cfg: OptimConfig) -> float:
+    """Multiplier of the peak lr at optimizer step ``step``: onecycle, cosine or constant (floor lr/1000)."""
+    if cfg.schedule == "constant":
+        return 1.0
+    warm = int(cfg.warmup_fraction * total_steps) if cfg.schedule == "onecycle" else 0
+    if step < warm:
+        return 0.04 + 0.96 * step / max(1, warm)
+    t = min(1.0, (step - warm) / max(1, total_steps - warm))
+    return 1e-3 + (1 - 1e-3) * 0.5 * (1 + math.cos(math.pi * t))
+
+
+def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def autocast_for(device: torch.device, amp: bool) -> contextlib.AbstractContextManager:
+    """bfloat16 (or float16) autocast on CUDA when ``amp``; a no-op otherwise."""
+    if amp and device.type == "cuda":
+        dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+        return torch.autocast("cuda", dtype=dtype)
+    return contextlib.nullcontext()
+
+
+def rng_state() -> dict[str, Any]:
+    """Every RNG's state as tensors and primitives (loadable with weights_only)."""
+    np_state = np.random.get_state()  # noqa: NPY002 - the legacy global RNG is what others may use
+    py_state = random.getstate()
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)), "pos": int(np_state[2]),
+                  "has_gauss": int(np_state[3]), "cached": float(np_state[4])},
+        "python": [py_state[0], list(py_state[1]), py_state[2]],
+    }
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    if state["cuda"] and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+    n = state["numpy"]
+    keys = n["keys"].numpy().astype(np.uint32)
+    np.random.set_state(("MT19937", keys, n["pos"], n["has_gauss"], n["cached"]))  # noqa: NPY002
+    p = state["python"]
+    random.setstate((p[0], tuple(p[1]), p[2]))
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002
+    torch.manual_seed(seed)
+
+
+# ---------------------------------------------------------------------------------------------------- epoch
+def train_one_epoch(model: nn.Module, loader, optimizer: torch.optim.Optimizer, scheduler, loss_cfg: LossConfig,
+                    ctx: DistContext, step: int, epoch: int, cfg: TrainConfig, scaler=None, writer=None
+                    ) -> tuple[dict[str, float], int]:
+    """One pass over the training batches.
+
+    Returns:
+        (means of the loss terms over the epoch's samples, across ranks; the optimizer step count after it).
+    """
+    model.train()
+    sums: dict[str, float] = {}
+    n_seen = 0
+    n_batches = len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader),
+                                                                                cfg.train.max_steps_per_epoch)
+    bar = tqdm(total=n_batches, desc=f"epoch {epoch + 1}/{cfg.train.epochs}", file=sys.stderr, leave=False,
+               disable=not (ctx.is_main and cfg.log.progress), dynamic_ncols=True)
+    t0 = time.perf_counter()
+    for i, batch in enumerate(loader):
+        if i >= n_batches:
+            break
+        batch = to_device(batch, ctx.device)
+        kl_weight = loss_cfg.kl_weight_at(step)
+        with autocast_for(ctx.device, cfg.train.amp):
+            out = model(batch)
+        out = {k: v.float() for k, v in out.items()}
+        loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight)
+        if not torch.isfinite(loss):
+            raise TridentnetError(f"epoch {epoch + 1} step {step}: loss is {loss.item()} (lower train.lr?)")
+        optimizer.zero_grad(set_to_none=True)
+        if scaler is not None:
+            scaler.scale(loss).backward()
+            scaler.unscale_(optimizer)
+        else:
+            loss.backward()
+        if cfg.train.grad_clip_norm is not None:
+            terms["grad_norm"] = nn.utils.clip_grad_norm_(model.parameters(), cfg.train.grad_clip_norm).detach()
+        if scaler is not None:
+            scaler.step(optimizer)
+            scaler.update()
+        else:
+            optimizer.step()
+        scheduler.step()
+        step += 1
+        b = len(batch["waypoints"])
+        n_seen += b
+        values = {k: float(v) for k, v in terms.items()}
+        for k, v in values.items():
+            sums[k] = sums.get(k, 0.0) + v * b
+        if writer is not None and step % cfg.log.every_steps == 0:
+            for k, v in values.items():
+                writer.add_scalar(f"train/{k}", v, step)
+            writer.add_scalar("train/lr", optimizer.param_groups[0]["lr"], step)
+        bar.update(1)
+        if i % 5 == 0:
+            bar.set_postfix(loss=f"{values['loss']:.3f}", ade_mse=f"{values['mse']:.2f}", refresh=False)
+    bar.close()
+    sums["n"] = float(n_seen)
+    sums["seconds"] = time.perf_counter() - t0
+    sums = all_reduce_sum(sums, ctx)
+    n = max(sums.pop("n"), 1.0)
+    seconds = sums.pop("seconds") / ctx.world_size
+    means = {k: v / n for k, v in sums.items()}
+    means["samples_per_s"] = n / max(seconds, 1e-9)
+    return means, step
+
+
+@torch.inference_mode()
+def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, amp: bool = False) -> dict[str, float]:
+    """Validation metrics over every sample (across ranks), in metres / nats.
+
+    Returns:
+        "ade", "fde" (of the most likely mode z* = argmax p(z|m)), "min_ade" (best of the K modes), "nll"
+        (per-step negative log-likelihood of the prior mixture), and the loss terms ("loss", "kl", "mse", ...).
+    """
+    net = unwrap(model)
+    net.eval()
+    sums: dict[str, float] = {}
+    n = 0
+    for batch in loader:
+        batch = to_device(batch, ctx.device)
+        y = batch["waypoints"].float()
+        with autocast_for(ctx.device, amp):
+            out = net(batch)
+        out = {k: v.float() for k, v in out.items()}
+        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight)
+        log_p = torch.log_softmax(out["prior_logits"], -1)
+        best = log_p.argmax(-1)
+        idx = torch.arange(len(best), device=best.device)
+        err = (out["modes_xy"][idx, best] - y).norm(dim=-1)  # (B, H)
+        err_all = (out["modes_xy"] - y.unsqueeze(1)).norm(dim=-1).mean(-1)  # (B, K)
+        ll = gaussian_log_prob(y.unsqueeze(1), out["modes_xy"], out["modes_sigma"], out["modes_rho"]).mean(-1)
+        mixture_nll = -torch.logsumexp(log_p + ll, dim=-1)
+        b = len(y)
+        per = {"ade": err.mean(-1).sum(), "fde": err[:, -1].sum(), "min_ade": err_all.min(-1).values.sum(),
+               "nll": mixture_nll.sum(), **{k: v * b for k, v in terms.items() if k != "kl_weight"}}
+        for k, v in per.items():
+            sums[k] = sums.get(k, 0.0) + float(v)
+        n += b
+    sums["n"] = float(n)
+    sums = all_reduce_sum(sums, ctx)
+    total = max(sums.pop("n"), 1.0)
+    return {k: v / total for k, v in sums.items()}
+
+
+# ---------------------------------------------------------------------------------------------------- outputs
+def plot_history(history: list[dict[str, Any]], path: Path) -> None:
+    """Loss terms and validation ADE/FDE per epoch → PNG (matplotlib Agg), written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [h["epoch"] for h in history]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for key, style in (("loss", "-"), ("nll", "--"), ("mse", ":"), ("kl", "-.")):
+        ax1.plot(epochs, [h["train"][key] for h in history], style, label=f"train {key}")
+    ax1.plot(epochs, [h["val"]["loss"] for h in history], "o-", label="val loss")
+    ax1.set_xlabel("epoch")
+    ax1.set_ylabel("loss term")
+    ax1.legend(fontsize=8)
+    ax1.grid(alpha=0.3)
+    for key in ("ade", "fde", "min_ade"):
+        ax2.plot(epochs, [h["val"][key] for h in history], "o-", label=f"val {key}")
+    ax2.set_xlabel("epoch")
+    ax2.set_ylabel("metres")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _prepare_config(cfg: TrainConfig, spec: dict[str, Any], data_dir: Path) -> TrainConfig:
+    """Adopt the dataset's horizon and spacing (as the decoder's step scale); refuse image sizes the model cannot
+    read."""
+    m = cfg.model
+    if m.horizon != spec["horizon"] or m.step_scale_m != spec["spacing_m"]:
+        m = replace(m, horizon=int(spec["horizon"]), step_scale_m=float(spec["spacing_m"]))
+    for key in ("semantic_size_px", "plan_size_px"):
+        if key == "plan_size_px" and m.plan_encoder != "raster":
+            continue
+        if getattr(m, key) != spec[key]:
+            raise TridentnetError(f"{data_dir}: {key} is {spec[key]} but model.{key} is {getattr(m, key)} "
+                                  f"(use --set model.{key}={spec[key]} and a fitting input size)")
+    return replace(cfg, model=m)
+
+
+# ---------------------------------------------------------------------------------------------------- main
+def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bool = False,
+         overrides: tuple[str, ...] = (), epochs_this_run: int | None = None) -> dict[str, Any]:
+    """Train a model on the dataset ``data_dir`` into the run folder ``out_dir``.
+
+    With ``resume``, the run continues from ``out_dir/checkpoints/last.pt`` with the stored configuration
+    (``overrides`` are applied on top, e.g. more epochs) and ends where an uninterrupted run would.
+    ``epochs_this_run`` ends this invocation early after that many epochs (the schedule still spans
+    ``train.epochs``), as a time-limited job or a kill would; ``--resume`` continues it.
+
+    Returns:
+        The summary: final and best validation metrics, epochs run, paths.
+    """
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    ckpt_dir = out_dir / "checkpoints"
+    last_path = ckpt_dir / "last.pt"
+    reader = DatasetReader(data_dir)
+    spec = dataset_spec(reader)
+    stored = None
+    if resume:
+        if not last_path.is_file():
+            raise TridentnetError(f"{out_dir}: nothing to resume (no checkpoints/last.pt)")
+        stored = read_checkpoint(last_path)
+        cfg = apply_overrides(from_dict(TrainConfig, stored["config"]), overrides)
+        check_compatible({**stored["meta"], "path": str(last_path)}, spec, str(data_dir))
+    elif last_path.exists():
+        raise TridentnetError(f"{out_dir}: already holds a run; pass --resume to continue it or choose another --out")
+    cfg = _prepare_config(cfg, spec, data_dir)
+
+    ctx = init_distributed(cfg.train.device)
+    if cfg.train.threads and ctx.device.type == "cpu":
+        torch.set_num_threads(cfg.train.threads)
+    seed_everything(cfg.train.seed)
+
+    train_ds, val_ds = train_val_datasets(reader, cfg.data)
+    loader, sampler = train_loader(train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size,
+                                   cfg.data.num_workers)
+    val_loader = eval_loader(val_ds, cfg.train.batch_size, ctx.rank, ctx.world_size,
+                             cfg.data.num_workers)
+    steps_per_epoch = len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader),
+                                                                                      cfg.train.max_steps_per_epoch)
+    total_steps = max(1, steps_per_epoch * cfg.train.epochs)
+
+    model: nn.Module = TridentNet(cfg.model).to(ctx.device, memory_format=torch.channels_last)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, total_steps, cfg.train))
+    use_scaler = cfg.train.amp and ctx.device.type == "cuda" and not torch.cuda.is_bf16_supported()
+    scaler = torch.amp.GradScaler("cuda") if use_scaler else None
+
+    start_epoch, step, history, best_ade = 0, 0, [], math.inf
+    if stored is not None:
+        unwrap(model).load_state_dict(stored["model_state"])
+        tr = stored["training"]
+        optimizer.load_state_dict(tr["optimizer"])
+        scheduler.load_state_dict(tr["scheduler"])
+        if scaler is not None and tr.get("scaler"):
+            scaler.load_state_dict(tr["scaler"])
+        set_rng_state(tr["rng"])
+        start_epoch, step, history, best_ade = tr["epoch"], tr["step"], list(tr["history"]), tr["best_ade"]
+    if ctx.distributed:
+        model = nn.parallel.DistributedDataParallel(model, device_ids=[ctx.device.index] if ctx.device.type == "cuda"
+                                                    else None)
+
+    writer = None
+    if ctx.is_main:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        dump_yaml(cfg, out_dir / "config.yaml")
+        if cfg.log.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step if step else None)
+        n_params = sum(p.numel() for p in unwrap(model).parameters())
+        print(f"tridentnet train: {len(train_ds)} train / {len(val_ds)} val samples, H={cfg.model.horizon}, "
+              f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), "
+              f"epochs {start_epoch + 1}..{cfg.train.epochs}", file=sys.stderr)
+    meta_base = {"data_spec": spec, "data_dir": str(data_dir)}
+
+    stop_at = cfg.train.epochs
+    for epoch in range(start_epoch, cfg.train.epochs):
+        sampler.set_epoch(epoch)
+        train_means, step = train_one_epoch(model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg,
+                                            scaler, writer)
+        val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp)
+        history.append({"epoch": epoch + 1, "step": step, "train": train_means, "val": val})
+        improved = val["ade"] < best_ade
+        best_ade = min(best_ade, val["ade"])
+        if ctx.is_main:
+            meta = {**meta_base, "epoch": epoch + 1, "step": step, "val": val}
+            training = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+                        "scaler": scaler.state_dict() if scaler is not None else {}, "rng": rng_state(),
+                        "epoch": epoch + 1, "step": step, "history": history, "best_ade": best_ade}
+            if improved:
+                save_checkpoint(ckpt_dir / "best.pt", model, cfg, meta)
+            save_checkpoint(last_path, model, cfg, meta, training)
+            atomic_write_json(out_dir / "history.json", history)
+            if writer is not None:
+                for k, v in val.items():
+                    writer.add_scalar(f"val/{k}", v, step)
+                writer.add_scalar("train/samples_per_s", train_means["samples_per_s"], step)
+                writer.flush()
+            if cfg.log.plot:
+                plot_history(history, out_dir / "loss_curves.png")
+            print(f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
+                  f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
+                  f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
+                  f"{val['ade']:.3f} m FDE {val['fde']:.3f} m minADE {val['min_ade']:.3f} m nll {val['nll']:.3f}"
+                  f"{' *' if improved else ''}", file=sys.stderr)
+        barrier(ctx)
+        if epochs_this_run is not None and epoch + 1 - start_epoch >= epochs_this_run:
+            stop_at = epoch + 1
+            break
+    if writer is not None:
+        writer.close()
+    shutdown(ctx)
+    last = history[-1]["val"] if history else {}
+    return {"epochs_done": stop_at if history else start_epoch, "val": last, "best_ade": best_ade,
+            "run": str(out_dir), "history": history}
+

@@ -1,0 +1,121 @@
+"""Torch datasets over :class:`tridentnet.data.store.DatasetReader` splits (the only torch ↔ data bridge).
+
+Batches are read whole (one memory-mapped fancy index per shard), so the DataLoader runs with
+``batch_size=None`` over a sampler that yields index lists. Shuffling uses
+:class:`~torch.utils.data.DistributedSampler` (also with one process): its order depends only on
+(seed, epoch), which makes ``--resume`` and DDP reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import BatchSampler, DataLoader, Dataset, DistributedSampler, Sampler
+
+from tridentnet.data.store import SAMPLE_ID_STRIDE, DatasetReader, SplitView
+from tridentnet.errors import TridentnetError
+from tridentnet.train.config import DataConfig
+
+MODEL_KEYS = ("semantic", "plan", "route_points", "waypoints")
+
+
+def dataset_spec(reader: DatasetReader) -> dict[str, object]:
+    """What a model trained on this dataset depends on (stored in checkpoints, compared on load)."""
+    m = reader.manifest
+    images = m.get("images", {})
+    sem, plan = images.get("semantic", {}), images.get("plan", {})
+    return {
+        "horizon": reader.horizon,
+        "spacing_m": reader.spacing_m,
+        "semantic_size_px": int(sem.get("shape_hw", [400])[0]),
+        "semantic_resolution_m_per_px": float(sem.get("resolution_m_per_px", 0.2)),
+        "plan_size_px": int(plan.get("shape_hw", [200])[0]),
+        "plan_resolution_m_per_px": float(plan.get("resolution_m_per_px", 0.5)),
+        "route_points_rows": 2 * int(m.get("route_points", {}).get("n_each", 25)),
+        "content_sha256": str(m.get("content_sha256", "")),
+    }
+
+
+class BatchDataset(Dataset):
+    """Item ``i`` of this dataset is a *batch*: ``ds[[3, 7, 1]]`` → dict of tensors for those samples.
+
+    Args:
+        view: a split of the dataset.
+        indices: (N,) the split's sample indices this dataset covers.
+    """
+
+    def __init__(self, view: SplitView, indices: np.ndarray) -> None:
+        self.view = view
+        self.indices = np.asarray(indices, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, positions: Sequence[int]) -> dict[str, torch.Tensor]:
+        arrays = self.view.get(self.indices[np.asarray(positions, dtype=np.int64)])
+        out = {k: torch.from_numpy(arrays[k]) for k in MODEL_KEYS}
+        out["sample_id"] = torch.from_numpy(arrays["sample_id"])
+        return out
+
+
+class ShardedBatches(Sampler[list[int]]):
+    """In-order batches of the positions ``rank, rank + world, …`` (evaluation: no padding, no duplicates)."""
+
+    def __init__(self, n: int, batch_size: int, rank: int = 0, world_size: int = 1) -> None:
+        self.positions = np.arange(rank, n, world_size)
+        self.batch_size = batch_size
+
+    def __iter__(self) -> Iterator[list[int]]:
+        for s in range(0, len(self.positions), self.batch_size):
+            yield self.positions[s:s + self.batch_size].tolist()
+
+    def __len__(self) -> int:
+        return math.ceil(len(self.positions) / self.batch_size)
+
+
+def train_val_datasets(reader: DatasetReader, cfg: DataConfig) -> tuple[BatchDataset, BatchDataset]:
+    """The training and validation datasets of a run (held-out drives or the test split, see DataConfig)."""
+    train = reader.split("train")
+    all_idx = np.arange(len(train), dtype=np.int64)
+    if cfg.val_split == "test":
+        val_view, val_idx, train_idx = reader.split("test"), np.arange(len(reader.split("test"))), all_idx
+    else:
+        drives = train.sample_ids // SAMPLE_ID_STRIDE
+        unique = np.unique(drives)
+        if len(unique) < 2:
+            raise TridentnetError(
+                f"{reader.root}: the train split has {len(unique)} drive(s), too few to hold one out for validation; "
+                "use --set data.val_split=test"
+            )
+        n_val = min(len(unique) - 1, max(1, round(cfg.val_fraction * len(unique))))
+        val_drives = unique[-n_val:]
+        is_val = np.isin(drives, val_drives)
+        val_view, val_idx, train_idx = train, all_idx[is_val], all_idx[~is_val]
+    if cfg.max_train_samples is not None:
+        train_idx = train_idx[: cfg.max_train_samples]
+    if cfg.max_val_samples is not None and len(val_idx) > cfg.max_val_samples:
+        val_idx = val_idx[np.linspace(0, len(val_idx) - 1, cfg.max_val_samples).round().astype(np.int64)]
+    if len(train_idx) == 0 or len(val_idx) == 0:
+        raise TridentnetError(f"{reader.root}: no samples to train on or to validate with")
+    return BatchDataset(train, train_idx), BatchDataset(val_view, val_idx)
+
+
+def train_loader(ds: BatchDataset, batch_size: int, seed: int, rank: int = 0, world_size: int = 1,
+                 num_workers: int = 0) -> tuple[DataLoader, DistributedSampler]:
+    """Shuffled batches (the last incomplete one dropped); call ``sampler.set_epoch(e)`` before each epoch."""
+    sampler = DistributedSampler(ds, num_replicas=world_size, rank=rank, shuffle=True, seed=seed)
+    drop_last = len(ds) // world_size >= batch_size
+    batches = BatchSampler(sampler, batch_size, drop_last=drop_last)
+    loader = DataLoader(ds, sampler=batches, batch_size=None, num_workers=num_workers,
+                        persistent_workers=num_workers > 0)
+    return loader, sampler
+
+
+def eval_loader(ds: BatchDataset, batch_size: int, rank: int = 0, world_size: int = 1,
+                num_workers: int = 0) -> DataLoader:
+    """Every sample once across ranks, in order."""
+    return DataLoader(ds, sampler=ShardedBatches(len(ds), batch_size, rank, world_size), batch_size=None,
+                      num_workers=num_workers)

@@ -1,0 +1,117 @@
+"""TridentNet: shapes, gradients reach every parameter, batched decoding, covariances valid, overfitting."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from tridentnet.model.config import ModelConfig
+from tridentnet.model.cvae import TridentNet, bounded_logits
+from tridentnet.model.loss import LossConfig, tridentnet_loss
+
+TINY = dict(conv_channels=(8, 8, 8, 8), image_feature_dim=32, fusion_hidden=32, map_code_dim=32, decoder_hidden=32,
+            route_points_hidden=32, future_hidden=8)
+
+
+def random_batch(B: int, H: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    # coarse random patterns (20 px cells), so that samples differ after area averaging
+    sem = torch.randint(0, 6, (B, 20, 20), generator=g, dtype=torch.uint8).repeat_interleave(20, 1)
+    plan = torch.randint(0, 3, (B, 20, 20), generator=g, dtype=torch.uint8).repeat_interleave(10, 1)
+    return {
+        "semantic": sem.repeat_interleave(20, 2),
+        "plan": plan.repeat_interleave(10, 2),
+        "route_points": torch.randn(B, 50, 6, generator=g),
+        "waypoints": torch.cumsum(torch.rand(B, H, 2, generator=g) * torch.tensor([3.0, 1.0]), dim=1),
+    }
+
+
+@pytest.mark.parametrize("plan_encoder", ["raster", "route_points", "none"])
+def test_output_shapes(plan_encoder):
+    cfg = ModelConfig(num_modes=5, horizon=7, plan_encoder=plan_encoder, **TINY)
+    model = TridentNet(cfg)
+    batch = random_batch(3, 7)
+    out = model(batch)
+    assert out["prior_logits"].shape == (3, 5) and out["posterior_logits"].shape == (3, 5)
+    assert out["modes_xy"].shape == (3, 5, 7, 2) and out["modes_sigma"].shape == (3, 5, 7, 2)
+    assert out["modes_rho"].shape == (3, 5, 7)
+    pred = model.predict(batch)
+    assert pred["best_xy"].shape == (3, 7, 2) and pred["best_cov"].shape == (3, 7, 2, 2)
+    assert pred["modes_cov"].shape == (3, 5, 7, 2, 2) and pred["mode_probs"].shape == (3, 5)
+    torch.testing.assert_close(pred["mode_probs"].sum(-1), torch.ones(3))
+    # the best mode is argmax p(z|m), its trajectory is that mode's
+    b = pred["mode_probs"].argmax(-1)
+    torch.testing.assert_close(pred["best_xy"], pred["modes_xy"][torch.arange(3), b])
+    # covariances are symmetric positive definite
+    eig = torch.linalg.eigvalsh(pred["modes_cov"])
+    assert (eig > 0).all()
+    assert (out["modes_sigma"] >= cfg.sigma_min_m).all() and (out["modes_rho"].abs() < cfg.rho_max).all()
+
+
+def test_default_model_shapes_and_reference_size():
+    out = TridentNet(ModelConfig())(random_batch(2, 10))
+    assert out["modes_xy"].shape == (2, 12, 10, 2)
+    ref = TridentNet(ModelConfig(semantic_input_px=200, plan_input_px=200, image_feature_dim=1024,
+                                 drop_background=False))
+    assert ref.semantic_encoder.flat_dim == 7744
+    assert ref.semantic_encoder.fc.weight.shape == (1024, 7744)
+
+
+def test_batched_decoding_equals_per_sample():
+    model = TridentNet(ModelConfig(num_modes=4, horizon=5, **TINY)).eval()
+    batch = random_batch(4, 5, seed=3)
+    whole = model.predict(batch)
+    for i in range(4):
+        one = model.predict({k: v[i:i + 1] for k, v in batch.items()})
+        torch.testing.assert_close(one["modes_xy"][0], whole["modes_xy"][i], rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("plan_encoder", ["raster", "route_points"])
+def test_every_parameter_receives_a_gradient(plan_encoder):
+    model = TridentNet(ModelConfig(num_modes=4, horizon=6, plan_encoder=plan_encoder, **TINY))
+    batch = random_batch(4, 6)
+    loss, _ = tridentnet_loss(model(batch), batch["waypoints"], LossConfig(free_bits=0.0), kl_weight=1.0)
+    loss.backward()
+    for name, p in model.named_parameters():
+        assert p.grad is not None, name
+        assert torch.isfinite(p.grad).all(), name
+        assert p.grad.abs().sum() > 0, name
+
+
+def test_logits_mean_centred_and_bounded_with_gradient():
+    raw = torch.tensor([[6.0, 0.0, -4.0, 1.0]], requires_grad=True)
+    out = bounded_logits(raw, 2.5)
+    assert out.abs().max() < 2.5
+    out.sum().backward()
+    assert (raw.grad.abs() > 0).all()  # no zero-gradient clamp
+
+
+def test_overfits_one_batch():
+    torch.manual_seed(0)
+    # small images and the route-points encoder keep this fast; the image path is covered by the tests above
+    cfg = ModelConfig(num_modes=3, horizon=4, semantic_size_px=100, semantic_input_px=50,
+                      plan_encoder="route_points", **TINY)
+    model = TridentNet(cfg)
+    batch = random_batch(8, 4, seed=1)
+    batch["semantic"] = batch["semantic"][:, ::4, ::4].contiguous()
+    ade0 = (model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean()
+    opt = torch.optim.Adam(model.parameters(), lr=5e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, 300)
+    lcfg = LossConfig(kl_anneal_steps=0)
+    for _ in range(300):
+        loss, _ = tridentnet_loss(model(batch), batch["waypoints"], lcfg, 1.0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+    ade = (model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean()
+    assert ade < 0.4 and ade < 0.1 * ade0, (ade0, ade)
+
+
+def test_config_validation_messages():
+    with pytest.raises(Exception, match="semantic_input_px: 30 must divide"):
+        ModelConfig(semantic_input_px=30)
+    with pytest.raises(Exception, match="rho_max"):
+        dataclasses.replace(ModelConfig(), rho_max=1.0)
