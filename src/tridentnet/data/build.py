@@ -275,6 +275,7 @@ def _finish_shard(tmp: Path, final: Path, meta: dict) -> None:
     meta = dict(meta)
     meta["sha256"] = {f: sha256_bytes_of(tmp / f) for f in SHARD_FILES if f != "shard.json"}
     atomic_write_text(tmp / "shard.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    os.chmod(tmp / "shard.json", 0o644)  # readable like the arrays (mkstemp creates 0600)
     _fsync_dir_files(tmp)
     if final.exists():
         shutil.rmtree(final)
