@@ -35,9 +35,9 @@ class SynthPreset:
 
 PRESETS: dict[str, SynthPreset] = {
     "small": SynthPreset(
-        name="small", size_m=520.0, spacing_m=(92.0, 110.0), remove_edge_fraction=0.08, bend_radius_m=(15.0, 45.0),
+        name="small", size_m=600.0, spacing_m=(92.0, 110.0), remove_edge_fraction=0.08, bend_radius_m=(15.0, 45.0),
         bump_fraction=0.3, bump_radius_m=(50.0, 150.0), ring_radius_m=(16.0, 20.0), n_dead_ends=2,
-        spur_length_m=(34.0, 40.0), oneway_fraction=0.15, min_oneways=2, unmarked_fraction=0.15,
+        spur_length_m=(44.0, 50.0), oneway_fraction=0.15, min_oneways=2, unmarked_fraction=0.15,
         control_probs=(0.4, 0.35, 0.25), min_drives=6, max_drives=12, target_usable_frames=500,
         route_length_m=(60.0, 120.0), uturn_every=3,
     ),

@@ -183,7 +183,12 @@ def build_road_network(preset: SynthPreset, rng: np.random.Generator) -> RoadNet
     pieces = _chain_pieces(junction_xy, edge_list, degree)  # list of (node list, line id)
     radii: list[float] = []
     roads_geo: list[tuple[int, int, np.ndarray, str, float | None]] = []  # start, end, centre, kind, radius
-    for nodes_chain, line_id in pieces:
+    # S-bumps on a share (at least one) of the straight single-edge pieces long enough for them
+    eligible = [k for k, (ch, _) in enumerate(pieces) if len(ch) == 2 and rb_node not in ch
+                and np.hypot(*(junction_xy[ch[1]] - junction_xy[ch[0]])) > 90.0]
+    n_bumps = max(1, int(round(preset.bump_fraction * len(eligible)))) if eligible else 0
+    bumped = {eligible[i] for i in rng.permutation(len(eligible))[:n_bumps]}
+    for k_piece, (nodes_chain, line_id) in enumerate(pieces):
         pts = np.array([junction_xy[n] for n in nodes_chain])
         a, b = nodes_chain[0], nodes_chain[-1]
         if len(nodes_chain) > 2:
@@ -196,7 +201,7 @@ def build_road_network(preset: SynthPreset, rng: np.random.Generator) -> RoadNet
             r = float(r)
             geo = smooth_path(pts, GEOMETRY_SPACING_M, r)
             roads_geo.append((a, b, geo, "street", r if np.any(sharp) else None))
-        elif rb_node not in (a, b) and rng.random() < preset.bump_fraction and np.hypot(*(pts[1] - pts[0])) > 90:
+        elif k_piece in bumped:
             geo, r = _bump(pts[0], pts[1], preset, rng)
             roads_geo.append((a, b, geo, "street", r))
         else:
