@@ -66,6 +66,18 @@ def test_predictions_reproduce_the_metrics(evaluated, tiny_run):
         m["baselines"]["constant_heading"]["fde_m"], rel=1e-9)
 
 
+def test_ground_truth_lies_on_the_road_of_its_crop(evaluated, tiny_run):
+    # an independent check of the pixel convention on real samples: the driven path is on drivable classes,
+    # its mirror image (a left/right flip of the frame) is not
+    split = DatasetReader(tiny_run.dataset).split("test")
+    batch = split.get(np.arange(len(split)))
+    gt = batch["waypoints"].astype(np.float64)
+    assert mt.per_sample_compliance(gt, batch["semantic"]).mean() > 0.9
+    mirrored = gt * np.array([1.0, -1.0])
+    assert mt.per_sample_compliance(mirrored, batch["semantic"]).mean() < 0.8
+    assert "Ground truth on drivable classes" in (evaluated / "metrics.md").read_text()
+
+
 def test_visualize_writes_the_figures(tiny_run, tmp_path):
     rc = main(["visualize", "--run", str(tiny_run.run), "--data", str(tiny_run.dataset), "--out", str(tmp_path),
                "--n", "2", "--error-samples", "32"])

@@ -122,12 +122,16 @@ def robustness_markdown(robustness: Mapping[str, Mapping]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def report_markdown(doc: Mapping, model_name: str, title: str = "") -> str:
-    """All tables of an evaluation: Table 1 (+ other metrics), per manoeuvre, robustness, latency."""
+def report_markdown(doc: Mapping, model_name: str, title: str = "", gt_compliance: float | None = None) -> str:
+    """All tables of an evaluation: Table 1 (+ other metrics), per manoeuvre, robustness, latency; with
+    ``gt_compliance`` (share of ground-truth waypoints on drivable classes) a line giving the map's noise floor."""
     rows = [(model_name, doc)] + [(BASELINE_LABELS.get(k, k), v) for k, v in doc["baselines"].items()]
     parts = [table1_markdown(rows, title), per_manoeuvre_markdown(model_name, doc["per_manoeuvre"])]
     if doc.get("robustness"):
         parts.append(robustness_markdown(doc["robustness"]))
+    if gt_compliance is not None:
+        parts.append(f"Ground truth on drivable classes: {100 * gt_compliance:.1f} % of its waypoints (the semantic "
+                     "map's own ceiling for road compliance).\n")
     if doc.get("inference_ms_per_frame") is not None:
         parts.append(f"Inference: {doc['inference_ms_per_frame']:.2f} ms per frame (median, batch 1, all modes).\n")
     return "\n".join(parts)

@@ -141,6 +141,7 @@ def _pass(model, split, indices: np.ndarray, horizon: int, spacing_m: float, bat
         put("compliance_model", mt.per_sample_compliance(out["best_xy"], sem))
         if not full:
             continue
+        put("compliance_gt", mt.per_sample_compliance(gt, sem))
         source = source or _posterior_source(model, batch)
         acc["posterior_source"] = [np.array([source])]
         post = _posterior_outputs(model, batch, out, source)
@@ -261,7 +262,8 @@ def evaluate_model(
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}
     arrays["manoeuvre"] = arrays["manoeuvre"].astype(np.uint8)
     arrays["sample_ids"] = arrays["sample_ids"].astype(np.int64)
-    return EvaluationResult(doc, report_markdown(doc, name, title), name, arrays)
+    gt_compliance = float(np.mean(a["compliance_gt"]))
+    return EvaluationResult(doc, report_markdown(doc, name, title, gt_compliance), name, arrays)
 
 
 def load_run_model(run_dir: str | Path, device: str = "auto", reader=None):
