@@ -24,8 +24,9 @@ def _corner(angle_deg: float, leg_m: float = 60.0) -> np.ndarray:
 def test_smooth_path_rounds_a_corner_with_the_requested_radius(turn_deg):
     r = 12.0
     p = smooth_path(_corner(turn_deg), spacing_m=0.2, min_radius_m=r)
-    assert np.allclose(p[0], [-60.0, 0.0]) and np.allclose(p[-1], 60.0 * np.array(
-        [np.cos(np.deg2rad(turn_deg)), np.sin(np.deg2rad(turn_deg))]))
+    assert np.allclose(p[0], [-60.0, 0.0]) and np.allclose(
+        p[-1], 60.0 * np.array([np.cos(np.deg2rad(turn_deg)), np.sin(np.deg2rad(turn_deg))])
+    )
     assert np.allclose(np.diff(arc_length_m(p)), 0.2, rtol=2e-3)  # chords of the arcs are a hair shorter
     kappa = curvature_per_m(p)
     assert kappa.max() == pytest.approx(1.0 / r, rel=0.03)  # a left turn: positive curvature
@@ -65,8 +66,15 @@ def test_curve_speed_and_acceleration_limits_and_stops():
     path = smooth_path(pts, 0.2, 20.0)
     s_path = arc_length_m(path)
     stop_at = 80.0
-    t, xy, yaw, v = drive_along_path(path, np.random.default_rng(0), v_max_mps=8.0, a_lat_max_mps2=2.0,
-                                     a_lon_max_mps2=1.5, stops=[stop_at], stop_duration_s=4.0)
+    t, xy, yaw, v = drive_along_path(
+        path,
+        np.random.default_rng(0),
+        v_max_mps=8.0,
+        a_lat_max_mps2=2.0,
+        a_lon_max_mps2=1.5,
+        stops=[stop_at],
+        stop_duration_s=4.0,
+    )
     assert v.max() <= 8.0 + 1e-9
     assert np.abs(np.diff(v) / np.diff(t)).max() <= 1.5 + 0.05
     # lateral acceleration v² κ at each pose, κ of the path at the pose's arc length

@@ -150,6 +150,17 @@ def test_drive_dynamics_limits_and_destinations(small):
     moving = sum(int(np.sum(d.speed_mps > 0.2)) for d in small.drives)
     assert len(small.drives) >= 6 and 300 <= moving <= 3000
     assert sum(d.manoeuvres.count("u_turn") for d in small.planned) >= 1
+    # some drives halt on the way (stop signs, red lights) for 2-5 s, where their plan says
+    halted = 0
+    for d, plan in zip(small.drives, small.planned, strict=True):
+        s = arc_length_m(d.xy_m)
+        inner = np.flatnonzero((d.speed_mps < 1e-6) & (s > 1.0) & (s < s[-1] - 1.0))
+        assert (len(inner) > 0) == (len(plan.stops_s_m) > 0)
+        if len(inner):
+            halted += 1
+            assert 20 <= len(inner) <= 51 * len(plan.stops_s_m)
+            assert np.abs(s[inner][:, None] - np.array(plan.stops_s_m)[None]).min(axis=1).max() < 0.5
+    assert halted >= 1
 
 
 def test_manoeuvres_are_balanced_on_the_campus_network():
@@ -173,8 +184,9 @@ def test_manoeuvres_are_balanced_on_the_campus_network():
         for a, b in zip(d.edges[:-1], d.edges[1:], strict=True):
             node = planner.edges[a].head
             kind = planner.kind[node]
-            if kind == "ring" and (net.roads[planner.edges[b].road].kind == "ring"
-                                   or net.roads[planner.edges[a].road].kind != "ring"):
+            if kind == "ring" and (
+                net.roads[planner.edges[b].road].kind == "ring" or net.roads[planner.edges[a].road].kind != "ring"
+            ):
                 continue  # a roundabout passage has one label, at its exit
             label = next(labels)
             if kind != "intersection":
@@ -186,8 +198,9 @@ def test_manoeuvres_are_balanced_on_the_campus_network():
                 p1 = [np.interp(s1, s, d.path_xy_m[:, 0]), np.interp(s1, s, d.path_xy_m[:, 1])]
                 return np.arctan2(p1[1] - p0[1], p1[0] - p0[0])
 
-            turn = np.rad2deg((heading(s[k] + 14, s[k] + 18) - heading(s[k] - 18, s[k] - 14) + np.pi) % (2 * np.pi)
-                              - np.pi)
+            turn = np.rad2deg(
+                (heading(s[k] + 14, s[k] + 18) - heading(s[k] - 18, s[k] - 14) + np.pi) % (2 * np.pi) - np.pi
+            )
             driven = "straight" if abs(turn) < 35.0 else ("left" if turn > 0 else "right")
             total += 1
             agree += driven == label
@@ -253,6 +266,28 @@ def test_cli_unknown_preset_is_one_line_and_exit_2(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_origin_places_the_osm_around_it_and_bad_origins_are_refused(tmp_path, capsys):
+    from tridentnet.globalplan import load_road_graph
+
+    out = tmp_path / "pgh"
+    assert main(["world", "synth", "--out", str(out), "--origin", "40.4418,-80.0129"]) == 0
+    world = World(out)
+    assert (world.manifest.origin_lat_deg, world.manifest.origin_lon_deg) == (40.4418, -80.0129)
+    root = ET.parse(world.osm_path).getroot()
+    lat = np.array([float(n.get("lat")) for n in root.findall("node")])
+    lon = np.array([float(n.get("lon")) for n in root.findall("node")])
+    assert np.abs(lat - 40.4418).max() < 0.005 and np.abs(lon + 80.0129).max() < 0.005
+    # the same roads as at the default origin: junctions land within the OSM offsets of the true ones
+    net = generate_world("small", seed=0).network
+    graph = load_road_graph(world.osm_path, world.projection)
+    d, _ = cKDTree(graph.node_xy_m).query(np.array([j.xy_m for j in net.junctions]))
+    assert d.max() <= 3.0 + 1e-3
+    capsys.readouterr()
+    for bad in ("91,3", "north,west", "1,2,3"):
+        assert main(["world", "synth", "--out", str(tmp_path / "x"), "--origin", bad]) == 2
+        assert "--origin" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_campus_yields_enough_h10_s3_samples():
     from tridentnet.world.synth import _rng
@@ -288,3 +323,8 @@ def test_campus_yields_enough_h10_s3_samples():
                 kept += 1
             n += kept == 10
     assert n >= 9000
+    # and through the dataset builder's own selection of samples
+    build = pytest.importorskip("tridentnet.data.build")
+    cfg = build.resolve_config("h10s3", None, None)
+    n_built = sum(len(build.plan_drive_samples(d.log, i, cfg).frames) for i, d in enumerate(planned))
+    assert n_built >= 9000

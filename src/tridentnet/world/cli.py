@@ -16,24 +16,33 @@ from tridentnet.errors import TridentnetError
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     world = subparsers.add_parser(
-        "world", help="make or import a world (roads, semantic map, drives)",
-        description="Worlds are folders of an OSM file, a global semantic map and drive logs "
-        "(docs/world-format.md).",
+        "world",
+        help="make or import a world (roads, semantic map, drives)",
+        description="Worlds are folders of an OSM file, a global semantic map and drive logs (docs/world-format.md).",
     )
     world.set_defaults(func=lambda args: _help(world))
     sub = world.add_subparsers(dest="world_command", metavar="SUBCOMMAND")
     s = sub.add_parser(
-        "synth", help="generate the built-in synthetic campus world",
+        "synth",
+        help="generate the built-in synthetic campus world",
         description="Generate a procedural campus: a street grid with curves, T- and 4-way junctions, a "
         "roundabout, dead ends and one-ways, written as OSM, a semantic map and routed 10 Hz drives. "
         "Deterministic: the same preset and seed give identical bytes.",
     )
     s.add_argument("--out", required=True, type=Path, metavar="DIR", help="world folder to write")
-    s.add_argument("--preset", default="small", metavar="NAME",
-                   help="small (~500 m square, seconds; for tests) or campus (~2 km square, ≥ 9,000 H10-S3 samples)")
+    s.add_argument(
+        "--preset",
+        default="small",
+        metavar="NAME",
+        help="small (~500 m square, seconds; for tests) or campus (~2 km square, ≥ 9,000 H10-S3 samples)",
+    )
     s.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
-    s.add_argument("--origin", default=None, metavar="LAT,LON",
-                   help="lat/lon of the local frame's origin (default near UC San Diego, 32.8801,-117.2340)")
+    s.add_argument(
+        "--origin",
+        default=None,
+        metavar="LAT,LON",
+        help="lat/lon of the local frame's origin (default near UC San Diego, 32.8801,-117.2340)",
+    )
     s.set_defaults(func=_synth)
     try:
         importers = importlib.import_module("tridentnet.world.importers.cli")
@@ -74,6 +83,8 @@ def _synth(args: argparse.Namespace) -> int:
     root = synthesize_world(args.out, args.preset, args.seed, origin)
     manifest = json.loads((root / "manifest.json").read_text())
     st = manifest["extra"]["stats"]
-    print(f"wrote {root}: {st['roads']} roads ({st['road_km']} km), {st['drives']} drives, {st['frames']} frames "
-          f"({st['usable_frames_30m']} moving with 30 m ahead)")
+    print(
+        f"wrote {root}: {st['roads']} roads ({st['road_km']} km), {st['drives']} drives, {st['frames']} frames "
+        f"({st['usable_frames_30m']} moving with 30 m ahead)"
+    )
     return 0

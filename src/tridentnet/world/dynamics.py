@@ -79,9 +79,7 @@ def curvature_per_m(path_xy_m: npt.ArrayLike, window_m: float = 1.0) -> FloatArr
     return kappa
 
 
-def smooth_path(
-    points_xy_m: npt.ArrayLike, spacing_m: float = 0.2, min_radius_m: float = 6.0
-) -> FloatArray:
+def smooth_path(points_xy_m: npt.ArrayLike, spacing_m: float = 0.2, min_radius_m: float = 6.0) -> FloatArray:
     """A polyline's corners rounded by tangent circular arcs, resampled densely.
 
     Each corner of turn angle θ is replaced by an arc of radius ``min_radius_m`` tangent to both segments

@@ -93,8 +93,9 @@ def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar
         "frames": int(sum(len(d) for d in drives)),
         "moving_frames": int(sum(int(np.sum(d.speed_mps > 0.2)) for d in drives)),
         "usable_frames_30m": int(sum(usable_frames(d) for d in drives)),
-        "manoeuvres": {m: int(sum(d.manoeuvres.count(m) for d in planned)) for m in ("left", "right", "straight",
-                                                                                      "u_turn")},
+        "manoeuvres": {
+            m: int(sum(d.manoeuvres.count(m) for d in planned)) for m in ("left", "right", "straight", "u_turn")
+        },
     }
     manifest = WorldManifest(
         name=f"synth-{p.name}-seed{seed}",
@@ -105,8 +106,13 @@ def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar
         world_id=world_id,
         notes="Procedural campus of tridentnet world synth: true geometry in the semantic map (plus mapping noise), "
         "offset and simplified geometry in the OSM file.",
-        extra={"generator": "tridentnet.world.synth", "generator_version": GENERATOR_VERSION, "preset": p.name,
-               "seed": int(seed), "stats": stats},
+        extra={
+            "generator": "tridentnet.world.synth",
+            "generator_version": GENERATOR_VERSION,
+            "preset": p.name,
+            "seed": int(seed),
+            "stats": stats,
+        },
     )
     return SynthWorld(p, int(seed), net, planner, planned, drives, smap, xml, manifest)
 

@@ -266,8 +266,9 @@ def plan_drives(
 def drive_log(d: PlannedDrive, drive_id: str, hz: float = 10.0) -> DriveLog:
     """Dynamics and GPS noise of a planned drive (deterministic in ``d.seed``); yaw wrapped to [-π, π)."""
     r = np.random.default_rng(d.seed)
-    t, xy, yaw, v = drive_along_path(d.path_xy_m, r, hz=hz, stops=d.stops_s_m,
-                                     stop_duration_s=float(r.uniform(2.0, 5.0)))
+    t, xy, yaw, v = drive_along_path(
+        d.path_xy_m, r, hz=hz, stops=d.stops_s_m, stop_duration_s=float(r.uniform(2.0, 5.0))
+    )
     gxy, gyaw = gps_noise(xy, yaw, r, hz=hz)
     return DriveLog(drive_id, t, xy, wrap_angle(yaw), v, gxy, wrap_angle(gyaw), d.path_xy_m[-1].copy())
 

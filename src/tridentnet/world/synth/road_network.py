@@ -184,8 +184,11 @@ def build_road_network(preset: SynthPreset, rng: np.random.Generator) -> RoadNet
     radii: list[float] = []
     roads_geo: list[tuple[int, int, np.ndarray, str, float | None]] = []  # start, end, centre, kind, radius
     # S-bumps on a share (at least one) of the straight single-edge pieces long enough for them
-    eligible = [k for k, (ch, _) in enumerate(pieces) if len(ch) == 2 and rb_node not in ch
-                and np.hypot(*(junction_xy[ch[1]] - junction_xy[ch[0]])) > 90.0]
+    eligible = [
+        k
+        for k, (ch, _) in enumerate(pieces)
+        if len(ch) == 2 and rb_node not in ch and np.hypot(*(junction_xy[ch[1]] - junction_xy[ch[0]])) > 90.0
+    ]
     n_bumps = max(1, int(round(preset.bump_fraction * len(eligible)))) if eligible else 0
     bumped = {eligible[i] for i in rng.permutation(len(eligible))[:n_bumps]}
     for k_piece, (nodes_chain, line_id) in enumerate(pieces):
@@ -279,7 +282,7 @@ def _grid(preset: SynthPreset, rng: np.random.Generator):
             if np.all(np.abs(p) <= half - margin):
                 nodes[(i, j)] = p + rng.uniform(-3.0, 3.0, size=2)
     edges, line_of_edge = set(), {}
-    for (i, j) in sorted(nodes):
+    for i, j in sorted(nodes):
         for di, dj, fam in ((1, 0, 1), (0, 1, 0)):  # moving along family-0 lines changes j
             nb = (i + di, j + dj)
             if nb in nodes:

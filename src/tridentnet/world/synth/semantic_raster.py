@@ -60,8 +60,9 @@ class _Canvas:
 
     def disk(self, c_xy_m: np.ndarray, r_m: float, cls: int) -> None:
         c = self.px(np.asarray(c_xy_m, dtype=np.float64)[None, :])[0]
-        cv2.circle(self.img, (int(c[0]), int(c[1])), int(round(r_m / self.res * _ONE)), int(cls), -1, cv2.LINE_8,
-                   _SHIFT)
+        cv2.circle(
+            self.img, (int(c[0]), int(c[1])), int(round(r_m / self.res * _ONE)), int(cls), -1, cv2.LINE_8, _SHIFT
+        )
 
 
 def map_extent(net: RoadNetwork, margin_m: float, res: float = RESOLUTION_M_PER_PX) -> tuple[float, float, int, int]:
@@ -275,8 +276,17 @@ def _noise(cv: _Canvas, rng: np.random.Generator, area_km2: float) -> None:
     rot = rng.uniform(0.0, 180.0, n_blobs)
     cls = classes[rng.integers(0, len(classes), n_blobs)]
     for i in range(n_blobs):
-        cv2.ellipse(img, (int(us[i]), int(vs[i])), (int(ax[i, 0]) + 1, int(ax[i, 1]) + 1), float(rot[i]), 0.0, 360.0,
-                    int(cls[i]), -1, cv2.LINE_8)
+        cv2.ellipse(
+            img,
+            (int(us[i]), int(vs[i])),
+            (int(ax[i, 0]) + 1, int(ax[i, 1]) + 1),
+            float(rot[i]),
+            0.0,
+            360.0,
+            int(cls[i]),
+            -1,
+            cv2.LINE_8,
+        )
     # Worn paint: disks around random painted pixels where paint turns back into road.
     for target, density in ((LANE_MARKING, 600), (CROSSWALK, 60)):
         flat = np.flatnonzero(img.reshape(-1) == target)
