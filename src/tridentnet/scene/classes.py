@@ -49,6 +49,16 @@ def palette_lut_rgb() -> np.ndarray:
 
 
 def colorize(class_ids: np.ndarray, bgr: bool = False) -> np.ndarray:
-    """Class ids (H, W) uint8 → colour image (H, W, 3) uint8, RGB (or BGR for OpenCV writers)."""
-    img = palette_lut_rgb()[class_ids]
-    return img[..., ::-1].copy() if bgr else img
+    """Class ids (H, W) uint8 → colour image (H, W, 3) uint8, RGB (or BGR for OpenCV writers).
+
+    Fills one channel at a time with ``cv2.LUT``: one (H, W, 3) allocation, no temporary copies (a 10,000 ×
+    10,000 px map needs 300 MB for its preview, not three times that).
+    """
+    import cv2
+
+    lut = palette_lut_rgb()
+    order = (2, 1, 0) if bgr else (0, 1, 2)
+    img = np.empty((*class_ids.shape, 3), dtype=np.uint8)
+    for out_c, src_c in enumerate(order):
+        img[..., out_c] = cv2.LUT(class_ids, lut[:, src_c].copy()).reshape(class_ids.shape)
+    return img

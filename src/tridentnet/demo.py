@@ -1,0 +1,208 @@
+"""``tridentnet demo --out DIR [--quick]``: the main job, end to end on the built-in world.
+
+Synthesize the campus world → build the H10-S3 dataset → train TridentNet → evaluate it beside the baselines →
+draw the figures → write ``DIR/report.md`` (with ``metrics.json``). Every step resumes: a step whose output is
+complete is skipped, an interrupted dataset build or training run continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tridentnet.errors import TridentnetError
+from tridentnet.io import atomic_write_text
+
+#: The paper's Table 1 (UC San Diego campus data), for comparison in the report.
+PAPER_H10S3 = {"ade_full_m": 1.056, "ade_half_m": 0.337, "fde_m": 2.448, "mde_m": 2.495}
+
+
+@dataclass(frozen=True)
+class DemoPlan:
+    """What the demo runs. ``quick`` shrinks every step (the small world, two short epochs)."""
+
+    world_preset: str = "campus"
+    dataset_preset: str = "h10s3"
+    train_config: str = "default"
+    train_overrides: tuple[str, ...] = ()
+    seed: int = 0
+    robustness_samples: int = 1000
+    figures_n: int = 8
+
+    @classmethod
+    def make(cls, quick: bool, seed: int = 0) -> DemoPlan:
+        if quick:
+            return cls(world_preset="small", train_overrides=("train.epochs=3",), seed=seed,
+                       robustness_samples=200, figures_n=4)
+        return cls(seed=seed)
+
+
+@dataclass
+class StepClock:
+    """Wall-clock seconds per demo step, for the report."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def run(self, name: str, fn, *args, **kwargs):
+        print(f"\n== demo: {name} ==", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        out = fn(*args, **kwargs)
+        self.seconds[name] = round(time.perf_counter() - t0, 1)
+        print(f"== demo: {name} done in {self.seconds[name]:.1f} s ==", file=sys.stderr, flush=True)
+        return out
+
+
+def _world(out: Path, plan: DemoPlan) -> Path:
+    from tridentnet.world.format import World
+    from tridentnet.world.synth import synthesize_world
+
+    world_dir = out / "world"
+    if (world_dir / "manifest.json").is_file():
+        World(world_dir)  # verifies checksums; a damaged world is an error, not silently reused
+        print(f"world: reusing {world_dir}", file=sys.stderr)
+        return world_dir
+    synthesize_world(world_dir, preset=plan.world_preset, seed=plan.seed)
+    return world_dir
+
+
+def _dataset(out: Path, world_dir: Path, plan: DemoPlan) -> Path:
+    from tridentnet.data.build import build_dataset, resolve_config
+
+    data_dir = out / "dataset"
+    build_dataset(world_dir, data_dir, resolve_config(plan.dataset_preset, None, None))
+    return data_dir
+
+
+def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
+    from tridentnet.train.config import resolve_config
+    from tridentnet.train.loop import main
+
+    run_dir = out / "run"
+    cfg = resolve_config(plan.train_config, plan.train_overrides)
+    resume = (run_dir / "checkpoints" / "last.pt").is_file()
+    if resume:
+        print(f"train: continuing {run_dir}", file=sys.stderr)
+    return main(cfg, data_dir, run_dir, resume=resume, overrides=plan.train_overrides)
+
+
+def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
+    from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS
+    from tridentnet.evaluation.runner import evaluate_run
+
+    return evaluate_run(
+        out / "run", data_dir, split="test", out_path=out / "metrics.json",
+        predictions_path=out / "predictions.npz", markdown_path=out / "metrics.md",
+        perturbations=DEFAULT_PERTURBATIONS, robustness_max_samples=plan.robustness_samples,
+    )
+
+
+def _visualize(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
+    from tridentnet.viz.visualize import visualize_run
+
+    return visualize_run(out / "run", data_dir, out / "figures", n=plan.figures_n, split="test")
+
+
+def _verdict(metrics: dict) -> list[str]:
+    """Plain statements comparing the model to the baselines and to the paper (computed, not assumed)."""
+    lines = []
+    for name in ("route_following", "constant_heading"):
+        b = metrics.get("baselines", {}).get(name)
+        if not b:
+            continue
+        for key, label in (("ade_full_m", "ADE_FULL"), ("fde_m", "FDE")):
+            ours, theirs = metrics[key], b[key]
+            word = "beats" if ours < theirs else "does NOT beat"
+            lines.append(f"- TridentNet {word} {name.replace('_', ' ')} on {label}: {ours:.3f} m vs {theirs:.3f} m.")
+    for key, label in (("ade_full_m", "ADE_FULL"), ("ade_half_m", "ADE_HALF")):
+        ours, paper = metrics[key], PAPER_H10S3[key]
+        rel = "below" if ours < paper else "above"
+        lines.append(f"- {label} {ours:.3f} m is {rel} the paper's {paper:.3f} m (different data: the paper's is "
+                     "UC San Diego campus driving, ours the synthetic campus).")
+    return lines
+
+
+def _report(out: Path, plan: DemoPlan, clock: StepClock, train_summary: dict, evaluation, figures: dict) -> Path:
+    from tridentnet.data.store import DatasetReader
+
+    metrics = evaluation.metrics
+    reader = DatasetReader(out / "dataset")
+    fig_lines = []
+    for kind, path in figures.items():
+        paths = path if isinstance(path, list) else [path]
+        for p in paths[: plan.figures_n]:
+            p = Path(p)
+            if p.suffix == ".png":
+                fig_lines.append(f"![{kind}: {p.stem}]({p.relative_to(out).as_posix()})")
+    step_rows = "\n".join(f"| {k} | {v:.1f} |" for k, v in clock.seconds.items())
+    text = f"""# tridentnet demo report
+
+The whole system on the built-in world: a synthetic campus (`{plan.world_preset}` preset, seed {plan.seed}) written as
+real OSM XML, a semantic map and 10 Hz drive logs; the {plan.dataset_preset.upper()} dataset
+({reader.manifest["n_train"]} train / {reader.manifest["n_test"]} test samples, split by drive); TridentNet trained
+with the `{plan.train_config}` configuration{(" + " + ", ".join(plan.train_overrides)) if plan.train_overrides else ""}
+for {train_summary.get("epochs_done", "?")} epochs; evaluated on the test split beside the baselines.
+
+## Results (test split, {metrics["n_samples"]} samples)
+
+{evaluation.markdown}
+
+{chr(10).join(_verdict(metrics))}
+
+Full figures: [`metrics.json`](metrics.json); per-sample predictions: [`predictions.npz`](predictions.npz)
+(`gt_xy_ego`, `pred_xy_ego`, `modes_xy_ego`, `mode_probs`, `sample_ids`); the training run: `run/`
+(`config.yaml`, `checkpoints/`, `history.json`, TensorBoard logs in `run/tensorboard`).
+
+## Figures
+
+Semantic crop (0.2 m/px, heading up), ground truth blue, most likely mode green, all 12 modes with opacity by
+probability, the rear axle in the red box; the global plan beside it.
+
+{chr(10).join(fig_lines)}
+
+## Time per step (this machine)
+
+| step | seconds |
+|---|---|
+{step_rows}
+"""
+    path = out / "report.md"
+    atomic_write_text(path, text)
+    return path
+
+
+def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
+    """Run the demo into ``out_dir``; returns the path of ``report.md``."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise TridentnetError(f"{out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    plan = DemoPlan.make(quick, seed)
+    clock = StepClock()
+    t0 = time.perf_counter()
+    world_dir = clock.run("synthesize the world", _world, out, plan)
+    data_dir = clock.run("build the dataset", _dataset, out, world_dir, plan)
+    summary = clock.run("train", _train, out, data_dir, plan)
+    evaluation = clock.run("evaluate", _evaluate, out, data_dir, plan)
+    figures = clock.run("draw the figures", _visualize, out, data_dir, plan)
+    clock.seconds["total"] = round(time.perf_counter() - t0, 1)
+    report = _report(out, plan, clock, summary, evaluation, figures)
+    m = evaluation.metrics
+    print(json.dumps({k: round(m[k], 3) for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m")}))
+    print(f"demo: report written to {report} ({clock.seconds['total']:.0f} s in all)", file=sys.stderr)
+    return report
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "demo",
+        help="the main job: synthesize the campus, build H10-S3, train, evaluate, draw, write report.md",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    p.add_argument("--out", type=Path, default=Path("demo"), help="output folder (default: demo)")
+    p.add_argument("--quick", action="store_true", help="a small world and a short training run (a few minutes)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic world (default 0)")
+    p.set_defaults(func=lambda a: (run_demo(a.out, quick=a.quick, seed=a.seed), 0)[1])
