@@ -100,10 +100,15 @@ def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
     )
 
 
-def _visualize(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
-    from tridentnet.viz.visualize import visualize_run
+def _visualize(out: Path, data_dir: Path, plan: DemoPlan, evaluation) -> dict:
+    from tridentnet.data.store import DatasetReader
+    from tridentnet.evaluation.runner import load_run_model
+    from tridentnet.viz.visualize import visualize_model
 
-    return visualize_run(out / "run", data_dir, out / "figures", n=plan.figures_n, split="test")
+    reader = DatasetReader(data_dir)
+    model, _, _ = load_run_model(out / "run", reader=reader)
+    return visualize_model(model, reader.split("test"), reader.horizon, reader.spacing_m, out / "figures",
+                           n=plan.figures_n, run_dir=out / "run", arrays=evaluation.arrays)
 
 
 def _verdict(metrics: dict) -> list[str]:
@@ -141,7 +146,7 @@ def _report(out: Path, plan: DemoPlan, clock: StepClock, train_summary: dict, ev
     text = f"""# tridentnet demo report
 
 The whole system on the built-in world: a synthetic campus (`{plan.world_preset}` preset, seed {plan.seed}) written as
-real OSM XML, a semantic map and 10 Hz drive logs; the {plan.dataset_preset.upper()} dataset
+real OSM XML, a semantic map and 10 Hz drive logs; the {evaluation.model_name.removeprefix("TridentNet-")} dataset
 ({reader.manifest["n_train"]} train / {reader.manifest["n_test"]} test samples, split by drive); TridentNet trained
 with the `{plan.train_config}` configuration{(" + " + ", ".join(plan.train_overrides)) if plan.train_overrides else ""}
 for {train_summary.get("epochs_done", "?")} epochs; evaluated on the test split beside the baselines.
@@ -187,7 +192,7 @@ def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
     data_dir = clock.run("build the dataset", _dataset, out, world_dir, plan)
     summary = clock.run("train", _train, out, data_dir, plan)
     evaluation = clock.run("evaluate", _evaluate, out, data_dir, plan)
-    figures = clock.run("draw the figures", _visualize, out, data_dir, plan)
+    figures = clock.run("draw the figures", _visualize, out, data_dir, plan, evaluation)
     clock.seconds["total"] = round(time.perf_counter() - t0, 1)
     report = _report(out, plan, clock, summary, evaluation, figures)
     m = evaluation.metrics
