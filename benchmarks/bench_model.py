@@ -15,8 +15,8 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from _common import summary_ms, time_calls, write_result
-from tridentnet.model.loss import tridentnet_loss
 from tridentnet.model.cvae import TridentNet
+from tridentnet.model.loss import tridentnet_loss
 from tridentnet.train.config import resolve_config
 
 #: Sustained fp32 GEMM/conv rate of this 2-core machine, as measured by the lead (GFLOP/s).

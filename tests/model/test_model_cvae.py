@@ -44,6 +44,10 @@ def test_output_shapes(plan_encoder):
     # the best mode is argmax p(z|m), its trajectory is that mode's
     b = pred["mode_probs"].argmax(-1)
     torch.testing.assert_close(pred["best_xy"], pred["modes_xy"][torch.arange(3), b])
+    # the recognition model's mode probabilities for analysis: q(z|m,y), same trajectories
+    post = model.predict(batch, use_posterior=True)
+    torch.testing.assert_close(post["mode_probs"], torch.softmax(out["posterior_logits"], -1).detach())
+    torch.testing.assert_close(post["modes_xy"], pred["modes_xy"])
     # covariances are symmetric positive definite
     eig = torch.linalg.eigvalsh(pred["modes_cov"])
     assert (eig > 0).all()

@@ -154,8 +154,11 @@ class TridentNet(nn.Module):
         return out
 
     @torch.inference_mode()
-    def predict(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def predict(self, batch: dict[str, torch.Tensor], use_posterior: bool = False) -> dict[str, torch.Tensor]:
         """Inference: the most likely mode z* = argmax p(z|m) and the whole mixture.
+
+        With ``use_posterior`` (analysis only: it reads the batch's "waypoints"), the mode probabilities and
+        z* come from the recognition model q(z|m, y) instead of the prior.
 
         Returns:
             "best_xy" (B, H, 2) ego metres, "best_cov" (B, H, 2, 2) m², "modes_xy" (B, K, H, 2),
@@ -163,7 +166,11 @@ class TridentNet(nn.Module):
         """
         map_code = self.encode_map(batch)
         mu, sigma, rho = self.decode(map_code)
-        probs = torch.softmax(self.prior_logits(map_code), dim=-1)
+        if use_posterior:
+            logits = self.posterior_logits(map_code, batch["waypoints"].float())
+        else:
+            logits = self.prior_logits(map_code)
+        probs = torch.softmax(logits, dim=-1)
         cov = covariance_from(sigma, rho)
         best = probs.argmax(dim=-1)
         idx = torch.arange(len(best), device=best.device)
