@@ -92,6 +92,7 @@ def test_logits_mean_centred_and_bounded_with_gradient():
     assert (raw.grad.abs() > 0).all()  # no zero-gradient clamp
 
 
+@pytest.mark.slow
 def test_overfits_one_batch():
     torch.manual_seed(0)
     # small images and the route-points encoder keep this fast; the image path is covered by the tests above
