@@ -62,9 +62,10 @@ def test_route_prints_length_and_writes_json_and_png(tmp_path, capsys):
     assert tuple(bgr[50, 100]) == (0, 255, 0)  # route ahead, straight up: green (same in BGR)
     assert tuple(bgr[130, 100]) == (255, 255, 255)  # road behind (15 m back)
     assert tuple(bgr[150, 100]) == (0, 0, 0)  # 25 m back is west of West Avenue: nothing
-    # heading west (270): the route turns around at node 1 first
+    # heading west (270): no U-turn at node 1, so north, east along Middle Street, round the east block (5, 6,
+    # 3, 2) and up one-way Centre Avenue
     assert main(["route", "--osm", TOWN, "--start", ll(20, 0) + ",270", "--goal", ll(100, 50)]) == 0
-    assert capsys.readouterr().out.strip() == f"{20 + 20 + 80 + 50:.1f} m"
+    assert capsys.readouterr().out.strip() == f"{20 + 100 + 100 + 300 + 50:.1f} m"
 
 
 def _fails(capsys, argv, pattern):

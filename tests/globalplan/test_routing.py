@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan import Router, load_road_graph
 
 SIDE = 40.0 * math.sin(math.pi / 16.0)  # roundabout side (16-gon, radius 20 m)
@@ -21,8 +22,11 @@ TOL = 0.05  # OSM stores 1e-7 degrees (~1 cm)
     [
         # same edge, ahead
         ((20, 0), (80, 0), EAST, 60.0),
-        # same two-way edge, behind while heading east: on to node 2 and U-turn there (no turn restrictions)
-        ((20, 0), (10, 0), EAST, 80.0 + 90.0),
+        # same two-way edge, behind while heading east: no U-turn at node 2 (was 80 + 90 with it), so round the
+        # west block: on to node 2, up one-way Centre Avenue to 5, west to 4, south to 1, east to the goal
+        ((20, 0), (10, 0), EAST, 80.0 + 100.0 + 100.0 + 100.0 + 10.0),
+        # into the North Spoke's dead end (node 40): turning there is the only way, so it is allowed
+        ((300, 150), (250, 100), NORTH, 20.0 + 50.0 + 4 * SIDE + 30.0),
         # heading west instead: straight back
         ((20, 0), (10, 0), WEST, 10.0),
         # no heading: the shorter direction
@@ -103,12 +107,62 @@ def test_unreachable_goal(town_router):
         town_router.route((380, 100), (250, 100))  # East Lane is a one-way dead end
 
 
-def _nx_graph(g):
+def test_goal_end_uturn_blocked_and_dead_end_goal_allowed(town_router):
+    r = town_router
+    # goal on South Street heading west (edge 3→2): arriving at node 3 along 2→3 and turning there (80 + 100 + 50
+    # before) is the goal-end U-turn; instead 2 → 5 → 6 → 3 and west
+    route = r.route_between(r.snap((20, 0), EAST), r.snap((150, 0), WEST))
+    assert route.length_m == pytest.approx(80.0 + 300.0 + 50.0, abs=TOL)
+    assert route.osm_node_ids == [10, 2, 5, 6, 3]
+    # goal in the North Spoke heading south: node 40 is a dead end, turning there is the only way in
+    route = r.route_between(r.snap((250, 100), EAST), r.snap((300, 150), SOUTH))
+    assert route.length_m == pytest.approx(30.0 + 12 * SIDE + 50.0 + 20.0, abs=TOL)
+
+
+def test_uturn_allowed_when_the_only_way(tmp_path):
+    """A two-way road A(0,0)–B(100,0) and a one-way trap B → C(100,100): heading east towards B with the goal
+    behind, the blocked U-turn at B would leave the goal unreachable, so the route turns at B after all."""
+    proj = LocalProjection(32.88, -117.23)
+    (la, oa), (lb, ob), (lc, oc) = proj.to_latlon(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]))
+    path = tmp_path / "trap.osm"
+    path.write_text(
+        f"""<?xml version="1.0" encoding="UTF-8"?>
+<osm version="0.6" generator="test">
+  <node id="1" version="1" lat="{la:.9f}" lon="{oa:.9f}"/>
+  <node id="2" version="1" lat="{lb:.9f}" lon="{ob:.9f}"/>
+  <node id="3" version="1" lat="{lc:.9f}" lon="{oc:.9f}"/>
+  <way id="1" version="1"><nd ref="1"/><nd ref="2"/><tag k="highway" v="residential"/></way>
+  <way id="2" version="1"><nd ref="2"/><nd ref="3"/><tag k="highway" v="residential"/>
+    <tag k="oneway" v="yes"/></way>
+</osm>
+"""
+    )
+    router = Router(load_road_graph(path, proj))
+    route = router.route((50, 0), (20, 0), EAST)
+    assert route.length_m == pytest.approx(50.0 + 80.0, abs=TOL)
+    assert route.osm_node_ids == [2]
+
+
+def _nx_graph(g, blocked=()):
     G = nx.DiGraph()
-    for u, v, w in zip(g.edge_from.tolist(), g.edge_to.tolist(), g.edge_length_m.tolist(), strict=True):
-        if u != v and (not G.has_edge(u, v) or G[u][v]["weight"] > w):
+    for e, (u, v, w) in enumerate(zip(g.edge_from.tolist(), g.edge_to.tolist(), g.edge_length_m.tolist(), strict=True)):
+        if u != v and e not in blocked and (not G.has_edge(u, v) or G[u][v]["weight"] > w):
             G.add_edge(u, v, weight=w)
     return G
+
+
+def _nx_best(g, G, e_s, s_start, goal_opts, blocked):
+    """Shortest start → goal length on networkx graph G (built without the ``blocked`` edges)."""
+    v = int(g.edge_to[e_s])
+    dist = nx.single_source_dijkstra_path_length(G, v) if v in G else {v: 0.0}
+    dist.setdefault(v, 0.0)
+    best = math.inf
+    for eg, sg in goal_opts:
+        if eg == e_s and sg >= s_start:
+            best = min(best, sg - s_start)
+        if int(g.edge_from[eg]) in dist and not (eg in blocked and eg == int(g.edge_twin[e_s])):
+            best = min(best, g.edge_length_m[e_s] - s_start + dist[int(g.edge_from[eg])] + sg)
+    return best
 
 
 @pytest.mark.shared
@@ -136,13 +190,17 @@ def test_routes_match_networkx(shared_data, rel):
         goal_opts = [(e_g, s_goal)]
         if g.edge_twin[e_g] >= 0:
             goal_opts.append((int(g.edge_twin[e_g]), float(g.edge_length_m[e_g]) - s_goal))
-        dist = nx.single_source_dijkstra_path_length(G, int(g.edge_to[e_s]))
-        best = math.inf
-        for eg, sg in goal_opts:
-            if int(g.edge_from[eg]) in dist:
-                best = min(best, g.edge_length_m[e_s] - s_start + dist[int(g.edge_from[eg])] + sg)
-            if eg == e_s and sg >= s_start:
-                best = min(best, sg - s_start)
+        # U-turns blocked as the router does: the start edge's twin at its head (unless no other way out), each
+        # goal edge's twin into its tail (unless no other way in); all allowed again if that leaves no route
+        blocked = set()
+        if g.edge_twin[e_s] >= 0 and G.out_degree(int(g.edge_to[e_s])) > 1:
+            blocked.add(int(g.edge_twin[e_s]))
+        for eg, _ in goal_opts:
+            if g.edge_twin[eg] >= 0 and G.in_degree(int(g.edge_from[eg])) > 1:
+                blocked.add(int(g.edge_twin[eg]))
+        best = _nx_best(g, _nx_graph(g, blocked), e_s, s_start, goal_opts, blocked)
+        if math.isinf(best):
+            best = _nx_best(g, G, e_s, s_start, goal_opts, set())
         if math.isinf(best):
             with pytest.raises(TridentnetError, match="unreachable"):
                 router.route_between(snap_s, snap_g)

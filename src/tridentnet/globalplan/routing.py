@@ -3,7 +3,12 @@
 A query point is snapped to the nearest drivable road segment by perpendicular projection (a KD-tree over
 ≤ 10 m pieces of every segment finds the candidates). The route runs from the start projection to the goal
 projection: the partial edge after the start, whole edges found by a compiled Dijkstra
-(``scipy.sparse.csgraph.dijkstra``) from a virtual source node, and the partial edge before the goal.
+(``scipy.sparse.csgraph.dijkstra``) from the start edge's head node, and the partial edge before the goal.
+
+No U-turn right after the start: from a start on edge u→v the route may not turn straight back along the twin
+v→u of that road piece at v (and, symmetrically, may not reach a goal on u'→v' by arriving at u' through the
+twin v'→u'), unless that node is a dead end, or the goal cannot be reached otherwise. Each query blocks those
+one or two CSR entries by overriding their cost (restored afterwards); the matrix is never rebuilt.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan.road_graph import RoadGraph
 
 FloatArray = npt.NDArray[np.float64]
@@ -62,24 +68,36 @@ class Route:
         osm_node_ids: OSM ids of every OSM node the route passes, in order.
         polyline_local_m: (M, 2) route polyline, local metres (starts at the start projection, ends at the goal
             projection).
-        polyline_latlon: (M, 2) the same in (lat, lon) degrees.
+        polyline_latlon: (M, 2) the same in (lat, lon) degrees (a property: converted through ``projection`` on
+            first access, then cached).
         polyline_flags: (M,) uint8 node flags (CROSSING, SIGNAL, STOP, GIVE_WAY) of each polyline point; 0 for
             the two projections.
         start_snap_m: distance from the start query point to the road, metres.
         goal_snap_m: distance from the goal query point to the road, metres.
         cumulative_m: (M,) arc length of each polyline point from the start, metres.
         edges: directed edge indices traversed (partial first and last included).
+        projection: the local frame of ``polyline_local_m`` (the graph's).
     """
 
     length_m: float
     osm_node_ids: list[int]
     polyline_local_m: FloatArray
-    polyline_latlon: FloatArray
     polyline_flags: npt.NDArray[np.uint8]
     start_snap_m: float
     goal_snap_m: float
     cumulative_m: FloatArray = field(repr=False)
     edges: list[int] = field(default_factory=list, repr=False)
+    projection: LocalProjection | None = field(default=None, repr=False)
+    _latlon: FloatArray | None = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def polyline_latlon(self) -> FloatArray:
+        """(M, 2) the polyline in (lat, lon) degrees, converted once on first access."""
+        if self._latlon is None:
+            if self.projection is None:
+                raise TridentnetError("route: no projection to convert the polyline to lat/lon")
+            self._latlon = self.projection.to_latlon(self.polyline_local_m)
+        return self._latlon
 
     def project(
         self, xy_m: npt.ArrayLike, near_s_m: float | None = None, window_m: float | None = None
@@ -153,17 +171,35 @@ class Router:
             raise TridentnetError(f"snap radius must be positive, got {snap_radius_m}")
         self.graph = graph
         self.snap_radius_m = float(snap_radius_m)
-        self._csr, self._csr_edge = graph.csr()
+        csr, self._csr_edge = graph.csr()
+        self._csr = csr.copy()  # our own: per-query cost overrides never touch the graph's cached matrix
         n = graph.n_nodes
         self._n = n
-        self._base_indptr = self._csr.indptr.astype(np.int64)
-        self._base_indices = self._csr.indices.astype(np.int64)
-        self._base_data = self._csr.data.astype(np.float64)
-        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(self._base_indptr))
-        keys = rows * n + self._base_indices
-        order = np.argsort(keys)
-        self._csr_key_sorted, self._csr_edge_sorted = keys[order], self._csr_edge[order]
+        indptr = self._csr.indptr.astype(np.int64)
+        indices = self._csr.indices.astype(np.int64)
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        keys = rows * n + indices  # CSR entries are sorted by (row, column): keys are sorted
+        self._csr_key_sorted, self._csr_edge_sorted = keys, self._csr_edge
+        self._out_degree = np.diff(indptr)
+        self._in_degree = np.bincount(indices, minlength=n)
+        self._build_uturn_tables(keys)
         self._build_segment_index()
+
+    def _build_uturn_tables(self, keys: npt.NDArray[np.int64]) -> None:
+        """Per edge, the CSR entry it stands for (-1: a shorter parallel edge does); per CSR entry, the next
+        shortest parallel edge (cost and id; inf / -1 when none), used when the entry's own edge is blocked."""
+        g, n = self.graph, self._n
+        self._csr_pos_of_edge = np.full(g.n_edges, -1, dtype=np.int64)
+        self._csr_pos_of_edge[self._csr_edge] = np.arange(len(self._csr_edge))
+        self._alt_cost_m = np.full(len(keys), np.inf)
+        self._alt_edge = np.full(len(keys), -1, dtype=np.int64)
+        loop_free = np.flatnonzero(g.edge_from != g.edge_to)
+        order = loop_free[np.lexsort((g.edge_length_m[loop_free], g.edge_to[loop_free], g.edge_from[loop_free]))]
+        k = g.edge_from[order] * n + g.edge_to[order]
+        second = np.flatnonzero((k[1:] == k[:-1]) & np.concatenate([[True], k[1:-1] != k[:-2]])) + 1
+        pos = np.searchsorted(keys, k[second])
+        self._alt_cost_m[pos] = g.edge_length_m[order[second]]
+        self._alt_edge[pos] = order[second]
 
     def _build_segment_index(self) -> None:
         g = self.graph
@@ -286,11 +322,14 @@ class Router:
         return self.route(proj.to_local(*start_latlon), proj.to_local(*goal_latlon), yaw)
 
     def route_between(self, start: Snap, goal: Snap) -> Route:
-        """Shortest route between two snapped points (see :meth:`snap`).
+        """Shortest route between two snapped points (see :meth:`snap`), without a U-turn right after the start.
 
-        Dijkstra runs on the precomputed CSR matrix from the head node of each start option (one, or two on a
-        two-way road without a heading), first bounded by a distance limit a few times the straight-line
-        distance (a compiled search that stops early), then unbounded if the goal was not reached.
+        Dijkstra runs on the precomputed CSR matrix from the head node v of each start option u→v (one, or two on
+        a two-way road without a heading), first bounded by a distance limit a few times the straight-line
+        distance (a compiled search that stops early), then unbounded if the goal was not reached. For the
+        search the twin v→u of each start edge is blocked (unless v has no other way out), and so is the twin
+        v'→u' of each goal edge u'→v' (unless u' has no other way in); if the goal is then unreachable, the
+        search is repeated with U-turns allowed.
         """
         g = self.graph
         heads = np.array([g.edge_to[o.edge] for o in start.options], dtype=np.int64)
@@ -298,40 +337,102 @@ class Router:
         tails = np.array([g.edge_from[o.edge] for o in goal.options], dtype=np.int64)
         s_goal = np.array([o.s_m for o in goal.options])
         straight_m = float(np.hypot(*(goal.xy_m - start.xy_m)))
+        blocked_start, blocked_goal = self._uturn_blocks(start, goal)
+        found = self._search(start, goal, heads, offsets, tails, s_goal, straight_m, blocked_start, blocked_goal)
+        if found is None and (blocked_start or blocked_goal):
+            found = self._search(start, goal, heads, offsets, tails, s_goal, straight_m, [], [])
+        if found is None:
+            raise TridentnetError(
+                f"{self._point_name('goal', goal.query_xy_m)} unreachable from "
+                f"{self._point_name('start', start.query_xy_m)}"
+            )
+        edges, s_first, s_last, best_cost = found
+        return self._assemble(edges, s_first, s_last, start, goal, best_cost)
+
+    def _uturn_blocks(self, start: Snap, goal: Snap) -> tuple[list[int], list[int]]:
+        """Edges to block: twins of the start edges (at a head with another way out) and of the goal edges (at
+        a tail with another way in)."""
+        g = self.graph
+        blocked_start, blocked_goal = [], []
+        for o in start.options:
+            tw = int(g.edge_twin[o.edge])
+            if tw >= 0 and self._out_degree[g.edge_to[o.edge]] > 1:
+                blocked_start.append(tw)
+        for o in goal.options:
+            tw = int(g.edge_twin[o.edge])
+            if tw >= 0 and self._in_degree[g.edge_from[o.edge]] > 1:
+                blocked_goal.append(tw)
+        return blocked_start, blocked_goal
+
+    def _search(
+        self,
+        start: Snap,
+        goal: Snap,
+        heads: npt.NDArray[np.int64],
+        offsets: FloatArray,
+        tails: npt.NDArray[np.int64],
+        s_goal: FloatArray,
+        straight_m: float,
+        blocked_start: list[int],
+        blocked_goal: list[int],
+    ) -> tuple[list[int], float, float, float] | None:
+        """The best (edges, s_first_m, s_last_m, length_m) with ``blocked_*`` edges unusable; None: unreachable."""
+        g = self.graph
+        # The start twin can be only a path's first hop (it leaves a source) and the goal twin only its last (it
+        # enters a goal tail), so blocking their CSR entries for the whole search blocks exactly those U-turns.
+        # A parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
+        data = self._csr.data
+        saved: list[tuple[int, float]] = []
+        replaced: dict[int, int] = {}
+        for e in (*blocked_start, *blocked_goal):
+            pos = int(self._csr_pos_of_edge[e])
+            if pos >= 0 and pos not in replaced:
+                saved.append((pos, float(data[pos])))
+                data[pos] = self._alt_cost_m[pos]
+                replaced[pos] = int(self._alt_edge[pos])
         best_cost, best = math.inf, None
         pred = None
-        for limit in (2.0 * straight_m + 500.0, 8.0 * straight_m + 4000.0, math.inf):
-            dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
-            # total[i, j]: start option i → goal option j through the graph
-            total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
-            i, j = np.unravel_index(int(np.argmin(total)), total.shape)
-            best_cost, best = float(total[i, j]), ("graph", int(i), int(j))
-            if math.isfinite(best_cost) and best_cost - offsets.min() <= limit:
-                break
+        try:
+            for limit in (2.0 * straight_m + 500.0, 8.0 * straight_m + 4000.0, math.inf):
+                dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
+                # total[i, j]: start option i → goal option j through the graph
+                total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
+                for i, sopt in enumerate(start.options):
+                    for j, gopt in enumerate(goal.options):
+                        # onto the start edge's own twin at its head: the U-turn itself, without a graph hop
+                        if gopt.edge in blocked_start and int(g.edge_twin[sopt.edge]) == gopt.edge:
+                            total[i, j] = math.inf
+                i, j = np.unravel_index(int(np.argmin(total)), total.shape)
+                best_cost, best = float(total[i, j]), ("graph", int(i), int(j))
+                if math.isfinite(best_cost) and best_cost - offsets.min() <= limit:
+                    break
+        finally:
+            for pos, value in saved:
+                data[pos] = value
         for i, sopt in enumerate(start.options):
             for j, gopt in enumerate(goal.options):
                 if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9 and gopt.s_m - sopt.s_m < best_cost:
                     best_cost, best = max(0.0, gopt.s_m - sopt.s_m), ("same", i, j)
         if best is None or not math.isfinite(best_cost):
-            raise TridentnetError(
-                f"{self._point_name('goal', goal.query_xy_m)} unreachable from "
-                f"{self._point_name('start', start.query_xy_m)}"
-            )
+            return None
         kind, i, j = best
         sopt, gopt = start.options[i], goal.options[j]
         if kind == "same":
-            edges = [gopt.edge]
-        else:
-            assert pred is not None
-            row = pred[i] if pred.ndim == 2 else pred
-            nodes = [int(tails[j])]
-            while nodes[-1] != heads[i]:
-                nodes.append(int(row[nodes[-1]]))
-            hops = np.asarray(nodes[::-1], dtype=np.int64)
-            keys = hops[:-1] * self._n + hops[1:]
-            mid = self._csr_edge_sorted[np.searchsorted(self._csr_key_sorted, keys)]
-            edges = [sopt.edge, *mid.tolist(), gopt.edge]
-        return self._assemble(edges, sopt.s_m, gopt.s_m, start, goal, best_cost)
+            return [gopt.edge], sopt.s_m, gopt.s_m, best_cost
+        assert pred is not None
+        row = pred[i]
+        node, head = int(tails[j]), int(heads[i])
+        nodes = [node]
+        while node != head:
+            node = int(row[node])
+            nodes.append(node)
+        hops = np.asarray(nodes[::-1], dtype=np.int64)
+        pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * self._n + hops[1:])
+        mid = self._csr_edge_sorted[pos]
+        for k, p in enumerate(pos.tolist()):
+            if p in replaced:
+                mid[k] = replaced[p]
+        return [sopt.edge, *mid.tolist(), gopt.edge], sopt.s_m, gopt.s_m, best_cost
 
     def _assemble(
         self, edges: list[int], s_first: float, s_last: float, start: Snap, goal: Snap, length_m: float
@@ -366,10 +467,10 @@ class Router:
             length_m=float(length_m),
             osm_node_ids=ids.tolist(),
             polyline_local_m=xy,
-            polyline_latlon=g.projection.to_latlon(xy),
             polyline_flags=flags,
             start_snap_m=start.distance_m,
             goal_snap_m=goal.distance_m,
             cumulative_m=cum,
             edges=list(edges),
+            projection=g.projection,
         )
