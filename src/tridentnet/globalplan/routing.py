@@ -325,8 +325,8 @@ class Router:
         """Shortest route between two snapped points (see :meth:`snap`), without a U-turn right after the start.
 
         Dijkstra runs on the precomputed CSR matrix from the head node v of each start option u→v (one, or two on
-        a two-way road without a heading), first bounded by a distance limit a few times the straight-line
-        distance (a compiled search that stops early), then unbounded if the goal was not reached. For the
+        a two-way road without a heading), first bounded by a distance limit (3 × the straight-line distance + 1 km)
+        (a compiled search that stops early), then unbounded if the goal was not reached. For the
         search the twin v→u of each start edge is blocked (unless v has no other way out), and so is the twin
         v'→u' of each goal edge u'→v' (unless u' has no other way in); if the goal is then unreachable, the
         search is repeated with U-turns allowed.
@@ -393,7 +393,7 @@ class Router:
         best_cost, best = math.inf, None
         pred = None
         try:
-            for limit in (2.0 * straight_m + 500.0, 8.0 * straight_m + 4000.0, math.inf):
+            for limit in (3.0 * straight_m + 1000.0, math.inf):
                 dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
                 # total[i, j]: start option i → goal option j through the graph
                 total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
