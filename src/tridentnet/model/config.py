@@ -72,7 +72,7 @@ class ModelConfig:
     future_hidden: int = 32
     decoder_hidden: int = 128
     logit_bound: float = 2.5
-    sigma_min_m: float = 0.05
+    sigma_min_m: float = 0.2
     rho_max: float = 0.95
     position_mode: Literal["absolute", "delta"] = "delta"
     step_scale_m: float = 3.0

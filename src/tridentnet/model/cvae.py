@@ -82,7 +82,7 @@ class TridentNet(nn.Module):
             if isinstance(m, (nn.Linear, nn.Conv2d)):
                 nn.init.xavier_uniform_(m.weight)
                 nn.init.zeros_(m.bias)
-        # Start with σ ≈ 1 m (softplus(0.54) + 0.05 ≈ 1) and, in delta mode, one step straight ahead.
+        # Start with σ ≈ 1 m (softplus(0.54) + sigma_min_m ≈ 1) and, in delta mode, one step straight ahead.
         with torch.no_grad():
             self.decoder_out.bias[2:4].fill_(0.54)
             self.decoder_out.weight[:2].mul_(0.1)
