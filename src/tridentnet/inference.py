@@ -5,6 +5,9 @@
 >>> result.best_xy_m          # (H, 2) ego metres, the most likely mode z* = argmax p(z|m)
 >>> result.samples_xy_m       # (n_samples, H, 2) drawn from the full mixture p(y|m)
 
+:class:`OnlinePlanner` goes one step further: a world's maps (semantic map + OSM roads) and a destination;
+poses in, trajectories out, with the same per-frame inputs as the dataset builder.
+
 Frames and units: ego frame (x forward, y left, rear axle), metres; images heading-up with the ego at pixel
 (size // 2, size // 2), as in the dataset.
 """
@@ -123,3 +126,78 @@ class TrajectoryGenerator:
             modes_xy_m=np_(out["modes_xy"][0]), modes_cov_m2=np_(out["modes_cov"][0]), mode_probs=np_(probs),
             samples_xy_m=np_(samples), samples_mode=modes.cpu().numpy(),
         )
+
+
+@dataclass(frozen=True)
+class PlannedFrame:
+    """What :meth:`OnlinePlanner.step` returns for one frame.
+
+    Attributes:
+        result: the model's output (ego frame at the precise pose, metres).
+        best_xy_local_m: (H, 2) the most likely trajectory in the world's local frame, metres.
+        inputs: the model's inputs for this frame (crop, plan codes, route points).
+    """
+
+    result: GenerationResult
+    best_xy_local_m: np.ndarray
+    inputs: object
+
+
+class OnlinePlanner:
+    """A world's maps and a trained model: poses in, trajectories out, frame by frame.
+
+    Each :meth:`step` crops the semantic map at the precise pose, keeps the OSM route to the destination up to
+    date from the GPS pose, renders the global plan and runs the model — the same per-frame inputs as the dataset
+    builder (:class:`tridentnet.data.frame_inputs.FrameInputs`), at the sizes the checkpoint was trained with.
+
+    >>> planner = OnlinePlanner.from_world("demo/run", "demo/world")
+    >>> planner.set_destination(goal_xy_local_m)
+    >>> frame = planner.step(Pose2(x, y, yaw), gps_pose=Pose2(gx, gy, gyaw))
+    >>> frame.best_xy_local_m        # (H, 2) where to drive, local metres
+    """
+
+    def __init__(self, generator: TrajectoryGenerator, semantic_map, osm_path: str | Path, projection) -> None:
+        from tridentnet.data.frame_inputs import InputSpec
+        from tridentnet.globalplan import GlobalPlanRenderer, Router, load_road_graph
+
+        spec = generator.meta.get("data_spec", {})
+        self.spec = InputSpec(
+            semantic_size_px=int(spec.get("semantic_size_px", 400)),
+            semantic_resolution_m_per_px=float(spec.get("semantic_resolution_m_per_px", 0.2)),
+            plan_size_px=int(spec.get("plan_size_px", 200)),
+            plan_resolution_m_per_px=float(spec.get("plan_resolution_m_per_px", 0.5)),
+            route_points_each=int(spec.get("route_points_rows", 50)) // 2,
+        )
+        self.generator = generator
+        self.semantic_map = semantic_map
+        self.graph = load_road_graph(osm_path, projection=projection)
+        self.router = Router(self.graph)
+        self.renderer = GlobalPlanRenderer(self.graph, size_px=self.spec.plan_size_px,
+                                           resolution_m_per_px=self.spec.plan_resolution_m_per_px)
+        self._inputs = None
+
+    @classmethod
+    def from_world(cls, checkpoint: str | Path, world_dir: str | Path, device: str = "auto") -> OnlinePlanner:
+        """Load a run folder or checkpoint and a tridentnet world folder (its semantic map and roads.osm)."""
+        from tridentnet.world.format import World
+
+        world = World(world_dir)
+        gen = TrajectoryGenerator.from_checkpoint(checkpoint, device=device)
+        return cls(gen, world.semantic_map, world.osm_path, world.projection)
+
+    def set_destination(self, destination_xy_local_m: np.ndarray) -> None:
+        """Set (or change) the goal, local metres (``graph.projection.to_local(lat, lon)`` converts a GPS goal)."""
+        from tridentnet.data.frame_inputs import FrameInputs
+
+        self._inputs = FrameInputs(self.semantic_map, self.router, self.renderer,
+                                   np.asarray(destination_xy_local_m, dtype=np.float64), self.spec)
+
+    def step(self, pose, gps_pose=None, n_samples: int = 0, seed: int | None = None) -> PlannedFrame:
+        """One frame: ``pose`` is the precise (map-localised) Pose2 in the local frame, ``gps_pose`` the GPS/IMU
+        pose the route is followed from (None: the precise pose)."""
+        if self._inputs is None:
+            raise TridentnetError("online planner: call set_destination() before step()")
+        frame = self._inputs.frame(pose, pose if gps_pose is None else gps_pose)
+        result = self.generator.generate(frame.semantic, frame.plan, frame.route_points, n_samples=n_samples,
+                                         seed=seed)
+        return PlannedFrame(result, pose.to_parent(result.best_xy_m), frame)

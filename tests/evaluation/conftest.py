@@ -1,5 +1,5 @@
 """Session fixture: a tiny trained run on the ``small`` synthetic world (synthesized, built as H10-S3, trained one
-short epoch, all through the CLI). Skips until the world synthesizer is installed."""
+short epoch, all through the CLI)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from tridentnet.cli import main
+from tridentnet.world.synth import synthesize_world
 
 
 @dataclass(frozen=True)
@@ -20,12 +21,9 @@ class TinyRun:
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory) -> TinyRun:
-    synth = pytest.importorskip("tridentnet.world.synth", reason="the synthetic world is not installed")
-    if not hasattr(synth, "synthesize_world"):
-        pytest.skip("tridentnet.world.synth.synthesize_world is not there yet")
     root = tmp_path_factory.mktemp("eval_e2e")
     world, dataset, run = root / "world", root / "h10s3", root / "run"
-    synth.synthesize_world(world, preset="small", seed=0)
+    synthesize_world(world, preset="small", seed=0)
     assert main(["dataset", "build", "--world", str(world), "--out", str(dataset), "--preset", "h10s3",
                  "--workers", "1", "--quiet"]) == 0
     assert main(["train", "--data", str(dataset), "--out", str(run),

@@ -9,6 +9,7 @@ rule of :mod:`tridentnet.data.waypoints`, one sample:
 - ``route_points``: the structured route points from the GPS pose;
 - ``manoeuvre``: the label of :mod:`tridentnet.data.manoeuvre` over the future up to the last waypoint.
 
+Per-frame inputs come from :class:`tridentnet.data.frame_inputs.FrameInputs` (shared with online inference).
 Routing (``tridentnet.globalplan.Replanner``): one route per drive from the GPS pose of its first sample frame
 to its destination, followed as the vehicle moves (progress tracked along it); when the GPS pose is farther
 than ``reroute_distance_m`` from the route, a new route is computed from there. If routing fails (e.g. the GPS
@@ -35,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from tridentnet import __version__
+from tridentnet.data.frame_inputs import FrameInputs, InputSpec
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES, label_manoeuvre
 from tridentnet.data.store import (
     FORMAT_NAME,
@@ -49,7 +51,6 @@ from tridentnet.data.waypoints import DriveFuture
 from tridentnet.errors import TridentnetError
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.io import atomic_write_json, atomic_write_text
-from tridentnet.scene.crop import crop_ego_centric
 
 #: name → (horizon H, spacing S in metres): the paper's two settings.
 PRESETS: dict[str, tuple[int, float]] = {"h10s3": (10, 3.0), "h15s2": (15, 2.0)}
@@ -83,6 +84,12 @@ class BuildConfig:
             raise TridentnetError(f"spacing must be a positive number of metres, got {self.spacing_m!r}")
         if not 0.0 < self.test_fraction < 1.0:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
+
+    def input_spec(self) -> InputSpec:
+        """The per-frame input sizes of this build (shared with online inference)."""
+        return InputSpec(self.semantic_size_px, self.semantic_resolution_m_per_px, self.plan_size_px,
+                         self.plan_resolution_m_per_px, self.route_points_each, self.route_points_spacing_m,
+                         self.reroute_distance_m, ROUTE_RETRY_FRAMES)
 
     @property
     def needed_future_m(self) -> float:
@@ -175,36 +182,20 @@ def _init_state(world, cfg: BuildConfig, out_dir: Path, fingerprint: dict, sampl
 
 def _build_shard(drive_id: str) -> tuple[str, int]:
     """Render and write the shard of one drive (in a worker); returns (drive_id, n)."""
-    from tridentnet.globalplan import Replanner, route_points_ego
-
     st = _STATE
     cfg: BuildConfig = st["cfg"]
     smp: DriveSamples = st["samples"][drive_id]
     drive = st["world"].load_drive(drive_id)
-    router, renderer, smap = st["router"], st["renderer"], st["semantic_map"]
     n = len(smp.frames)
     writer = ShardWriter(st["out_dir"] / "shards", drive_id, n, cfg)
-    replanner = Replanner(router, np.asarray(drive.destination_xy_m, dtype=np.float64),
-                          max_deviation_m=cfg.reroute_distance_m)
-    last_failure = -(10**9)
+    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m,
+                         cfg.input_spec())
     for k, i in enumerate(smp.frames):
         i = int(i)
         pose = Pose2(float(drive.xy_m[i, 0]), float(drive.xy_m[i, 1]), float(drive.yaw_rad[i]))
         gps = Pose2(float(drive.gps_xy_m[i, 0]), float(drive.gps_xy_m[i, 1]), float(drive.gps_yaw_rad[i]))
-        writer.semantic[k] = crop_ego_centric(smap, pose, writer.semantic.shape[1:], cfg.semantic_resolution_m_per_px)
-        route = None
-        if i - last_failure >= ROUTE_RETRY_FRAMES:
-            try:
-                route = replanner.update(gps)
-            except TridentnetError:  # e.g. the GPS pose is beyond the snap radius of every road
-                replanner.route, last_failure = None, i
-        if route is None:
-            writer.plan[k] = renderer.render_codes(gps, None)
-            continue
-        writer.plan[k] = renderer.render_codes(gps, route, progress_m=replanner.progress_m)
-        writer.route_points[k] = route_points_ego(route, gps, n_each=cfg.route_points_each,
-                                                  spacing_m=cfg.route_points_spacing_m,
-                                                  progress_m=replanner.progress_m)
+        inputs.semantic(pose, out=writer.semantic[k])
+        writer.plan[k], writer.route_points[k], _ = inputs.plan(gps, frame_index=i)
     writer.finish(drive, smp, st["fingerprint"])
     return drive_id, n
 
