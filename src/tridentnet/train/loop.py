@@ -318,7 +318,8 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
         n_params = sum(p.numel() for p in unwrap(model).parameters())
         print(f"tridentnet train: {len(train_ds)} train / {len(val_ds)} val samples, H={cfg.model.horizon}, "
               f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), "
-              f"epochs {start_epoch + 1}..{cfg.train.epochs}", file=sys.stderr)
+              (f"epochs {start_epoch + 1}..{cfg.train.epochs}" if start_epoch < cfg.train.epochs
+               else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)"), file=sys.stderr)
     meta_base = {"data_spec": spec, "data_dir": str(data_dir)}
 
     stop_at = cfg.train.epochs
