@@ -316,10 +316,11 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
 
             writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step if step else None)
         n_params = sum(p.numel() for p in unwrap(model).parameters())
+        todo = (f"epochs {start_epoch + 1}..{cfg.train.epochs}" if start_epoch < cfg.train.epochs
+                else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)")
         print(f"tridentnet train: {len(train_ds)} train / {len(val_ds)} val samples, H={cfg.model.horizon}, "
-              f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), "
-              (f"epochs {start_epoch + 1}..{cfg.train.epochs}" if start_epoch < cfg.train.epochs
-               else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)"), file=sys.stderr)
+              f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), {todo}",
+              file=sys.stderr)
     meta_base = {"data_spec": spec, "data_dir": str(data_dir)}
 
     stop_at = cfg.train.epochs
