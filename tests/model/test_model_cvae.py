@@ -92,26 +92,51 @@ def test_logits_mean_centred_and_bounded_with_gradient():
     assert (raw.grad.abs() > 0).all()  # no zero-gradient clamp
 
 
-@pytest.mark.slow
-def test_overfits_one_batch():
+def _overfit_ade(steps: int, rho_max: float) -> tuple[float, float]:
+    """(ADE before, ADE after) of z* = argmax p(z|m) when training the full loss on one batch of 8 samples."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one thread: faster for this tiny model, and the same float path everywhere
+    try:
+        return _overfit_ade_run(steps, rho_max)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _overfit_ade_run(steps: int, rho_max: float) -> tuple[float, float]:
     torch.manual_seed(0)
     # small images and the route-points encoder keep this fast; the image path is covered by the tests above
     cfg = ModelConfig(num_modes=3, horizon=4, semantic_size_px=100, semantic_input_px=50,
-                      plan_encoder="route_points", **TINY)
+                      plan_encoder="route_points", rho_max=rho_max, **TINY)
     model = TridentNet(cfg)
     batch = random_batch(8, 4, seed=1)
     batch["semantic"] = batch["semantic"][:, ::4, ::4].contiguous()
     ade0 = (model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean()
     opt = torch.optim.Adam(model.parameters(), lr=5e-3)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, 300)
-    lcfg = LossConfig(kl_anneal_steps=0)
-    for _ in range(300):
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    lcfg = LossConfig(kl_anneal_steps=0)  # NLL + β·KL (free bits) + MSE of z* − MI, the defaults
+    for _ in range(steps):
         loss, _ = tridentnet_loss(model(batch), batch["waypoints"], lcfg, 1.0)
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
-    ade = (model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean()
+    return float(ade0), float((model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean())
+
+
+@pytest.mark.slow
+def test_overfits_one_batch_to_near_zero_without_correlation():
+    # With ρ held at ~0 the full loss memorises the batch: measured 0.054 m after 1,000 steps from 4.05 m
+    # (0.072 m after 800); with the default ρ the same 1,000 steps end at 0.17 m.
+    ade0, ade = _overfit_ade(1000, rho_max=1e-3)
+    assert ade < 0.06 and ade0 > 2.0, (ade0, ade)
+
+
+@pytest.mark.slow
+def test_overfits_one_batch_with_default_correlation_plateaus():
+    # With the default ρ = 0.95·tanh the NLL is lowered more cheaply by a needle-thin ellipse along the residual
+    # (−½·log(1 − ρ²) ≤ 1.16 nats per step) than by removing it: measured 0.30 m after 300 steps, 0.17 m after
+    # 1,000 (pure MSE: 0.016 m). See docs/model-and-training.md "Overfitting one batch".
+    ade0, ade = _overfit_ade(300, rho_max=0.95)
     assert ade < 0.4 and ade < 0.1 * ade0, (ade0, ade)
 
 

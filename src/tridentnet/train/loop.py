@@ -229,6 +229,30 @@ def plot_history(history: list[dict[str, Any]], path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+#: Files of a run folder written through :func:`tridentnet.io.atomic_open`, relative to the run folder.
+RUN_FILES = ("config.yaml", "history.json", "loss_curves.png", "checkpoints/last.pt", "checkpoints/best.pt")
+
+
+def remove_stray_temp_files(out_dir: Path) -> list[Path]:
+    """Delete the temporary files a kill -9 during an atomic write leaves beside a run's files.
+
+    :func:`tridentnet.io.atomic_open` writes ``.<name>.<random>.tmp`` beside ``<name>`` and renames it onto
+    ``<name>`` only when complete, so ``<name>`` itself is never half-written; a killed write leaves only such a
+    temporary file, which no reader opens. Only files of that pattern for the names in :data:`RUN_FILES` go.
+
+    Returns:
+        The paths removed.
+    """
+    removed = []
+    for rel in RUN_FILES:
+        target = out_dir / rel
+        if target.parent.is_dir():
+            for tmp in target.parent.glob(f".{target.name}.*.tmp"):
+                tmp.unlink(missing_ok=True)
+                removed.append(tmp)
+    return removed
+
+
 def _prepare_config(cfg: TrainConfig, spec: dict[str, Any], data_dir: Path) -> TrainConfig:
     """Adopt the dataset's horizon and spacing (as the decoder's step scale); refuse image sizes the model cannot
     read."""
@@ -310,11 +334,16 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
     writer = None
     if ctx.is_main:
         out_dir.mkdir(parents=True, exist_ok=True)
+        remove_stray_temp_files(out_dir)
+        if stored is not None:  # a kill between last.pt and history.json leaves the latter one epoch behind
+            atomic_write_json(out_dir / "history.json", history)
         dump_yaml(cfg, out_dir / "config.yaml")
         if cfg.log.tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
-            writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step if step else None)
+            # On resume, TensorBoard drops the killed run's events after the checkpoint: those of steps ≥ step + 1.
+            # (Not ≥ step: the last completed epoch logged its validation at exactly `step`.)
+            writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step + 1 if stored is not None else None)
         n_params = sum(p.numel() for p in unwrap(model).parameters())
         todo = (f"epochs {start_epoch + 1}..{cfg.train.epochs}" if start_epoch < cfg.train.epochs
                 else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)")
