@@ -147,6 +147,10 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputFileError(p, "config file not found") from None
+    except IsADirectoryError:
+        raise InputFileError(p, "is a folder, not a config file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(p, f"cannot read config file ({exc})") from None
     except yaml.YAMLError as exc:
         raise InputFileError(p, f"not valid YAML ({str(exc).splitlines()[0]})") from None
     if data is not None and not isinstance(data, Mapping):

@@ -62,7 +62,11 @@ def _world(out: Path, plan: DemoPlan) -> Path:
 
     world_dir = out / "world"
     if (world_dir / "manifest.json").is_file():
-        World(world_dir)  # verifies checksums; a damaged world is an error, not silently reused
+        world = World(world_dir)  # verifies checksums; a damaged world is an error, not silently reused
+        wanted = f"synth-{plan.world_preset}-seed{plan.seed}"  # the name synthesize_world gives it
+        if world.manifest.name != wanted:
+            raise TridentnetError(f"{out}: holds a demo of world {world.manifest.name!r}, not {wanted!r} "
+                                  "(choose another --out, or delete it)")
         print(f"world: reusing {world_dir}", file=sys.stderr)
         return world_dir
     synthesize_world(world_dir, preset=plan.world_preset, seed=plan.seed)
@@ -85,6 +89,13 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
     cfg = resolve_config(plan.train_config, plan.train_overrides)
     resume = (run_dir / "checkpoints" / "last.pt").is_file()
     if resume:
+        from tridentnet.config import to_dict
+        from tridentnet.train.checkpoint import read_checkpoint
+
+        stored = read_checkpoint(run_dir / "checkpoints" / "last.pt", which="last")["config"]
+        if any(stored.get(k) != to_dict(cfg)[k] for k in ("train", "loss")):
+            raise TridentnetError(f"{run_dir}: holds a run of another demo configuration "
+                                  "(choose another --out, or delete it)")
         print(f"train: continuing {run_dir}", file=sys.stderr)
     return main(cfg, data_dir, run_dir, resume=resume, overrides=plan.train_overrides)
 

@@ -59,9 +59,9 @@ class TrajectoryGenerator:
     """
 
     def __init__(self, model: TridentNet, device: str = "auto", threads: int = 0, meta: dict | None = None) -> None:
-        if device == "auto":
-            device = "cuda" if torch.cuda.is_available() else "cpu"
-        self.device = torch.device(device)
+        from tridentnet.train.distributed import pick_device
+
+        self.device = pick_device(device)
         if threads:
             torch.set_num_threads(threads)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()

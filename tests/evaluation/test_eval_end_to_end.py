@@ -17,7 +17,8 @@ from tridentnet.evaluation.report import load_predictions
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("evaluation_tiny_run")]  # one trained run per worker
 
 ISSUE_KEYS = ["ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll", "compliance",
-              "n_samples", "per_manoeuvre", "baselines", "inference_ms_per_frame", "robustness"]
+              "n_samples", "per_manoeuvre", "baselines", "inference_ms_per_frame", "robustness",
+              "model_selected_on_split"]
 
 
 @pytest.fixture(scope="module")

@@ -125,10 +125,10 @@ def _overfit_ade_run(steps: int, rho_max: float) -> tuple[float, float]:
 
 @pytest.mark.slow
 def test_overfits_one_batch_to_near_zero_without_correlation():
-    # With ρ held at ~0 the full loss memorises the batch: measured 0.054 m after 1,000 steps from 4.05 m
-    # (0.072 m after 800); with the default ρ the same 1,000 steps end at 0.17 m.
-    ade0, ade = _overfit_ade(1000, rho_max=1e-3)
-    assert ade < 0.06 and ade0 > 2.0, (ade0, ade)
+    # With ρ held at ~0 the full loss memorises the batch: measured 0.019 m after 1,500 steps from 4.05 m
+    # (0.054 m after 1,000); with the default ρ 1,000 steps end at 0.17 m (see docs/model-and-training.md).
+    ade0, ade = _overfit_ade(1500, rho_max=1e-3)
+    assert ade < 0.05 and ade0 > 2.0, (ade0, ade)
 
 
 @pytest.mark.slow

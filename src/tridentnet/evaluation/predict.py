@@ -20,10 +20,11 @@ PREDICTION_KEYS: tuple[str, ...] = ("best_xy", "best_cov", "modes_xy", "modes_co
 
 
 def resolve_device(device: str = "auto") -> torch.device:
-    """"auto" → CUDA when present, else the CPU; otherwise the named device."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
+    """"auto" → CUDA when present, else the CPU; otherwise the named device (an unknown or unavailable one is a
+    TridentnetError, one line)."""
+    from tridentnet.train.distributed import pick_device
+
+    return pick_device(device)
 
 
 def model_device(model) -> torch.device:

@@ -9,6 +9,7 @@ the robustness passes repeat the model on an evenly spaced subset with perturbed
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -306,11 +307,16 @@ def evaluate_run(
 
     reader = DatasetReader(data_dir)
     view = reader.split(split)
-    model, _cfg, _meta = load_run_model(run_dir, device, reader)
+    model, cfg, _meta = load_run_model(run_dir, device, reader)
+    selected_on_test = getattr(getattr(cfg, "data", None), "val_split", "holdout") == "test"
+    if selected_on_test and split == "test":
+        print(f"evaluate: warning: {run_dir} chose its best checkpoint on the test split (data.val_split=test); "
+              "these test figures are optimistic", file=sys.stderr)
     kwargs.setdefault("manoeuvre_names", reader.manoeuvre_names)
     kwargs.setdefault("title", f"{Path(data_dir).name}, {split} split ({len(view)} samples), "
                                f"H{reader.horizon}-S{reader.spacing_m:g}")
     result = evaluate_model(model, view, reader.horizon, reader.spacing_m, **kwargs)
+    result.metrics["model_selected_on_split"] = "test" if selected_on_test else "holdout of train"
     if out_path is not None:
         out_path = Path(out_path)
         write_metrics(out_path, result.metrics)

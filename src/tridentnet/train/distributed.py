@@ -42,7 +42,10 @@ def pick_device(name: str, local_rank: int = 0) -> torch.device:
         raise TridentnetError(f"device {name!r} requested but CUDA is not available")
     if name == "cuda":
         return torch.device(f"cuda:{local_rank}")
-    return torch.device(name)
+    try:
+        return torch.device(name)
+    except RuntimeError:
+        raise TridentnetError(f"unknown device {name!r} (use auto, cpu, cuda, cuda:N, ...)") from None
 
 
 def init_distributed(device_name: str = "auto") -> DistContext:
@@ -59,11 +62,14 @@ def init_distributed(device_name: str = "auto") -> DistContext:
 
 
 def all_reduce_sum(values: dict[str, float], ctx: DistContext) -> dict[str, float]:
-    """Sum each scalar across ranks (identity in one process). Keys must be the same on every rank."""
+    """Sum each scalar across ranks (identity in one process). A key missing on some rank (e.g. a rank that saw no
+    validation batch) counts as 0 there: the key sets are merged first, so every rank reduces the same vector."""
     if not ctx.distributed:
         return dict(values)
-    keys = sorted(values)
-    t = torch.tensor([float(values[k]) for k in keys], dtype=torch.float64,
+    key_sets: list[list[str] | None] = [None] * ctx.world_size
+    dist.all_gather_object(key_sets, sorted(values))
+    keys = sorted({k for ks in key_sets for k in (ks or [])})
+    t = torch.tensor([float(values.get(k, 0.0)) for k in keys], dtype=torch.float64,
                      device=ctx.device if ctx.device.type == "cuda" else "cpu")
     dist.all_reduce(t, op=dist.ReduceOp.SUM)
     return {k: float(v) for k, v in zip(keys, t.tolist(), strict=True)}

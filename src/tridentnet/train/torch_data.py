@@ -87,8 +87,8 @@ def train_val_datasets(reader: DatasetReader, cfg: DataConfig) -> tuple[BatchDat
         unique = np.unique(drives)
         if len(unique) < 2:
             raise TridentnetError(
-                f"{reader.root}: the train split has {len(unique)} drive(s), too few to hold one out for validation; "
-                "use --set data.val_split=test"
+                f"{reader.root}: the train split has {len(unique)} drive(s), too few to hold one out for validation "
+                "(rebuild the dataset from more drives; data.val_split=test would select the model on the test split)"
             )
         n_val = min(len(unique) - 1, max(1, round(cfg.val_fraction * len(unique))))
         val_drives = unique[-n_val:]
