@@ -20,3 +20,21 @@ def test_npy_round_trip(tmp_path):
     arr = np.arange(12, dtype=np.float32).reshape(3, 4)
     atomic_save_npy(tmp_path / "sub" / "x.npy", arr)
     np.testing.assert_array_equal(np.load(tmp_path / "sub" / "x.npy"), arr)
+
+
+def test_writing_onto_a_folder_is_a_clear_error(tmp_path):
+    from tridentnet.errors import InputFileError
+
+    with pytest.raises(InputFileError, match="is a folder"):
+        atomic_write_text(tmp_path, "x")
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "p.txt", "x")
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "p.txt").stat().st_mode & 0o777 == 0o644

@@ -46,9 +46,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Options whose value is a comma-separated list of numbers that may start with a minus sign (southern or western
+#: coordinates, e.g. ``--start -33.86,151.2``); argparse would take such a value for an option.
+COORDINATE_OPTIONS = ("--start", "--goal", "--origin")
+
+
+def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
+    """``["--start", "-33.8,151.2"]`` → ``["--start=-33.8,151.2"]`` so argparse reads it as the option's value."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if a in COORDINATE_OPTIONS and nxt is not None and nxt.startswith("-") and _is_number_list(nxt):
+            out.append(f"{a}={nxt}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def _is_number_list(text: str) -> bool:
+    try:
+        [float(v) for v in text.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else list(argv)))
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
@@ -56,6 +85,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except TridentnetError as exc:
         print(f"tridentnet: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. an output path that is a folder, a full disk, no permission
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"tridentnet: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("tridentnet: interrupted", file=sys.stderr)

@@ -12,15 +12,26 @@ from typing import IO, Any
 
 import numpy as np
 
+from tridentnet.errors import InputFileError
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
 
 @contextlib.contextmanager
 def atomic_open(path: str | Path) -> Iterator[IO[bytes]]:
     """Open a temporary file beside ``path`` for binary writing; on success fsync it and rename it onto
     ``path``; on any error remove it, leaving an existing ``path`` untouched."""
     path = Path(path)
+    if path.is_dir():
+        raise InputFileError(path, "is a folder; give the name of a file to write")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the user's usual permissions
         with os.fdopen(fd, "wb") as fh:
             yield fh
             fh.flush()

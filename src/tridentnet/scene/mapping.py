@@ -92,8 +92,8 @@ class SemanticMapper:
         h, w = self.shape_hw
         ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
         flat = (uv[ok, 1] * w + uv[ok, 0]) * self.num_classes + lab[ok].astype(np.int64)
-        add = np.bincount(flat, minlength=self.counts.size).astype(np.uint32)
-        self.counts += add.reshape(self.counts.shape)
+        cells, n = np.unique(flat, return_counts=True)  # O(points), not O(map): scans touch a few cells
+        self.counts.reshape(-1)[cells] += n.astype(np.uint32)
         return int(ok.sum())
 
     def integrate_scan(
