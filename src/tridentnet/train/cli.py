@@ -31,6 +31,9 @@ def run(args: argparse.Namespace) -> int:
     from tridentnet.train.config import resolve_config
     from tridentnet.train.loop import main
 
+    if args.resume and args.config:
+        print("tridentnet train: --config is ignored with --resume (the run continues with its stored config.yaml, "
+              "plus any --set)", file=sys.stderr)
     cfg = resolve_config(args.config, tuple(args.overrides))
     summary = main(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
