@@ -59,6 +59,13 @@ class SemanticMap:
     def local_from_pixel(self) -> np.ndarray:
         return np.linalg.inv(self.pixel_from_local)
 
+    def extent_local_m(self) -> tuple[float, float, float, float]:
+        """``(x_min, y_min, x_max, y_max)`` local metres of the box around the map's pixels (outer edges)."""
+        h, w = self.shape_hw
+        corners_uv = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
+        xy = apply_transform(self.local_from_pixel(), corners_uv)
+        return float(xy[:, 0].min()), float(xy[:, 1].min()), float(xy[:, 0].max()), float(xy[:, 1].max())
+
     def lookup(self, xy_local_m: np.ndarray) -> np.ndarray:
         """Class id at local points (..., 2), nearest pixel; UNKNOWN (0) outside the map."""
         uv = np.rint(apply_transform(self.pixel_from_local, xy_local_m)).astype(np.int64)
@@ -103,18 +110,45 @@ class SemanticMap:
             side = json.loads(side_path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise InputFileError(side_path, f"not valid JSON ({exc})") from exc
+        if not isinstance(side, dict):
+            raise InputFileError(side_path, f"not a {FORMAT_NAME} sidecar (a JSON {type(side).__name__})")
         if side.get("format") != FORMAT_NAME:
             raise InputFileError(side_path, f"not a {FORMAT_NAME} sidecar")
-        if int(side.get("version", -1)) > FORMAT_VERSION:
-            raise InputFileError(side_path, f"version {side.get('version')} is newer than this tridentnet")
+        version = side.get("version", FORMAT_VERSION)
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise InputFileError(side_path, f"\"version\" must be an integer, got {version!r}")
+        if version > FORMAT_VERSION:
+            raise InputFileError(side_path, f"version {version} is newer than this tridentnet")
+        pixel_from_local, resolution_m_per_px, shape_hw = _check_sidecar(side, side_path)
         ids = cv2.imread(str(png_path), cv2.IMREAD_UNCHANGED)
         if ids is None:
             raise InputFileError(png_path, "corrupt or unreadable PNG")
         if ids.ndim != 2 or ids.dtype != np.uint8:
             raise InputFileError(png_path, f"expected a single-channel 8-bit PNG of class ids, got {ids.shape}")
-        if list(ids.shape) != list(side["shape_hw"]):
-            raise InputFileError(png_path, f"size {ids.shape} does not match its sidecar {side['shape_hw']}")
+        if tuple(ids.shape) != shape_hw:
+            raise InputFileError(png_path, f"size {ids.shape} does not match its sidecar {list(shape_hw)}")
         if int(ids.max(initial=0)) >= NUM_CLASSES:
             raise InputFileError(png_path, f"class id {int(ids.max())} is not in the class table")
-        return cls(ids, np.asarray(side["pixel_from_local"]), float(side["resolution_m_per_px"]),
-                   str(side.get("world_id", "")))
+        return cls(ids, pixel_from_local, resolution_m_per_px, str(side.get("world_id", "")))
+
+
+def _check_sidecar(side: dict, side_path: Path) -> tuple[np.ndarray, float, tuple[int, int]]:
+    """``pixel_from_local`` (3, 3), the resolution (m/px) and ``shape_hw`` of a sidecar, checked."""
+    for key in ("pixel_from_local", "resolution_m_per_px", "shape_hw"):
+        if key not in side:
+            raise InputFileError(side_path, f"sidecar lacks {key!r}")
+    try:
+        m = np.asarray(side["pixel_from_local"], dtype=np.float64)
+    except (TypeError, ValueError):
+        m = None
+    if m is None or m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise InputFileError(side_path, "\"pixel_from_local\" must be a 3×3 matrix of finite numbers")
+    if not np.allclose(m[2], [0.0, 0.0, 1.0]) or abs(np.linalg.det(m[:2, :2])) < 1e-12:
+        raise InputFileError(side_path, "\"pixel_from_local\" must be an invertible affine matrix (last row 0, 0, 1)")
+    res = side["resolution_m_per_px"]
+    if isinstance(res, bool) or not isinstance(res, int | float) or not (np.isfinite(res) and res > 0):
+        raise InputFileError(side_path, f"\"resolution_m_per_px\" must be a positive number, got {res!r}")
+    shape = side["shape_hw"]
+    if not (isinstance(shape, list) and len(shape) == 2 and all(isinstance(v, int) and v > 0 for v in shape)):
+        raise InputFileError(side_path, f"\"shape_hw\" must be [height, width] in pixels, got {shape!r}")
+    return m, float(res), (int(shape[0]), int(shape[1]))

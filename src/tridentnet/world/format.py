@@ -74,10 +74,16 @@ class DriveLog:
     @classmethod
     def from_csv(cls, path: Path, drive_id: str, destination_xy_m: np.ndarray) -> DriveLog:
         path = require_file(path, "drive log")
-        with path.open() as fh:
-            header = fh.readline().strip().split(",")
+        try:
+            with path.open() as fh:
+                header = fh.readline().strip().split(",")
+                has_rows = any(line.strip() for line in fh)
+        except UnicodeDecodeError as exc:
+            raise InputFileError(path, f"not a text drive log ({exc})") from exc
         if tuple(header) != DRIVE_COLUMNS:
             raise InputFileError(path, f"drive log header must be {','.join(DRIVE_COLUMNS)}, got {','.join(header)}")
+        if not has_rows:
+            raise InputFileError(path, "drive log has no rows (only a header)")
         try:
             table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=np.float64)
         except ValueError as exc:
@@ -130,16 +136,45 @@ class WorldManifest:
 
     @classmethod
     def from_json(cls, d: dict, path: Path) -> WorldManifest:
+        if not isinstance(d, dict):
+            raise InputFileError(path, f"not a tridentnet world manifest (a JSON {type(d).__name__}, not an object)")
         if d.get("format") != FORMAT_NAME:
             raise InputFileError(path, f"not a tridentnet world manifest (format is {d.get('format')!r})")
-        if int(d.get("version", -1)) > FORMAT_VERSION:
-            raise InputFileError(path, f"world format version {d['version']} is newer than this tridentnet")
+        version = d.get("version", FORMAT_VERSION)
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise InputFileError(path, f"\"version\" must be an integer, got {version!r}")
+        if version > FORMAT_VERSION:
+            raise InputFileError(path, f"world format version {version} is newer than this tridentnet")
+        if not isinstance(d.get("drives", []), list) or not isinstance(d.get("file_sha256", {}), dict):
+            raise InputFileError(path, "malformed manifest (\"drives\" must be a list, \"file_sha256\" an object)")
         d = dict(d)
         try:
             d["drives"] = [DriveEntry(**e) for e in d.get("drives", [])]
             return cls(**d)
         except TypeError as exc:
             raise InputFileError(path, f"malformed manifest ({exc})") from exc
+
+
+def refuse_foreign_folder(root: str | Path, format_name: str) -> None:
+    """Refuse to write a ``format_name`` folder over one that holds something else.
+
+    Raises:
+        TridentnetError: ``root/manifest.json`` exists and is not a ``format_name`` manifest (e.g. a world when
+            writing a dataset); the message names both formats. A folder without a manifest passes.
+    """
+    mpath = Path(root) / "manifest.json"
+    if not mpath.exists():
+        return
+    try:
+        raw = json.loads(mpath.read_text())
+        found = raw.get("format") if isinstance(raw, dict) else None
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        found = None
+    if found != format_name:
+        what = f"a {found}" if isinstance(found, str) and found else "a manifest.json of an unknown format"
+        raise TridentnetError(
+            f"{root}: holds {what}, not a {format_name}; refusing to write over it (choose another folder)"
+        )
 
 
 def sha256_file(path: Path) -> str:
@@ -182,14 +217,28 @@ class World:
         return self.manifest.projection
 
     def verify(self) -> None:
-        """Check that the OSM file and semantic map are the ones this manifest was written with."""
+        """Check that the OSM file, the semantic map and the drive logs are the ones this manifest was
+        written with (the files listed in ``file_sha256``; worlds written before drive logs were listed
+        check only the first two)."""
+        drive_files = {e.file for e in self.manifest.drives}
         for rel, expected in self.manifest.file_sha256.items():
             p = self.root / rel
             require_file(p)
             if sha256_file(p) != expected:
+                if rel in drive_files:
+                    raise InputFileError(p, "drive log changed since manifest.json was written (checksum differs); "
+                                            "rewrite the world with write_world")
                 raise InputFileError(
                     p, f"does not belong to world {self.manifest.name!r} (checksum differs from manifest.json)"
                 )
+
+    def drive_sha256(self, drive_id: str) -> str:
+        """SHA-256 of a drive's CSV: from the manifest when listed there (checked by :meth:`verify`), else hashed."""
+        for e in self.manifest.drives:
+            if e.id == drive_id:
+                return self.manifest.file_sha256.get(e.file) or sha256_file(require_file(self.root / e.file,
+                                                                                          "drive log"))
+        raise TridentnetError(f"{self.root}: no drive {drive_id!r} in manifest.json")
 
     @property
     def semantic_map(self) -> SemanticMap:
@@ -226,6 +275,7 @@ def write_world(
     """Write a complete world folder atomically file by file (manifest last, so a half-written world
     never has a manifest). ``osm_xml`` is the OSM text; if None, ``root/manifest.osm_file`` must exist."""
     root = Path(root)
+    refuse_foreign_folder(root, FORMAT_NAME)
     root.mkdir(parents=True, exist_ok=True)
     if osm_xml is not None:
         atomic_write_text(root / manifest.osm_file, osm_xml)
@@ -240,6 +290,7 @@ def write_world(
     manifest.file_sha256 = {
         manifest.osm_file: sha256_file(root / manifest.osm_file),
         manifest.semantic_map_file: sha256_file(root / manifest.semantic_map_file),
+        **{e.file: sha256_file(root / e.file) for e in entries},
     }
     atomic_write_json(root / "manifest.json", manifest.to_json())
     return root

@@ -38,7 +38,8 @@ from tridentnet.geometry.se2 import wrap_angle
 from tridentnet.io import atomic_write_bytes
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
-from tridentnet.world.format import DriveLog, WorldManifest, write_world
+from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
+from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
 
@@ -612,6 +613,7 @@ def import_av2(
                                           for log in city_logs],
                    "tracks": tracks, "seed": seed, "local_from_city_rotation_rad": frame.rotation_rad},
         )
+        refuse_foreign_folder(world_dir, WORLD_FORMAT_NAME)  # before roads.osm is copied in
         osm_xml = None
         if osm_path is not None:
             suffix = "".join(osm_path.suffixes[-2:]) if osm_path.name.endswith((".bz2", ".gz")) else osm_path.suffix
