@@ -14,6 +14,17 @@ from pathlib import Path
 from tridentnet.errors import TridentnetError
 
 
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (seeds); anything else is a usage error (exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     world = subparsers.add_parser(
         "world",
@@ -36,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME",
         help="small (~500 m square, seconds; for tests) or campus (~2 km square, ≥ 9,000 H10-S3 samples)",
     )
-    s.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    s.add_argument("--seed", type=non_negative_int, default=0, metavar="N", help="random seed (default 0)")
     s.add_argument(
         "--origin",
         default=None,

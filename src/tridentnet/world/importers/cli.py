@@ -6,6 +6,8 @@ import argparse
 import sys
 import warnings
 
+from tridentnet.world.cli import non_negative_int
+
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     """Add ``import av2`` and ``import lanelet2`` under the ``world`` command group."""
@@ -23,14 +25,14 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
                    help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)")
     a.add_argument("--min-track-m", type=float, default=20.0,
                    help="minimum path length of a non-ego track to become a drive, metres (default 20)")
-    a.add_argument("--seed", type=int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
+    a.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
     a.set_defaults(func=_run_av2)
 
     ll = sub.add_parser("lanelet2", help="a Lanelet2 HD map (OSM XML); drives generated along lanelet sequences")
     ll.add_argument("file", help="Lanelet2 .osm file")
     ll.add_argument("--out", required=True, help="output world folder")
     ll.add_argument("--drives", type=int, default=20, help="number of drives to generate (default 20)")
-    ll.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    ll.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     ll.set_defaults(func=_run_lanelet2)
 
 
