@@ -5,16 +5,14 @@ from __future__ import annotations
 import pytest
 
 from tridentnet.cli import main
+from tridentnet.world.synth import synthesize_world
 
 
 @pytest.fixture(scope="session")
 def small_world(tmp_path_factory):
     """Path of the ``small`` synthetic world, seed 0."""
-    synth = pytest.importorskip("tridentnet.world.synth", reason="the synthetic world is not installed")
-    if not hasattr(synth, "synthesize_world"):
-        pytest.skip("tridentnet.world.synth.synthesize_world is not there yet")
     out = tmp_path_factory.mktemp("world") / "small"
-    synth.synthesize_world(out, preset="small", seed=0)
+    synthesize_world(out, preset="small", seed=0)
     return out
 
 

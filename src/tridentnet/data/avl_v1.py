@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import zipfile
 from pathlib import Path
 
 import cv2
@@ -34,11 +35,12 @@ import numpy as np
 from tqdm import tqdm
 
 from tridentnet.data.build import BuildConfig, DriveSamples, ShardWriter, plan_drive_samples, write_manifest
+from tridentnet.data.store import FORMAT_NAME as DATASET_FORMAT_NAME
 from tridentnet.data.store import FORMAT_VERSION, DatasetReader
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.io import atomic_write_json
 from tridentnet.scene.classes import PALETTE_RGB, UNKNOWN
-from tridentnet.world.format import DriveLog
+from tridentnet.world.format import DriveLog, refuse_foreign_folder
 
 FORMAT = "avl-v1"
 EGO_BOX_PX = 10
@@ -138,6 +140,9 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
     """Write the dataset at ``dataset_dir`` in the lab's v1 layout under ``out_dir``; returns ``out_dir``."""
     reader = DatasetReader(dataset_dir)
     out = Path(out_dir)
+    if (out / "manifest.json").exists():  # a dataset or a world: the avl-v1 layout has no manifest
+        raise TridentnetError(f"{out}: holds a manifest.json (a tridentnet dataset or world), not an avl-v1 "
+                              "export; refusing to write over it (choose another folder)")
     m = reader.manifest
     sequences = []
     total = int(m["n_train"]) + int(m["n_test"])
@@ -146,8 +151,12 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
             view = reader.split(split)
             for shard in view._shards:
                 sdir = reader.root / "shards" / shard.drive_id
-                with np.load(sdir / "drive.npz", allow_pickle=False) as z:
-                    xy, yaw, speed = z["xy_m"], z["yaw_rad"], z["speed_mps"]
+                try:
+                    with np.load(sdir / "drive.npz", allow_pickle=False) as z:
+                        xy, yaw, speed = z["xy_m"], z["yaw_rad"], z["speed_mps"]
+                except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+                    raise InputFileError(sdir / "drive.npz",
+                                         f"unreadable (truncated or corrupt) archive ({exc})") from exc
                 seq = out / shard.drive_id
                 tmp = out / f".tmp-{shard.drive_id}"
                 if tmp.exists():
@@ -163,6 +172,8 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
                     p.write_bytes(_png_bytes(plan_to_bgr(np.asarray(shard.arrays["plan"][k])), p))
                     bar.update(1)
                 if seq.exists():
+                    if not (seq / "poses.npy").is_file():
+                        raise TridentnetError(f"{seq}: exists and is not an avl-v1 sequence; refusing to replace it")
                     shutil.rmtree(seq)
                 os.replace(tmp, seq)  # a sequence appears whole or not at all
                 sequences.append({"name": shard.drive_id, "split": split, "n_frames": len(speed),
@@ -181,6 +192,41 @@ def _read_png(path: Path, shape_hw: tuple[int, int]) -> np.ndarray:
     if img.shape[:2] != tuple(shape_hw):
         raise InputFileError(path, f"image is {img.shape[1]}×{img.shape[0]} px, expected {shape_hw[1]}×{shape_hw[0]}")
     return img
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_png_header(path: Path, shape_hw: tuple[int, int]) -> None:
+    """Cheap check (24 bytes) that ``path`` is a PNG of ``shape_hw``; the pixels are decoded when imported."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(24)
+    except OSError as exc:
+        raise InputFileError(path, f"unreadable PNG ({exc.strerror or exc})") from exc
+    if len(head) < 24 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise InputFileError(path, "corrupt or unreadable PNG")
+    w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if (h, w) != tuple(shape_hw):
+        raise InputFileError(path, f"image is {w}×{h} px, expected {shape_hw[1]}×{shape_hw[0]}")
+
+
+def rule_from_index(src_dir: str | Path) -> tuple[int, float] | None:
+    """``(horizon, spacing_m)`` recorded in ``<src_dir>/sequences.json`` by :func:`export_avl_v1`, or None
+    when there is no index or it does not record them."""
+    index_path = Path(src_dir) / "sequences.json"
+    if not index_path.is_file():
+        return None
+    try:
+        index = json.loads(index_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputFileError(index_path, f"malformed sequence index ({exc})") from exc
+    if not isinstance(index, dict) or index.get("horizon") is None or index.get("spacing_m") is None:
+        return None
+    h, s = index["horizon"], index["spacing_m"]
+    if isinstance(h, bool) or not isinstance(h, int) or isinstance(s, bool) or not isinstance(s, int | float):
+        raise InputFileError(index_path, f"horizon {h!r} / spacing_m {s!r} must be an integer and a number")
+    return int(h), float(s)
 
 
 def _load_sequence_arrays(seq: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -227,11 +273,7 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
     if not names:
         raise InputFileError(src, "not an avl-v1 dataset (no <sequence>/poses.npy)")
     out = Path(out_dir)
-    shards_dir = out / "shards"
-    if shards_dir.exists():
-        shutil.rmtree(shards_dir)
-    (out / "manifest.json").unlink(missing_ok=True)
-    shards_dir.mkdir(parents=True)
+    refuse_foreign_folder(out, DATASET_FORMAT_NAME)
     world_info = {"name": src.name, "source": FORMAT, "world_id": "", "file_sha256": {}, "n_drives": len(names)}
     fingerprint = {"format_version": FORMAT_VERSION, "import": FORMAT, "build": {"horizon": cfg.horizon,
                                                                                 "spacing_m": cfg.spacing_m}}
@@ -258,6 +300,17 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
         )
     s_hw = (cfg.semantic_size_px, cfg.semantic_size_px)
     p_hw = (cfg.plan_size_px, cfg.plan_size_px)
+    for seq, drive in plans:  # every image a PNG of the right size, before the output is touched
+        for j in samples[drive.drive_id].frames:
+            _check_png_header(seq / "semantic" / f"{int(j)}.png", s_hw)
+            _check_png_header(seq / "routed" / f"{int(j)}.png", p_hw)
+    # The input is read: only now replace what an earlier import or build wrote here (our shards only).
+    shards_dir = out / "shards"
+    (out / "manifest.json").unlink(missing_ok=True)
+    shards_dir.mkdir(parents=True, exist_ok=True)
+    for old in sorted(shards_dir.iterdir()):
+        if old.is_dir() and (old.name.startswith(".tmp-") or (old / "shard.json").is_file()):
+            shutil.rmtree(old)
     with tqdm(total=n_total, unit="sample", desc="import avl-v1", disable=not progress, dynamic_ncols=True) as bar:
         for seq, drive in plans:
             smp = samples[drive.drive_id]

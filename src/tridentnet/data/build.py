@@ -48,7 +48,7 @@ from tridentnet.data.store import (
     write_npz_deterministic,
 )
 from tridentnet.data.waypoints import DriveFuture
-from tridentnet.errors import TridentnetError
+from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.io import atomic_write_json, atomic_write_text
 
@@ -82,6 +82,14 @@ class BuildConfig:
             raise TridentnetError(f"horizon must be a positive integer, got {self.horizon!r}")
         if not (math.isfinite(self.spacing_m) and self.spacing_m > 0):
             raise TridentnetError(f"spacing must be a positive number of metres, got {self.spacing_m!r}")
+        if self.spacing_m < self.densify_step_m - 1e-9:
+            raise TridentnetError(
+                f"spacing {self.spacing_m:g} m is below the {self.densify_step_m:g} m densification step of the "
+                f"waypoint rule (waypoints could be no closer than {self.densify_step_m:g} m); use S >= "
+                f"{self.densify_step_m:g}"
+            )
+        if isinstance(self.split_seed, bool) or not isinstance(self.split_seed, int) or self.split_seed < 0:
+            raise TridentnetError(f"split seed must be a non-negative integer, got {self.split_seed!r}")
         if not 0.0 < self.test_fraction < 1.0:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
 
@@ -163,19 +171,19 @@ def plan_drive_samples(
 _STATE: dict = {}
 
 
-def _init_state(world, cfg: BuildConfig, out_dir: Path, fingerprint: dict, samples: dict[str, DriveSamples]) -> None:
-    from tridentnet.globalplan import GlobalPlanRenderer, Router, load_road_graph
+def _init_state(world, graph, router, cfg: BuildConfig, out_dir: Path, fingerprints: dict[str, dict],
+                samples: dict[str, DriveSamples]) -> None:
+    from tridentnet.globalplan import GlobalPlanRenderer
 
-    graph = load_road_graph(world.osm_path, projection=world.projection)
     _STATE.clear()
     _STATE.update(
         world=world,
         semantic_map=world.semantic_map,
-        router=Router(graph),
+        router=router,
         renderer=GlobalPlanRenderer(graph, size_px=cfg.plan_size_px, resolution_m_per_px=cfg.plan_resolution_m_per_px),
         cfg=cfg,
         out_dir=out_dir,
-        fingerprint=fingerprint,
+        fingerprints=fingerprints,
         samples=samples,
     )
 
@@ -196,7 +204,7 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
         gps = Pose2(float(drive.gps_xy_m[i, 0]), float(drive.gps_xy_m[i, 1]), float(drive.gps_yaw_rad[i]))
         inputs.semantic(pose, out=writer.semantic[k])
         writer.plan[k], writer.route_points[k], _ = inputs.plan(gps, frame_index=i)
-    writer.finish(drive, smp, st["fingerprint"])
+    writer.finish(drive, smp, st["fingerprints"][drive_id])
     return drive_id, n
 
 
@@ -310,47 +318,64 @@ def build_dataset(
         workers: worker processes (a pool over drives); None → min(2, CPUs). 1 builds in this process.
         progress: show a tqdm bar (stderr).
     """
-    from tridentnet.world.format import World
+    from tridentnet.globalplan import Router, load_road_graph
+    from tridentnet.world.format import World, refuse_foreign_folder
 
     world = World(world_dir)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    shards_dir = out_dir / "shards"
-    shards_dir.mkdir(exist_ok=True)
-    for stale in shards_dir.glob(".tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+    refuse_foreign_folder(out_dir, FORMAT_NAME)
     wm = world.manifest
     world_info = {"name": wm.name, "source": wm.source, "world_id": wm.world_id,
                   "file_sha256": dict(sorted(wm.file_sha256.items())), "n_drives": len(wm.drives)}
-    fingerprint = {"format_version": FORMAT_VERSION, "build": asdict(cfg), "world": world_info}
+    # A shard depends on the world's OSM file and semantic map and on its own drive log (not the others').
+    drive_files = {e.file for e in wm.drives}
+    base_world = dict(world_info, file_sha256={k: v for k, v in world_info["file_sha256"].items()
+                                               if k not in drive_files})
+    base_fingerprint = {"format_version": FORMAT_VERSION, "build": asdict(cfg), "world": base_world}
 
     drive_ids = world.drive_ids()
     samples: dict[str, DriveSamples] = {}
+    pose_xy = []
     for index, drive_id in enumerate(drive_ids):
-        samples[drive_id] = plan_drive_samples(world.load_drive(drive_id), index, cfg)
+        drive = world.load_drive(drive_id)
+        pose_xy.append(drive.xy_m)
+        samples[drive_id] = plan_drive_samples(drive, index, cfg)
     n_total = sum(len(s.frames) for s in samples.values())
     if n_total == 0:
         longest = max((s.longest_future_m for s in samples.values()), default=0.0)
-        if longest < cfg.needed_future_m:
+        limit = f" (look-ahead limit {cfg.lookahead_m:g} m)" if longest >= cfg.lookahead_m - 1e-6 else ""
+        if longest < cfg.needed_future_m - 1e-9:
             raise TridentnetError(
                 f"horizon {cfg.horizon} × spacing {cfg.spacing_m:g} m needs {cfg.needed_future_m:g} m of future; "
-                f"the longest future available is {longest:.1f} m"
-                + (f" (look-ahead limit {cfg.lookahead_m:g} m)" if longest >= cfg.lookahead_m - 1e-6 else "")
+                f"the longest future available is {longest:.1f} m{limit}"
             )
         raise TridentnetError(
             f"no frame of any drive in {world.root} has {cfg.horizon} waypoints {cfg.spacing_m:g} m apart "
-            f"within the {cfg.lookahead_m:g} m look-ahead"
+            f"(straight line) within the {cfg.lookahead_m:g} m look-ahead; the longest future available is "
+            f"{longest:.1f} m{limit}, and curves make the straight-line steps shorter than the path"
         )
+    graph = load_road_graph(world.osm_path, projection=world.projection)
+    router = Router(graph)
+    check_world_extents(world, graph, router.snap_radius_m, np.concatenate(pose_xy))
+
+    fingerprints = {d: dict(base_fingerprint, drive_sha256=world.drive_sha256(d)) for d in drive_ids}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    shards_dir = out_dir / "shards"
+    shards_dir.mkdir(exist_ok=True)
+    for stale in shards_dir.glob(".tmp-*"):  # our own temporary folders of an interrupted build
+        if stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
     with_samples = [d for d in drive_ids if len(samples[d].frames) > 0]
-    todo = [d for d in with_samples if not shard_complete(shards_dir / d, fingerprint)]
+    todo = [d for d in with_samples if not shard_complete(shards_dir / d, fingerprints[d])]
     done_n = n_total - sum(len(samples[d].frames) for d in todo)
 
     for p in sorted(shards_dir.iterdir()):
-        if p.is_dir() and p.name not in with_samples:  # a shard of an earlier build with other drives
+        # A shard of an earlier build with other drives; only folders that are shards (shard.json) are ours.
+        if p.is_dir() and p.name not in with_samples and (p / "shard.json").is_file():
             shutil.rmtree(p)
     if todo:
         (out_dir / "manifest.json").unlink(missing_ok=True)  # not a dataset again until the manifest is rewritten
-        _init_state(world, cfg, out_dir, fingerprint, samples)
+        _init_state(world, graph, router, cfg, out_dir, fingerprints, samples)
         n_workers = min(workers or min(2, os.cpu_count() or 1), len(todo))
         bar = tqdm(total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress,
                    dynamic_ncols=True)
@@ -368,7 +393,79 @@ def build_dataset(
             bar.close()
             _STATE.clear()
 
+    check_routes_found(world, shards_dir, with_samples, n_total)
     return write_manifest(out_dir, cfg, world_info, drive_ids, samples)
+
+
+#: a world whose drives lie this much (fraction of poses) outside its road graph or semantic map is refused.
+MIN_POSES_INSIDE = 0.5
+#: a build where fewer than this fraction of the samples got a route fails (roads.osm is not these drives').
+MIN_ROUTED_FRACTION = 0.5
+
+
+def _fmt_box(box: tuple[float, float, float, float]) -> str:
+    return f"x {box[0]:.0f}..{box[2]:.0f} m, y {box[1]:.0f}..{box[3]:.0f} m"
+
+
+def _fraction_inside(xy_m: np.ndarray, box: tuple[float, float, float, float]) -> float:
+    inside = (xy_m[:, 0] >= box[0]) & (xy_m[:, 0] <= box[2]) & (xy_m[:, 1] >= box[1]) & (xy_m[:, 1] <= box[3])
+    return float(inside.mean()) if len(xy_m) else 1.0
+
+
+def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarray) -> None:
+    """Refuse a world whose OSM file or semantic map is not of the place its drives are in.
+
+    Args:
+        world: the :class:`~tridentnet.world.format.World`.
+        graph: its road graph (``tridentnet.globalplan.RoadGraph``), local metres.
+        snap_radius_m: how far from a road routing still snaps, metres (the road box is grown by it).
+        pose_xy_m: (N, 2) precise poses of all drives, local metres.
+
+    Raises:
+        InputFileError: fewer than half of the poses lie in the road graph's box (grown by the snap radius)
+            or in the semantic map's box; the message names the file and both boxes.
+    """
+    if len(pose_xy_m) == 0:
+        return
+    poses_box = (float(pose_xy_m[:, 0].min()), float(pose_xy_m[:, 1].min()),
+                 float(pose_xy_m[:, 0].max()), float(pose_xy_m[:, 1].max()))
+    pts = graph.point_xy_m if len(graph.point_xy_m) else graph.node_xy_m
+    r = snap_radius_m
+    road_box = (float(pts[:, 0].min()) - r, float(pts[:, 1].min()) - r,
+                float(pts[:, 0].max()) + r, float(pts[:, 1].max()) + r)
+    frac = _fraction_inside(pose_xy_m, road_box)
+    if frac < MIN_POSES_INSIDE:
+        raise InputFileError(
+            world.osm_path,
+            f"roads are not where the drives are: only {frac:.0%} of the drive poses lie within {r:g} m of the "
+            f"roads' extent ({_fmt_box(road_box)}; drives {_fmt_box(poses_box)}); is {world.manifest.osm_file} "
+            "from another place?",
+        )
+    map_box = world.semantic_map.extent_local_m()
+    frac = _fraction_inside(pose_xy_m, map_box)
+    if frac < MIN_POSES_INSIDE:
+        raise InputFileError(
+            world.semantic_map_path,
+            f"semantic map does not cover the drives: only {frac:.0%} of the drive poses lie in its extent "
+            f"({_fmt_box(map_box)}; drives {_fmt_box(poses_box)}); is {world.manifest.semantic_map_file} from "
+            "another place?",
+        )
+
+
+def check_routes_found(world, shards_dir: Path, drive_ids: list[str], n_total: int) -> None:
+    """Fail when fewer than :data:`MIN_ROUTED_FRACTION` of the built samples have a route (any valid point)."""
+    routed = 0
+    for d in drive_ids:
+        rp = np.load(shards_dir / d / "route_points.npy", mmap_mode="r", allow_pickle=False)
+        valid = ROUTE_POINT_COLUMNS.index("valid")
+        routed += int(np.count_nonzero(np.asarray(rp[:, :, valid]).max(axis=1, initial=0.0) > 0))
+    if n_total and routed < MIN_ROUTED_FRACTION * n_total:
+        raise InputFileError(
+            world.osm_path,
+            f"only {routed} of {n_total} samples got a route to their destination (the rest have roads-only "
+            f"plans and no route points); the drives do not follow the roads of {world.manifest.osm_file} "
+            "(another place, or destinations off the roads?); no manifest written",
+        )
 
 
 def write_manifest(

@@ -6,6 +6,7 @@ import argparse
 import json
 
 from tridentnet.errors import TridentnetError
+from tridentnet.world.cli import non_negative_int
 
 
 def _add_rule_options(p: argparse.ArgumentParser) -> None:
@@ -70,10 +71,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    from tridentnet.data.avl_v1 import import_avl_v1
+    from tridentnet.data.avl_v1 import import_avl_v1, rule_from_index
+    from tridentnet.data.build import resolve_config
 
     _check_format(args.format)
-    m = import_avl_v1(args.source, args.out, _config(args, default_preset="h10s3"), progress=not args.quiet)
+    recorded = rule_from_index(args.source)
+    if recorded is not None and args.preset is None and args.horizon is None and args.spacing is None:
+        cfg = resolve_config(None, recorded[0], recorded[1])  # the rule the export was built with
+    else:
+        cfg = _config(args, default_preset="h10s3")
+    m = import_avl_v1(args.source, args.out, cfg, progress=not args.quiet)
     print(f"{args.out}: {m['n_train']} train / {m['n_test']} test samples imported from {args.source}")
     return 0
 
@@ -88,7 +95,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--out", required=True, help="dataset folder to create or resume")
     _add_rule_options(b)
     b.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, CPUs))")
-    b.add_argument("--split-seed", type=int, default=None, help="seed of the train/test drive split (default 0)")
+    b.add_argument("--split-seed", type=non_negative_int, default=None,
+                   help="seed of the train/test drive split, >= 0 (default 0)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_cmd_build)
 
@@ -104,7 +112,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_export)
 
-    m = sub.add_parser("import", help="convert a dataset in another layout into tridentnet's")
+    m = sub.add_parser("import", help="convert a dataset in another layout into tridentnet's",
+                       description="Without --preset/--horizon/--spacing the rule recorded in the export's "
+                       "sequences.json is used (h10s3 when it records none).")
     m.add_argument("source", help="folder in the given layout")
     m.add_argument("--format", required=True, help="avl-v1")
     m.add_argument("--out", required=True, help="dataset folder to write")

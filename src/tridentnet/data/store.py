@@ -174,7 +174,10 @@ class DatasetReader:
             raise InputFileError(mpath, f"not valid JSON ({exc})") from exc
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
             raise InputFileError(mpath, f"not a {FORMAT_NAME} manifest")
-        if int(manifest.get("version", -1)) > FORMAT_VERSION:
+        version = manifest.get("version", FORMAT_VERSION)
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise InputFileError(mpath, f"\"version\" must be an integer, got {version!r}")
+        if version > FORMAT_VERSION:
             raise InputFileError(mpath, f"dataset format version {manifest['version']} is newer than this tridentnet")
         for key in ("horizon", "spacing_m", "splits", "drives"):
             if key not in manifest:
@@ -197,8 +200,14 @@ class DatasetReader:
                 arrays[key] = np.load(sdir / f"{key}.npy", mmap_mode="r", allow_pickle=False)
             except ValueError as exc:
                 raise InputFileError(sdir / f"{key}.npy", f"unreadable array ({exc})") from exc
-        with np.load(sdir / "frames.npz", allow_pickle=False) as z:
-            frames = {k: z[k] for k in z.files}
+        try:
+            with np.load(sdir / "frames.npz", allow_pickle=False) as z:
+                frames = {k: z[k] for k in z.files}
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+            raise InputFileError(sdir / "frames.npz", f"unreadable (truncated or corrupt) archive ({exc})") from exc
+        missing = [f for f in FRAME_FIELDS if f not in frames]
+        if missing:
+            raise InputFileError(sdir / "frames.npz", f"lacks {', '.join(missing)}")
         n = len(frames["frame"])
         for key, arr in arrays.items():
             if arr.shape[0] != n:
