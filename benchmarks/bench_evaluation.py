@@ -39,18 +39,22 @@ def main() -> None:
     t_route = time_calls(lambda: bl.route_following(rp, H, S), n=5, warmup=1) / len(rp)
 
     batch = {"semantic": sem, "plan": sem[:, :200, :200].copy(), "route_points": rp[:64]}
-    t_warp = {p.name: time_calls(lambda p=p: perturb_batch(batch, p), n=5, warmup=1) / len(sem)
-              for p in DEFAULT_PERTURBATIONS}
+    t_warp = {
+        p.name: time_calls(lambda p=p: perturb_batch(batch, p), n=5, warmup=1) / len(sem) for p in DEFAULT_PERTURBATIONS
+    }
     t_panel = time_calls(lambda: scene_panel(sem[0], gt[0], best[0], modes[0], probs[0]), n=30)
 
-    write_result("evaluation", {
-        "metrics_all_3000_samples": summary_ms(t_metrics),
-        "compliance_per_sample_ms": float(np.median(t_compliance) / 64),
-        "route_following_per_sample_ms": float(np.median(t_route)),
-        "robustness_perturb_per_sample_ms": {k: float(np.median(v)) for k, v in t_warp.items()},
-        "scene_panel_12_modes": summary_ms(t_panel),
-        "note": "2-core machine shared with other work; figures are noisy",
-    })
+    write_result(
+        "evaluation",
+        {
+            "metrics_all_3000_samples": summary_ms(t_metrics),
+            "compliance_per_sample_ms": float(np.median(t_compliance) / 64),
+            "route_following_per_sample_ms": float(np.median(t_route)),
+            "robustness_perturb_per_sample_ms": {k: float(np.median(v)) for k, v in t_warp.items()},
+            "scene_panel_12_modes": summary_ms(t_panel),
+            "note": "2-core machine shared with other work; figures are noisy",
+        },
+    )
 
 
 if __name__ == "__main__":

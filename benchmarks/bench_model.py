@@ -26,10 +26,12 @@ BATCH = 32
 
 def make_batch(B: int, H: int, seed: int = 0) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
-    return {"semantic": torch.randint(0, 6, (B, 400, 400), generator=g, dtype=torch.uint8),
-            "plan": torch.randint(0, 3, (B, 200, 200), generator=g, dtype=torch.uint8),
-            "route_points": torch.randn(B, 50, 6, generator=g),
-            "waypoints": torch.cumsum(torch.rand(B, H, 2, generator=g) * 3, 1)}
+    return {
+        "semantic": torch.randint(0, 6, (B, 400, 400), generator=g, dtype=torch.uint8),
+        "plan": torch.randint(0, 3, (B, 200, 200), generator=g, dtype=torch.uint8),
+        "route_points": torch.randn(B, 50, 6, generator=g),
+        "waypoints": torch.cumsum(torch.rand(B, H, 2, generator=g) * 3, 1),
+    }
 
 
 def forward_flops(model: TridentNet, batch: dict[str, torch.Tensor]) -> int:
@@ -82,13 +84,18 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         "inference_compute_bound_ms": round(bound_ms, 3),
         "inference_x_over_bound": round(infer["median_ms"] / bound_ms, 2),
         "num_modes": cfg.model.num_modes,
-        "inputs": {"semantic_px": cfg.model.semantic_input_px, "plan_px": cfg.model.plan_input_px,
-                   "plan_encoder": cfg.model.plan_encoder},
+        "inputs": {
+            "semantic_px": cfg.model.semantic_input_px,
+            "plan_px": cfg.model.plan_input_px,
+            "plan_encoder": cfg.model.plan_encoder,
+        },
     }
-    print(f"[{name}] {n_params / 1e6:.2f} M params, {train_flops / 1e6:.0f} MFLOP/train sample: "
-          f"{sps:.0f} samples/s (compute bound {bound_sps:.0f}/s at {MACHINE_GFLOPS:.0f} GFLOP/s, "
-          f"{100 * sps / bound_sps:.0f}% of it); inference batch 1 median {infer['median_ms']:.2f} ms "
-          f"p99 {infer['p99_ms']:.2f} ms (bound {bound_ms:.2f} ms, {infer['median_ms'] / bound_ms:.1f}x)")
+    print(
+        f"[{name}] {n_params / 1e6:.2f} M params, {train_flops / 1e6:.0f} MFLOP/train sample: "
+        f"{sps:.0f} samples/s (compute bound {bound_sps:.0f}/s at {MACHINE_GFLOPS:.0f} GFLOP/s, "
+        f"{100 * sps / bound_sps:.0f}% of it); inference batch 1 median {infer['median_ms']:.2f} ms "
+        f"p99 {infer['p99_ms']:.2f} ms (bound {bound_ms:.2f} ms, {infer['median_ms'] / bound_ms:.1f}x)"
+    )
     return fig
 
 

@@ -205,8 +205,11 @@ def parse_override(cls: type, item: str) -> tuple[str, Any]:
     if isinstance(value, str) and _accepts(tp, float):
         with contextlib.suppress(ValueError):
             value = float(value)
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and _accepts(tp, str) and not _accepts(
-        tp, float
+    if (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and _accepts(tp, str)
+        and not _accepts(tp, float)
     ):
         value = raw.strip()
     return key, value

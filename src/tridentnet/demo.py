@@ -36,8 +36,13 @@ class DemoPlan:
     @classmethod
     def make(cls, quick: bool, seed: int = 0) -> DemoPlan:
         if quick:
-            return cls(world_preset="small", train_overrides=("train.epochs=3",), seed=seed,
-                       robustness_samples=200, figures_n=4)
+            return cls(
+                world_preset="small",
+                train_overrides=("train.epochs=3",),
+                seed=seed,
+                robustness_samples=200,
+                figures_n=4,
+            )
         return cls(seed=seed)
 
 
@@ -65,8 +70,10 @@ def _world(out: Path, plan: DemoPlan) -> Path:
         world = World(world_dir)  # verifies checksums; a damaged world is an error, not silently reused
         wanted = f"synth-{plan.world_preset}-seed{plan.seed}"  # the name synthesize_world gives it
         if world.manifest.name != wanted:
-            raise TridentnetError(f"{out}: holds a demo of world {world.manifest.name!r}, not {wanted!r} "
-                                  "(choose another --out, or delete it)")
+            raise TridentnetError(
+                f"{out}: holds a demo of world {world.manifest.name!r}, not {wanted!r} "
+                "(choose another --out, or delete it)"
+            )
         print(f"world: reusing {world_dir}", file=sys.stderr)
         return world_dir
     synthesize_world(world_dir, preset=plan.world_preset, seed=plan.seed)
@@ -94,8 +101,9 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
 
         stored = read_checkpoint(run_dir / "checkpoints" / "last.pt", which="last")["config"]
         if any(stored.get(k) != to_dict(cfg)[k] for k in ("train", "loss")):
-            raise TridentnetError(f"{run_dir}: holds a run of another demo configuration "
-                                  "(choose another --out, or delete it)")
+            raise TridentnetError(
+                f"{run_dir}: holds a run of another demo configuration (choose another --out, or delete it)"
+            )
         print(f"train: continuing {run_dir}", file=sys.stderr)
     return main(cfg, data_dir, run_dir, resume=resume, overrides=plan.train_overrides)
 
@@ -105,9 +113,14 @@ def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
     from tridentnet.evaluation.runner import evaluate_run
 
     return evaluate_run(
-        out / "run", data_dir, split="test", out_path=out / "metrics.json",
-        predictions_path=out / "predictions.npz", markdown_path=out / "metrics.md",
-        perturbations=DEFAULT_PERTURBATIONS, robustness_max_samples=plan.robustness_samples,
+        out / "run",
+        data_dir,
+        split="test",
+        out_path=out / "metrics.json",
+        predictions_path=out / "predictions.npz",
+        markdown_path=out / "metrics.md",
+        perturbations=DEFAULT_PERTURBATIONS,
+        robustness_max_samples=plan.robustness_samples,
     )
 
 
@@ -118,8 +131,16 @@ def _visualize(out: Path, data_dir: Path, plan: DemoPlan, evaluation) -> dict:
 
     reader = DatasetReader(data_dir)
     model, _, _ = load_run_model(out / "run", reader=reader)
-    return visualize_model(model, reader.split("test"), reader.horizon, reader.spacing_m, out / "figures",
-                           n=plan.figures_n, run_dir=out / "run", arrays=evaluation.arrays)
+    return visualize_model(
+        model,
+        reader.split("test"),
+        reader.horizon,
+        reader.spacing_m,
+        out / "figures",
+        n=plan.figures_n,
+        run_dir=out / "run",
+        arrays=evaluation.arrays,
+    )
 
 
 def _verdict(metrics: dict) -> list[str]:
@@ -136,8 +157,10 @@ def _verdict(metrics: dict) -> list[str]:
     for key, label in (("ade_full_m", "ADE_FULL"), ("ade_half_m", "ADE_HALF")):
         ours, paper = metrics[key], PAPER_H10S3[key]
         rel = "below" if ours < paper else "above"
-        lines.append(f"- {label} {ours:.3f} m is {rel} the paper's {paper:.3f} m (different data: the paper's is "
-                     "UC San Diego campus driving, ours the synthetic campus).")
+        lines.append(
+            f"- {label} {ours:.3f} m is {rel} the paper's {paper:.3f} m (different data: the paper's is "
+            "UC San Diego campus driving, ours the synthetic campus)."
+        )
     return lines
 
 

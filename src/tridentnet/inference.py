@@ -89,9 +89,14 @@ class TrajectoryGenerator:
         return np.ascontiguousarray(a, dtype=dtype)
 
     @torch.inference_mode()
-    def generate(self, semantic_crop_ids: np.ndarray, plan_codes: np.ndarray | None = None,
-                 route_points: np.ndarray | None = None, n_samples: int = 20,
-                 seed: int | None = None) -> GenerationResult:
+    def generate(
+        self,
+        semantic_crop_ids: np.ndarray,
+        plan_codes: np.ndarray | None = None,
+        route_points: np.ndarray | None = None,
+        n_samples: int = 20,
+        seed: int | None = None,
+    ) -> GenerationResult:
         """Trajectories for one frame.
 
         Args:
@@ -122,9 +127,14 @@ class TrajectoryGenerator:
             samples = mu + (torch.linalg.cholesky(cov) @ noise.unsqueeze(-1)).squeeze(-1)
         np_ = lambda t: t.detach().float().cpu().numpy()  # noqa: E731
         return GenerationResult(
-            best_xy_m=np_(out["best_xy"][0]), best_cov_m2=np_(out["best_cov"][0]), best_mode=int(out["best_mode"][0]),
-            modes_xy_m=np_(out["modes_xy"][0]), modes_cov_m2=np_(out["modes_cov"][0]), mode_probs=np_(probs),
-            samples_xy_m=np_(samples), samples_mode=modes.cpu().numpy(),
+            best_xy_m=np_(out["best_xy"][0]),
+            best_cov_m2=np_(out["best_cov"][0]),
+            best_mode=int(out["best_mode"][0]),
+            modes_xy_m=np_(out["modes_xy"][0]),
+            modes_cov_m2=np_(out["modes_cov"][0]),
+            mode_probs=np_(probs),
+            samples_xy_m=np_(samples),
+            samples_mode=modes.cpu().numpy(),
         )
 
 
@@ -172,8 +182,9 @@ class OnlinePlanner:
         self.semantic_map = semantic_map
         self.graph = load_road_graph(osm_path, projection=projection)
         self.router = Router(self.graph)
-        self.renderer = GlobalPlanRenderer(self.graph, size_px=self.spec.plan_size_px,
-                                           resolution_m_per_px=self.spec.plan_resolution_m_per_px)
+        self.renderer = GlobalPlanRenderer(
+            self.graph, size_px=self.spec.plan_size_px, resolution_m_per_px=self.spec.plan_resolution_m_per_px
+        )
         self._inputs = None
 
     @classmethod
@@ -189,8 +200,13 @@ class OnlinePlanner:
         """Set (or change) the goal, local metres (``graph.projection.to_local(lat, lon)`` converts a GPS goal)."""
         from tridentnet.data.frame_inputs import FrameInputs
 
-        self._inputs = FrameInputs(self.semantic_map, self.router, self.renderer,
-                                   np.asarray(destination_xy_local_m, dtype=np.float64), self.spec)
+        self._inputs = FrameInputs(
+            self.semantic_map,
+            self.router,
+            self.renderer,
+            np.asarray(destination_xy_local_m, dtype=np.float64),
+            self.spec,
+        )
 
     def step(self, pose, gps_pose=None, n_samples: int = 0, seed: int | None = None) -> PlannedFrame:
         """One frame: ``pose`` is the precise (map-localised) Pose2 in the local frame, ``gps_pose`` the GPS/IMU
@@ -198,6 +214,5 @@ class OnlinePlanner:
         if self._inputs is None:
             raise TridentnetError("online planner: call set_destination() before step()")
         frame = self._inputs.frame(pose, pose if gps_pose is None else gps_pose)
-        result = self.generator.generate(frame.semantic, frame.plan, frame.route_points, n_samples=n_samples,
-                                         seed=seed)
+        result = self.generator.generate(frame.semantic, frame.plan, frame.route_points, n_samples=n_samples, seed=seed)
         return PlannedFrame(result, pose.to_parent(result.best_xy_m), frame)

@@ -20,7 +20,20 @@ def small_world(tmp_path_factory):
 def built_dataset(small_world, tmp_path_factory):
     """Path of the H10-S3 dataset of ``small_world``, built in-process through the CLI with one worker."""
     out = tmp_path_factory.mktemp("dataset") / "h10s3"
-    rc = main(["dataset", "build", "--world", str(small_world), "--out", str(out), "--preset", "h10s3",
-               "--workers", "1", "--quiet"])
+    rc = main(
+        [
+            "dataset",
+            "build",
+            "--world",
+            str(small_world),
+            "--out",
+            str(out),
+            "--preset",
+            "h10s3",
+            "--workers",
+            "1",
+            "--quiet",
+        ]
+    )
     assert rc == 0
     return out

@@ -66,8 +66,10 @@ def test_round_trip(built_dataset, exported, tmp_path, capsys):
     assert cv2.imread(str(next((seqs[0] / "routed").glob("*.png")))).shape == (200, 200, 3)
 
     back = tmp_path / "back"
-    assert main(["dataset", "import", str(v1), "--format", "avl-v1", "--out", str(back), "--preset", "h10s3",
-                 "--quiet"]) == 0
+    assert (
+        main(["dataset", "import", str(v1), "--format", "avl-v1", "--out", str(back), "--preset", "h10s3", "--quiet"])
+        == 0
+    )
     a, b = DatasetReader(built_dataset), DatasetReader(back)
     assert b.manifest["splits"] == a.manifest["splits"]
     assert b.manifest["manoeuvres"] == a.manifest["manoeuvres"]

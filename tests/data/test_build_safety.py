@@ -21,8 +21,11 @@ from tridentnet.world.format import World
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def error_line(capsys) -> str:
@@ -33,8 +36,20 @@ def error_line(capsys) -> str:
 
 
 def build(world: Path, out: Path, *extra: str) -> int:
-    return main(["dataset", "build", "--world", str(world), "--out", str(out), "--quiet", "--workers", "1",
-                 *(extra or ("--preset", "h10s3"))])
+    return main(
+        [
+            "dataset",
+            "build",
+            "--world",
+            str(world),
+            "--out",
+            str(out),
+            "--quiet",
+            "--workers",
+            "1",
+            *(extra or ("--preset", "h10s3")),
+        ]
+    )
 
 
 def user_world(small_world: Path, dest: Path) -> Path:
@@ -173,8 +188,10 @@ def test_a_build_where_most_samples_get_no_route_fails(small_world, tmp_path, ca
     xy = np.concatenate([d.xy_m for d in w.drives()])
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     # two short roads at opposite corners: their extent covers the drives, but the drives are far from them
-    ways = [w.projection.to_latlon(np.array([lo, lo + [20.0, 0.0]])),
-            w.projection.to_latlon(np.array([hi, hi - [20.0, 0.0]]))]
+    ways = [
+        w.projection.to_latlon(np.array([lo, lo + [20.0, 0.0]])),
+        w.projection.to_latlon(np.array([hi, hi - [20.0, 0.0]])),
+    ]
     (world / "roads.osm").write_text(osm_xml(ways))
     assert build(world, tmp_path / "d") == 2
     line = error_line(capsys)
@@ -237,12 +254,15 @@ def test_header_only_drive_log_says_no_rows(small_world, tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------------- 6. seeds
-@pytest.mark.parametrize("argv", [
-    ["world", "synth", "--out", "X", "--seed", "-1"],
-    ["world", "import", "lanelet2", "f.osm", "--out", "X", "--seed", "-3"],
-    ["world", "import", "av2", "p", "--out", "X", "--seed=-1"],
-    ["dataset", "build", "--world", "W", "--out", "X", "--preset", "h10s3", "--split-seed", "-1"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["world", "synth", "--out", "X", "--seed", "-1"],
+        ["world", "import", "lanelet2", "f.osm", "--out", "X", "--seed", "-3"],
+        ["world", "import", "av2", "p", "--out", "X", "--seed=-1"],
+        ["dataset", "build", "--world", "W", "--out", "X", "--preset", "h10s3", "--split-seed", "-1"],
+    ],
+)
 def test_negative_seeds_are_usage_errors(argv, tmp_path, capsys):
     argv = [str(tmp_path / a) if a in ("X", "W") else a for a in argv]
     with pytest.raises(SystemExit) as exc:

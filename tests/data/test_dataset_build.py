@@ -20,8 +20,11 @@ from tridentnet.world.format import World
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def info_json(path: Path, capsys) -> dict:
@@ -36,11 +39,13 @@ def test_info_values(built_dataset, capsys):
     assert info["horizon"] == 10 and info["spacing_m"] == 3.0
     # counts against the shards themselves
     for split in ("train", "test"):
-        n = sum(len(np.load(built_dataset / "shards" / d / "waypoints.npy", mmap_mode="r"))
-                for d in info[f"{split}_drives"])
+        n = sum(
+            len(np.load(built_dataset / "shards" / d / "waypoints.npy", mmap_mode="r")) for d in info[f"{split}_drives"]
+        )
         assert n == info[f"n_{split}"] > 0
-        labels = np.concatenate([np.load(built_dataset / "shards" / d / "frames.npz")["manoeuvre"]
-                                 for d in info[f"{split}_drives"]])
+        labels = np.concatenate(
+            [np.load(built_dataset / "shards" / d / "frames.npz")["manoeuvre"] for d in info[f"{split}_drives"]]
+        )
         counts = np.bincount(labels, minlength=len(MANOEUVRE_NAMES))
         assert info["manoeuvres"][split] == {name: int(counts[i]) for i, name in enumerate(MANOEUVRE_NAMES)}
     # split by drive, disjoint, about 2:1 by samples
@@ -74,7 +79,7 @@ def test_every_sample_obeys_the_rule(built_dataset, small_world):
             drive = world.load_drive(drive_id)
             np.testing.assert_allclose(drive.xy_m[frame[k]], pose_xy[k], atol=1e-9)
             local = Pose2(*pose_xy[k], pose_yaw[k]).to_parent(wp[k])
-            path = drive.xy_m[frame[k]:]
+            path = drive.xy_m[frame[k] :]
             d = np.min(np.linalg.norm(path[None, :, :] - local[:, None, :], axis=2), axis=1)
             assert np.all(d < 0.5), d  # on the polyline of 10 Hz poses (≤ ~0.8 m apart)
 
@@ -104,8 +109,24 @@ def test_images(built_dataset, small_world):
 def test_deterministic_across_workers_and_resumable(built_dataset, small_world, tmp_path):
     reference = tree_digest(built_dataset)
     out = tmp_path / "two"
-    assert main(["dataset", "build", "--world", str(small_world), "--out", str(out), "--preset", "h10s3",
-                 "--workers", "2", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "dataset",
+                "build",
+                "--world",
+                str(small_world),
+                "--out",
+                str(out),
+                "--preset",
+                "h10s3",
+                "--workers",
+                "2",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert tree_digest(out) == reference
     # interrupt: a shard gone, a stale temporary folder, no manifest
     victim = sorted((out / "shards").iterdir())[1]
@@ -118,16 +139,18 @@ def test_deterministic_across_workers_and_resumable(built_dataset, small_world, 
         DatasetReader(out)
     untouched = sorted((out / "shards").glob("[!.]*"))[0] / "semantic.npy"
     mtime = untouched.stat().st_mtime_ns
-    assert main(["dataset", "build", "--world", str(small_world), "--out", str(out), "--preset", "h10s3",
-                 "--quiet"]) == 0
+    assert (
+        main(["dataset", "build", "--world", str(small_world), "--out", str(out), "--preset", "h10s3", "--quiet"]) == 0
+    )
     assert tree_digest(out) == reference
     assert untouched.stat().st_mtime_ns == mtime  # complete shards were skipped, not rewritten
 
 
 def test_h15s2_and_custom_rule(small_world, tmp_path, capsys):
     out = tmp_path / "h15s2"
-    assert main(["dataset", "build", "--world", str(small_world), "--out", str(out), "--preset", "h15s2",
-                 "--quiet"]) == 0
+    assert (
+        main(["dataset", "build", "--world", str(small_world), "--out", str(out), "--preset", "h15s2", "--quiet"]) == 0
+    )
     info = info_json(out, capsys)
     assert (info["horizon"], info["spacing_m"]) == (15, 2.0)
     wp = DatasetReader(out).split("test").get([0])["waypoints"]

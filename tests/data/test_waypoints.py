@@ -99,5 +99,6 @@ def test_stops_in_the_log_do_not_matter():
     xy, yaw = paths.path_from_segments([("line", 10.0), ("arc", 12.0, 90.0), ("line", 30.0)], step_m=0.5)
     with_stop_xy = np.vstack([xy[:30], np.repeat(xy[30:31], 25, axis=0), xy[31:]])
     with_stop_yaw = np.concatenate([yaw[:30], np.repeat(yaw[30:31], 25), yaw[31:]])
-    np.testing.assert_allclose(waypoints_ego(with_stop_xy, with_stop_yaw, 0, 10, 3.0),
-                               waypoints_ego(xy, yaw, 0, 10, 3.0), atol=1e-9)
+    np.testing.assert_allclose(
+        waypoints_ego(with_stop_xy, with_stop_yaw, 0, 10, 3.0), waypoints_ego(xy, yaw, 0, 10, 3.0), atol=1e-9
+    )

@@ -24,9 +24,42 @@ def tiny_run(tmp_path_factory) -> TinyRun:
     root = tmp_path_factory.mktemp("eval_e2e")
     world, dataset, run = root / "world", root / "h10s3", root / "run"
     synthesize_world(world, preset="small", seed=0)
-    assert main(["dataset", "build", "--world", str(world), "--out", str(dataset), "--preset", "h10s3",
-                 "--workers", "1", "--quiet"]) == 0
-    assert main(["train", "--data", str(dataset), "--out", str(run),
-                 "--set", "train.epochs=1", "--set", "train.batch_size=32",
-                 "--set", "data.max_train_samples=128", "--set", "data.max_val_samples=32"]) == 0
+    assert (
+        main(
+            [
+                "dataset",
+                "build",
+                "--world",
+                str(world),
+                "--out",
+                str(dataset),
+                "--preset",
+                "h10s3",
+                "--workers",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(dataset),
+                "--out",
+                str(run),
+                "--set",
+                "train.epochs=1",
+                "--set",
+                "train.batch_size=32",
+                "--set",
+                "data.max_train_samples=128",
+                "--set",
+                "data.max_val_samples=32",
+            ]
+        )
+        == 0
+    )
     return TinyRun(world, dataset, run)

@@ -16,17 +16,44 @@ from tridentnet.evaluation.report import load_predictions
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("evaluation_tiny_run")]  # one trained run per worker
 
-ISSUE_KEYS = ["ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll", "compliance",
-              "n_samples", "per_manoeuvre", "baselines", "inference_ms_per_frame", "robustness",
-              "model_selected_on_split"]
+ISSUE_KEYS = [
+    "ade_full_m",
+    "ade_half_m",
+    "fde_m",
+    "mde_m",
+    "min_ade_k_m",
+    "min_fde_k_m",
+    "nll",
+    "compliance",
+    "n_samples",
+    "per_manoeuvre",
+    "baselines",
+    "inference_ms_per_frame",
+    "robustness",
+    "model_selected_on_split",
+]
 
 
 @pytest.fixture(scope="module")
 def evaluated(tiny_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("evaluate")
-    rc = main(["evaluate", "--run", str(tiny_run.run), "--data", str(tiny_run.dataset), "--out",
-               str(out / "metrics.json"), "--predictions", str(out / "preds.npz"), "--robustness-samples", "16",
-               "--timing-frames", "5"])
+    rc = main(
+        [
+            "evaluate",
+            "--run",
+            str(tiny_run.run),
+            "--data",
+            str(tiny_run.dataset),
+            "--out",
+            str(out / "metrics.json"),
+            "--predictions",
+            str(out / "preds.npz"),
+            "--robustness-samples",
+            "16",
+            "--timing-frames",
+            "5",
+        ]
+    )
     assert rc == 0
     return out
 
@@ -53,18 +80,21 @@ def test_predictions_reproduce_the_metrics(evaluated, tiny_run):
     split = DatasetReader(tiny_run.dataset).split("test")
     np.testing.assert_array_equal(z["sample_ids"], split.sample_ids)
     np.testing.assert_allclose(z["gt_xy_ego"], split.get(np.arange(len(split)))["waypoints"], atol=1e-6)
-    agg = mt.aggregate(mt.per_sample_metrics(z["gt_xy_ego"], z["pred_xy_ego"], z["modes_xy_ego"],
-                                             z["modes_cov_ego"], z["mode_probs"]))
+    agg = mt.aggregate(
+        mt.per_sample_metrics(z["gt_xy_ego"], z["pred_xy_ego"], z["modes_xy_ego"], z["modes_cov_ego"], z["mode_probs"])
+    )
     for key in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll"):
         assert agg[key] == pytest.approx(m[key], rel=1e-9)
     # the baselines recomputed independently from the dataset
     batch = split.get(np.arange(len(split)))
     route_xy, _ = bl.route_following(batch["route_points"], 10, 3.0)
     assert mt.aggregate(mt.per_sample_metrics(batch["waypoints"], route_xy))["ade_full_m"] == pytest.approx(
-        m["baselines"]["route_following"]["ade_full_m"], rel=1e-9)
+        m["baselines"]["route_following"]["ade_full_m"], rel=1e-9
+    )
     const = bl.constant_heading(len(split), 10, 3.0)
     assert mt.aggregate(mt.per_sample_metrics(batch["waypoints"], const))["fde_m"] == pytest.approx(
-        m["baselines"]["constant_heading"]["fde_m"], rel=1e-9)
+        m["baselines"]["constant_heading"]["fde_m"], rel=1e-9
+    )
 
 
 def test_ground_truth_lies_on_the_road_of_its_crop(evaluated, tiny_run):
@@ -80,8 +110,21 @@ def test_ground_truth_lies_on_the_road_of_its_crop(evaluated, tiny_run):
 
 
 def test_visualize_writes_the_figures(tiny_run, tmp_path):
-    rc = main(["visualize", "--run", str(tiny_run.run), "--data", str(tiny_run.dataset), "--out", str(tmp_path),
-               "--n", "2", "--error-samples", "32"])
+    rc = main(
+        [
+            "visualize",
+            "--run",
+            str(tiny_run.run),
+            "--data",
+            str(tiny_run.dataset),
+            "--out",
+            str(tmp_path),
+            "--n",
+            "2",
+            "--error-samples",
+            "32",
+        ]
+    )
     assert rc == 0
     for name in ("figure6.png", "loss_curves.png", "error_by_waypoint.png"):
         assert cv2.imread(str(tmp_path / name)) is not None, name
@@ -90,8 +133,24 @@ def test_visualize_writes_the_figures(tiny_run, tmp_path):
 
 def test_evaluate_refuses_a_dataset_of_another_horizon(tiny_run, tmp_path, capsys):
     other = tmp_path / "h15s2"
-    assert main(["dataset", "build", "--world", str(tiny_run.world), "--out", str(other), "--preset", "h15s2",
-                 "--workers", "1", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "dataset",
+                "build",
+                "--world",
+                str(tiny_run.world),
+                "--out",
+                str(other),
+                "--preset",
+                "h15s2",
+                "--workers",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     rc = main(["evaluate", "--run", str(tiny_run.run), "--data", str(other), "--out", str(tmp_path / "m.json")])
     err = capsys.readouterr().err.strip().splitlines()
@@ -99,7 +158,16 @@ def test_evaluate_refuses_a_dataset_of_another_horizon(tiny_run, tmp_path, capsy
 
 
 def test_evaluate_missing_dataset_is_one_line(tmp_path, capsys):
-    rc = main(["evaluate", "--run", str(tmp_path / "run"), "--data", str(tmp_path / "nope"), "--out",
-               str(tmp_path / "m.json")])
+    rc = main(
+        [
+            "evaluate",
+            "--run",
+            str(tmp_path / "run"),
+            "--data",
+            str(tmp_path / "nope"),
+            "--out",
+            str(tmp_path / "m.json"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "nope" in err[0]

@@ -128,16 +128,20 @@ def test_compliance_on_hand_made_crop():
     sem[0, 100, 200] = LANE_MARKING
     # ego (2.0, 1.0) m → u = 200 - 1.0/0.2 = 195, v = 200 - 2.0/0.2 = 190
     sem[0, 190, 180] = CROSSWALK  # ego (2.0, 4.0): u = 180
-    pts = np.array([[
-        [10.0, 0.0],  # road
-        [20.0, 0.0],  # lane marking at v = 100
-        [2.0, 4.0],  # crosswalk pixel
-        [2.0, 4.2],  # sidewalk beside it (u = 179)
-        [5.0, 2.0],  # u = 190: road's last column on the left
-        [5.0, 2.2],  # u = 189: sidewalk
-        [45.0, 0.0],  # v = -25: outside the crop → not compliant
-        [5.0, -2.0],  # u = 210: road
-    ]])
+    pts = np.array(
+        [
+            [
+                [10.0, 0.0],  # road
+                [20.0, 0.0],  # lane marking at v = 100
+                [2.0, 4.0],  # crosswalk pixel
+                [2.0, 4.2],  # sidewalk beside it (u = 179)
+                [5.0, 2.0],  # u = 190: road's last column on the left
+                [5.0, 2.2],  # u = 189: sidewalk
+                [45.0, 0.0],  # v = -25: outside the crop → not compliant
+                [5.0, -2.0],  # u = 210: road
+            ]
+        ]
+    )
     assert mt.per_sample_compliance(pts, sem)[0] == pytest.approx(5 / 8)
     ok = [mt.per_sample_compliance(pts[:, i : i + 1], sem)[0] for i in range(8)]
     assert ok == [1.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0]

@@ -63,22 +63,43 @@ class StubModel:
         modes = torch.stack([straight, straight + torch.tensor([0.0, 4.0])], dim=1)
         cov = torch.eye(2).expand(b, K, H, 2, 2)
         probs = torch.tensor([[0.7, 0.3]]).expand(b, K)
-        return {"best_xy": modes[:, 0], "best_cov": cov[:, 0], "modes_xy": modes, "modes_cov": cov,
-                "mode_probs": probs}
+        return {"best_xy": modes[:, 0], "best_cov": cov[:, 0], "modes_xy": modes, "modes_cov": cov, "mode_probs": probs}
 
 
 @pytest.fixture(scope="module")
 def result():
-    return evaluate_model(StubModel(), FakeSplit(9), H, S, batch_size=4, lane_offset_m=0.0, timing_frames=3,
-                          perturbations=(Perturbation("fwd", "reference", dx_m=1.0),
-                                         Perturbation("cal", "calibration", dy_m=0.5, dyaw_deg=2.0)),
-                          progress=False)
+    return evaluate_model(
+        StubModel(),
+        FakeSplit(9),
+        H,
+        S,
+        batch_size=4,
+        lane_offset_m=0.0,
+        timing_frames=3,
+        perturbations=(
+            Perturbation("fwd", "reference", dx_m=1.0),
+            Perturbation("cal", "calibration", dy_m=0.5, dyaw_deg=2.0),
+        ),
+        progress=False,
+    )
 
 
 def test_metrics_document_has_exactly_the_issue_keys(result):
-    assert list(result.metrics) == ["ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m",
-                                    "nll", "compliance", "n_samples", "per_manoeuvre", "baselines",
-                                    "inference_ms_per_frame", "robustness"]
+    assert list(result.metrics) == [
+        "ade_full_m",
+        "ade_half_m",
+        "fde_m",
+        "mde_m",
+        "min_ade_k_m",
+        "min_fde_k_m",
+        "nll",
+        "compliance",
+        "n_samples",
+        "per_manoeuvre",
+        "baselines",
+        "inference_ms_per_frame",
+        "robustness",
+    ]
     assert set(result.metrics["baselines"]) == {"route_following", "constant_heading", "posterior_best_mode"}
     assert set(result.metrics["per_manoeuvre"]) == {"straight", "left", "right", "u_turn", "curve"}
     json.dumps(result.metrics)  # serialisable
@@ -133,8 +154,7 @@ def test_predictions_file_recomputes_the_metrics(result, tmp_path):
     z = load_predictions(path)
     assert z["gt_xy_ego"].shape == (9, H, 2) and z["modes_xy_ego"].shape == (9, K, H, 2)
     assert z["mode_probs"].shape == (9, K) and z["sample_ids"].tolist() == list(range(1000, 1009))
-    ps = mt.per_sample_metrics(z["gt_xy_ego"], z["pred_xy_ego"], z["modes_xy_ego"], z["modes_cov_ego"],
-                               z["mode_probs"])
+    ps = mt.per_sample_metrics(z["gt_xy_ego"], z["pred_xy_ego"], z["modes_xy_ego"], z["modes_cov_ego"], z["mode_probs"])
     agg = mt.aggregate(ps)
     for key in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll"):
         assert agg[key] == pytest.approx(result.metrics[key])

@@ -77,8 +77,11 @@ def test_restore_predictions_inverts_the_reference_move():
     cov_ego = np.broadcast_to(np.diag([1.0, 0.25]), (2, 3, 4, 2, 2))
     ref_from_ego = p.pose.inverse_matrix()
     rot = ref_from_ego[:2, :2]
-    pred_ref = {"modes_xy": ego_xy @ rot.T + ref_from_ego[:2, 2], "modes_cov": rot @ cov_ego @ rot.T,
-                "mode_probs": np.full((2, 3), 1 / 3)}
+    pred_ref = {
+        "modes_xy": ego_xy @ rot.T + ref_from_ego[:2, 2],
+        "modes_cov": rot @ cov_ego @ rot.T,
+        "mode_probs": np.full((2, 3), 1 / 3),
+    }
     back = restore_predictions(pred_ref, p)
     np.testing.assert_allclose(back["modes_xy"], ego_xy, atol=1e-12)
     np.testing.assert_allclose(back["modes_cov"], cov_ego, atol=1e-12)

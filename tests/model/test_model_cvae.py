@@ -11,8 +11,15 @@ from tridentnet.model.config import ModelConfig
 from tridentnet.model.cvae import TridentNet, bounded_logits
 from tridentnet.model.loss import LossConfig, tridentnet_loss
 
-TINY = dict(conv_channels=(8, 8, 8, 8), image_feature_dim=32, fusion_hidden=32, map_code_dim=32, decoder_hidden=32,
-            route_points_hidden=32, future_hidden=8)
+TINY = dict(
+    conv_channels=(8, 8, 8, 8),
+    image_feature_dim=32,
+    fusion_hidden=32,
+    map_code_dim=32,
+    decoder_hidden=32,
+    route_points_hidden=32,
+    future_hidden=8,
+)
 
 
 def random_batch(B: int, H: int, seed: int = 0) -> dict[str, torch.Tensor]:
@@ -57,8 +64,9 @@ def test_output_shapes(plan_encoder):
 def test_default_model_shapes_and_reference_size():
     out = TridentNet(ModelConfig())(random_batch(2, 10))
     assert out["modes_xy"].shape == (2, 12, 10, 2)
-    ref = TridentNet(ModelConfig(semantic_input_px=200, plan_input_px=200, image_feature_dim=1024,
-                                 drop_background=False))
+    ref = TridentNet(
+        ModelConfig(semantic_input_px=200, plan_input_px=200, image_feature_dim=1024, drop_background=False)
+    )
     assert ref.semantic_encoder.flat_dim == 7744
     assert ref.semantic_encoder.fc.weight.shape == (1024, 7744)
 
@@ -68,7 +76,7 @@ def test_batched_decoding_equals_per_sample():
     batch = random_batch(4, 5, seed=3)
     whole = model.predict(batch)
     for i in range(4):
-        one = model.predict({k: v[i:i + 1] for k, v in batch.items()})
+        one = model.predict({k: v[i : i + 1] for k, v in batch.items()})
         torch.testing.assert_close(one["modes_xy"][0], whole["modes_xy"][i], rtol=1e-4, atol=1e-4)
 
 
@@ -105,8 +113,15 @@ def _overfit_ade(steps: int, rho_max: float) -> tuple[float, float]:
 def _overfit_ade_run(steps: int, rho_max: float) -> tuple[float, float]:
     torch.manual_seed(0)
     # small images and the route-points encoder keep this fast; the image path is covered by the tests above
-    cfg = ModelConfig(num_modes=3, horizon=4, semantic_size_px=100, semantic_input_px=50,
-                      plan_encoder="route_points", rho_max=rho_max, **TINY)
+    cfg = ModelConfig(
+        num_modes=3,
+        horizon=4,
+        semantic_size_px=100,
+        semantic_input_px=50,
+        plan_encoder="route_points",
+        rho_max=rho_max,
+        **TINY,
+    )
     model = TridentNet(cfg)
     batch = random_batch(8, 4, seed=1)
     batch["semantic"] = batch["semantic"][:, ::4, ::4].contiguous()

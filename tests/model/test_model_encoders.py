@@ -8,9 +8,10 @@ import torch
 from tridentnet.model.encoders import ClassFractions, ConvEncoder
 
 
-@pytest.mark.parametrize(("num_classes", "size", "factor", "drop"), [(6, 400, 4, True), (6, 400, 4, False),
-                                                                      (3, 200, 2, True), (3, 200, 2, False),
-                                                                      (6, 400, 2, True)])
+@pytest.mark.parametrize(
+    ("num_classes", "size", "factor", "drop"),
+    [(6, 400, 4, True), (6, 400, 4, False), (3, 200, 2, True), (3, 200, 2, False), (6, 400, 2, True)],
+)
 def test_packed_fractions_equal_onehot_average(num_classes, size, factor, drop):
     g = torch.Generator().manual_seed(0)
     ids = torch.randint(0, num_classes, (2, size, size), generator=g, dtype=torch.uint8)

@@ -24,17 +24,20 @@ def test_extent_is_the_outer_pixel_edges(saved):
     assert smap.extent_local_m() == pytest.approx((-10.25, 18.25, -7.25, 20.25))
 
 
-@pytest.mark.parametrize("edit, problem", [
-    (lambda s: s.pop("pixel_from_local"), "lacks 'pixel_from_local'"),
-    (lambda s: s.update(pixel_from_local=[[2, 0], [0, 2]]), "3×3"),
-    (lambda s: s.update(pixel_from_local=[[2, 0, 0], [0, float("nan"), 0], [0, 0, 1]]), "finite"),
-    (lambda s: s.update(pixel_from_local=[[0, 0, 0], [0, 0, 0], [0, 0, 1]]), "invertible"),
-    (lambda s: s.update(pixel_from_local="identity"), "3×3"),
-    (lambda s: s.update(resolution_m_per_px=-1), "resolution_m_per_px"),
-    (lambda s: s.pop("shape_hw"), "lacks 'shape_hw'"),
-    (lambda s: s.update(shape_hw=4), "shape_hw"),
-    (lambda s: s.update(version="one"), "version"),
-])
+@pytest.mark.parametrize(
+    "edit, problem",
+    [
+        (lambda s: s.pop("pixel_from_local"), "lacks 'pixel_from_local'"),
+        (lambda s: s.update(pixel_from_local=[[2, 0], [0, 2]]), "3×3"),
+        (lambda s: s.update(pixel_from_local=[[2, 0, 0], [0, float("nan"), 0], [0, 0, 1]]), "finite"),
+        (lambda s: s.update(pixel_from_local=[[0, 0, 0], [0, 0, 0], [0, 0, 1]]), "invertible"),
+        (lambda s: s.update(pixel_from_local="identity"), "3×3"),
+        (lambda s: s.update(resolution_m_per_px=-1), "resolution_m_per_px"),
+        (lambda s: s.pop("shape_hw"), "lacks 'shape_hw'"),
+        (lambda s: s.update(shape_hw=4), "shape_hw"),
+        (lambda s: s.update(version="one"), "version"),
+    ],
+)
 def test_malformed_sidecar(saved, edit, problem):
     side_path = saved.with_suffix(".json")
     side = json.loads(side_path.read_text())

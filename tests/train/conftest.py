@@ -35,8 +35,16 @@ def _draw(img: np.ndarray, xy_m: np.ndarray, res: float, radius_px: int, value: 
                 img[r[ok], q[ok]] = value
 
 
-def write_fake_dataset(root: Path, n_drives: int = 3, n_per_drive: int = 24, horizon: int = 10,
-                       spacing_m: float = 3.0, seed: int = 0, semantic_px: int = 400, plan_px: int = 200) -> Path:
+def write_fake_dataset(
+    root: Path,
+    n_drives: int = 3,
+    n_per_drive: int = 24,
+    horizon: int = 10,
+    spacing_m: float = 3.0,
+    seed: int = 0,
+    semantic_px: int = 400,
+    plan_px: int = 200,
+) -> Path:
     rng = np.random.default_rng(seed)
     root.mkdir(parents=True, exist_ok=True)
     drives = []
@@ -64,10 +72,16 @@ def write_fake_dataset(root: Path, n_drives: int = 3, n_per_drive: int = 24, hor
         sdir.mkdir(parents=True, exist_ok=True)
         for name, arr in (("semantic", semantic), ("plan", plan), ("route_points", rps), ("waypoints", wps)):
             np.save(sdir / f"{name}.npy", arr)
-        frames = {"frame": np.arange(n, dtype=np.int32) * 5, "t_s": np.arange(n) * 0.5,
-                  "pose_xy_m": np.zeros((n, 2)), "pose_yaw_rad": np.zeros(n), "gps_xy_m": np.zeros((n, 2)),
-                  "gps_yaw_rad": np.zeros(n), "speed_mps": np.full(n, 5.0, np.float32),
-                  "manoeuvre": np.where(kappas > 0.02, 1, np.where(kappas < -0.02, 2, 0)).astype(np.uint8)}
+        frames = {
+            "frame": np.arange(n, dtype=np.int32) * 5,
+            "t_s": np.arange(n) * 0.5,
+            "pose_xy_m": np.zeros((n, 2)),
+            "pose_yaw_rad": np.zeros(n),
+            "gps_xy_m": np.zeros((n, 2)),
+            "gps_yaw_rad": np.zeros(n),
+            "speed_mps": np.full(n, 5.0, np.float32),
+            "manoeuvre": np.where(kappas > 0.02, 1, np.where(kappas < -0.02, 2, 0)).astype(np.uint8),
+        }
         write_npz_deterministic(sdir / "frames.npz", frames)
         write_npz_deterministic(sdir / "drive.npz", {"t_s": np.arange(n) * 0.5})
         (sdir / "shard.json").write_text(json.dumps({"drive_id": did, "drive_index": d, "n": n}))
@@ -75,12 +89,20 @@ def write_fake_dataset(root: Path, n_drives: int = 3, n_per_drive: int = 24, hor
     test_ids = [drives[-1]["id"]]
     train_ids = [d["id"] for d in drives[:-1]]
     manifest = {
-        "format": "tridentnet-dataset", "version": 1, "horizon": horizon, "spacing_m": spacing_m,
-        "images": {"semantic": {"shape_hw": [semantic_px] * 2, "resolution_m_per_px": 0.2},
-                   "plan": {"shape_hw": [plan_px] * 2, "resolution_m_per_px": 0.5}},
+        "format": "tridentnet-dataset",
+        "version": 1,
+        "horizon": horizon,
+        "spacing_m": spacing_m,
+        "images": {
+            "semantic": {"shape_hw": [semantic_px] * 2, "resolution_m_per_px": 0.2},
+            "plan": {"shape_hw": [plan_px] * 2, "resolution_m_per_px": 0.5},
+        },
         "route_points": {"n_each": 25, "spacing_m": 2.0},
-        "drives": drives, "splits": {"train": train_ids, "test": test_ids},
-        "n_train": n_per_drive * len(train_ids), "n_test": n_per_drive, "manoeuvres": {},
+        "drives": drives,
+        "splits": {"train": train_ids, "test": test_ids},
+        "n_train": n_per_drive * len(train_ids),
+        "n_test": n_per_drive,
+        "manoeuvres": {},
         "content_sha256": hashlib.sha256(f"fake-{seed}-{n_drives}-{n_per_drive}-{horizon}".encode()).hexdigest(),
     }
     (root / "manifest.json").write_text(json.dumps(manifest))
@@ -96,5 +118,6 @@ def fake_dataset(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def fake_dataset_h15(tmp_path_factory) -> Path:
     """Like fake_dataset but H15-S2 (for the mismatch test)."""
-    return write_fake_dataset(tmp_path_factory.mktemp("ds") / "h15s2", n_drives=2, n_per_drive=8, horizon=15,
-                              spacing_m=2.0)
+    return write_fake_dataset(
+        tmp_path_factory.mktemp("ds") / "h15s2", n_drives=2, n_per_drive=8, horizon=15, spacing_m=2.0
+    )

@@ -33,10 +33,19 @@ def test_unknown_key_names_full_path(tmp_path):
 
 
 def test_set_coercion():
-    cfg = apply_overrides(from_dict(TrainConfig, {}), [
-        "train.epochs=3", "train.lr=1e-3", "train.amp=true", "train.grad_clip_norm=null", "model.num_modes=6",
-        "loss.kl_weight=2", "train.device=cuda:1", "model.plan_encoder=route_points",
-    ])
+    cfg = apply_overrides(
+        from_dict(TrainConfig, {}),
+        [
+            "train.epochs=3",
+            "train.lr=1e-3",
+            "train.amp=true",
+            "train.grad_clip_norm=null",
+            "model.num_modes=6",
+            "loss.kl_weight=2",
+            "train.device=cuda:1",
+            "model.plan_encoder=route_points",
+        ],
+    )
     assert cfg.train.epochs == 3 and isinstance(cfg.train.epochs, int)
     assert cfg.train.lr == 1e-3 and isinstance(cfg.train.lr, float)
     assert cfg.train.amp is True and cfg.train.grad_clip_norm is None

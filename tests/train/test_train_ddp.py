@@ -16,16 +16,39 @@ from tridentnet.train.distributed import DistContext
 from tridentnet.train.loop import evaluate
 from tridentnet.train.torch_data import eval_loader, train_val_datasets
 
-TINY = ["model.conv_channels=[8,8,8,8]", "model.image_feature_dim=32", "model.fusion_hidden=32",
-        "model.map_code_dim=32", "model.decoder_hidden=32", "model.num_modes=4", "train.batch_size=4",
-        "log.progress=false", "train.threads=1", "train.device=cpu", "train.epochs=2"]
+TINY = [
+    "model.conv_channels=[8,8,8,8]",
+    "model.image_feature_dim=32",
+    "model.fusion_hidden=32",
+    "model.map_code_dim=32",
+    "model.decoder_hidden=32",
+    "model.num_modes=4",
+    "train.batch_size=4",
+    "log.progress=false",
+    "train.threads=1",
+    "train.device=cpu",
+    "train.epochs=2",
+]
 
 
 @pytest.mark.slow
 def test_two_process_gloo_run(fake_dataset, tmp_path):
     out = tmp_path / "ddp"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2", "-m", "tridentnet",
-           "train", "--data", str(fake_dataset), "--out", str(out), *[a for s in TINY for a in ("--set", s)]]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc_per_node=2",
+        "-m",
+        "tridentnet",
+        "train",
+        "--data",
+        str(fake_dataset),
+        "--out",
+        str(out),
+        *[a for s in TINY for a in ("--set", s)],
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -38,8 +61,9 @@ def test_two_process_gloo_run(fake_dataset, tmp_path):
     # equal a single-process evaluation of the final weights on the same samples
     model, cfg, _ = load_checkpoint(out / "checkpoints" / "last.pt")
     _, val_ds = train_val_datasets(DatasetReader(fake_dataset), cfg.data)
-    single = evaluate(model, eval_loader(val_ds, cfg.train.batch_size), cfg.loss,
-                      DistContext(0, 1, 0, torch.device("cpu")))
+    single = evaluate(
+        model, eval_loader(val_ds, cfg.train.batch_size), cfg.loss, DistContext(0, 1, 0, torch.device("cpu"))
+    )
     assert history[-1]["val"]["ade"] == pytest.approx(single["ade"], rel=1e-5)
     assert history[-1]["val"]["fde"] == pytest.approx(single["fde"], rel=1e-5)
 
@@ -49,8 +73,21 @@ def test_two_process_run_with_fewer_validation_batches_than_ranks(fake_dataset, 
     # one validation sample: rank 1 sees no validation batch and must still join the reduction
     out = tmp_path / "ddp1"
     sets = [*TINY[:-1], "train.epochs=1", "data.max_val_samples=1"]
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2", "-m", "tridentnet",
-           "train", "--data", str(fake_dataset), "--out", str(out), *[a for s in sets for a in ("--set", s)]]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc_per_node=2",
+        "-m",
+        "tridentnet",
+        "train",
+        "--data",
+        str(fake_dataset),
+        "--out",
+        str(out),
+        *[a for s in sets for a in ("--set", s)],
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.count('"run"') == 1  # only rank 0 prints the summary

@@ -18,10 +18,20 @@ from tridentnet.train.config import resolve_config
 from tridentnet.train.loop import main, remove_stray_temp_files
 
 # batch 4 → 6 optimizer steps per epoch on the 24 training samples, about a second per epoch on 2 cores
-SETTINGS = ["model.conv_channels=[8,8,8,8]", "model.image_feature_dim=32", "model.fusion_hidden=32",
-            "model.map_code_dim=32", "model.decoder_hidden=32", "model.num_modes=4", "train.batch_size=4",
-            "log.progress=false", "log.plot=false", "log.every_steps=2", "loss.kl_anneal_steps=4",
-            "train.epochs=4"]
+SETTINGS = [
+    "model.conv_channels=[8,8,8,8]",
+    "model.image_feature_dim=32",
+    "model.fusion_hidden=32",
+    "model.map_code_dim=32",
+    "model.decoder_hidden=32",
+    "model.num_modes=4",
+    "train.batch_size=4",
+    "log.progress=false",
+    "log.plot=false",
+    "log.every_steps=2",
+    "loss.kl_anneal_steps=4",
+    "train.epochs=4",
+]
 
 
 def _cli(data: Path, out: Path, *extra: str) -> list[str]:

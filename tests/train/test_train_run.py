@@ -17,9 +17,17 @@ from tridentnet.train.config import resolve_config
 from tridentnet.train.loop import main
 from tridentnet.train.torch_data import dataset_spec
 
-TINY = ["model.conv_channels=[8,8,8,8]", "model.image_feature_dim=32", "model.fusion_hidden=32",
-        "model.map_code_dim=32", "model.decoder_hidden=32", "model.num_modes=4", "train.batch_size=8",
-        "log.progress=false", "loss.kl_anneal_steps=4"]
+TINY = [
+    "model.conv_channels=[8,8,8,8]",
+    "model.image_feature_dim=32",
+    "model.fusion_hidden=32",
+    "model.map_code_dim=32",
+    "model.decoder_hidden=32",
+    "model.num_modes=4",
+    "train.batch_size=8",
+    "log.progress=false",
+    "loss.kl_anneal_steps=4",
+]
 
 
 def tiny_cfg(*extra: str):
@@ -103,8 +111,22 @@ def test_mismatched_checkpoint_refused(trained_run, fake_dataset_h15):
 
 def test_cli_train_and_errors(fake_dataset, tmp_path, capsys):
     out = tmp_path / "cli_run"
-    rc = cli_main(["train", "--data", str(fake_dataset), "--out", str(out), "--config", "quick",
-                   *[a for s in TINY for a in ("--set", s)], "--set", "train.epochs=1", "--set", "log.plot=false"])
+    rc = cli_main(
+        [
+            "train",
+            "--data",
+            str(fake_dataset),
+            "--out",
+            str(out),
+            "--config",
+            "quick",
+            *[a for s in TINY for a in ("--set", s)],
+            "--set",
+            "train.epochs=1",
+            "--set",
+            "log.plot=false",
+        ]
+    )
     assert rc == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["epochs"] == 1
     assert (out / "checkpoints" / "best.pt").is_file() and not (out / "loss_curves.png").exists()

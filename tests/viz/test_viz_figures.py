@@ -79,15 +79,18 @@ def test_error_plot_and_loss_curves_are_written(tmp_path):
     gt = np.zeros((5, 10, 2))
     p = fg.plot_error_by_waypoint(gt, {"a": gt + 1.0, "b": gt}, tmp_path / "err.png", 3.0)
     assert cv2.imread(str(p)) is not None
-    q = fg.plot_loss_curves({"train/loss": (np.arange(3.0), np.ones(3)), "val/loss": (np.arange(3.0), np.ones(3))},
-                            tmp_path / "loss.png")
+    q = fg.plot_loss_curves(
+        {"train/loss": (np.arange(3.0), np.ones(3)), "val/loss": (np.arange(3.0), np.ones(3))}, tmp_path / "loss.png"
+    )
     assert cv2.imread(str(q)) is not None
     assert cv2.imread(str(fg.plot_loss_curves({}, tmp_path / "none.png"))) is not None
 
 
 def test_training_curves_from_history_and_tensorboard(tmp_path):
-    history = [{"epoch": 1, "step": 10, "train": {"loss": 3.0, "kl": 0.5}, "val": {"ade": 2.0}},
-               {"epoch": 2, "step": 20, "train": {"loss": 2.0, "kl": 0.4}, "val": {"ade": 1.5}}]
+    history = [
+        {"epoch": 1, "step": 10, "train": {"loss": 3.0, "kl": 0.5}, "val": {"ade": 2.0}},
+        {"epoch": 2, "step": 20, "train": {"loss": 2.0, "kl": 0.4}, "val": {"ade": 1.5}},
+    ]
     (tmp_path / "history.json").write_text(json.dumps(history))
     curves = curves_from_history(tmp_path / "history.json")
     np.testing.assert_array_equal(curves["val/ade"][0], [10.0, 20.0])

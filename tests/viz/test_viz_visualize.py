@@ -28,10 +28,15 @@ class Split:
         rp = np.zeros((len(idx), 50, 6), np.float32)
         rp[:, :, 0] = np.arange(-50, 50, 2.0)
         rp[:, :, 2] = 1.0
-        return {"semantic": np.full((len(idx), 400, 400), ROAD, np.uint8),
-                "plan": np.ones((len(idx), 200, 200), np.uint8), "route_points": rp, "waypoints": gt,
-                "manoeuvre": self.manoeuvre[idx], "speed_mps": np.ones(len(idx), np.float32),
-                "sample_id": idx.astype(np.int64) + 500}
+        return {
+            "semantic": np.full((len(idx), 400, 400), ROAD, np.uint8),
+            "plan": np.ones((len(idx), 200, 200), np.uint8),
+            "route_points": rp,
+            "waypoints": gt,
+            "manoeuvre": self.manoeuvre[idx],
+            "speed_mps": np.ones(len(idx), np.float32),
+            "sample_id": idx.astype(np.int64) + 500,
+        }
 
 
 class Stub:
@@ -53,8 +58,16 @@ def test_choose_samples_spreads_over_each_manoeuvre():
 
 
 def test_visualize_model_writes_every_figure(tmp_path):
-    written = visualize_model(Stub(), Split(8), H, S, tmp_path, n=2, progress=False,
-                              manoeuvre_names=("straight", "left", "right", "u_turn", "curve"))
+    written = visualize_model(
+        Stub(),
+        Split(8),
+        H,
+        S,
+        tmp_path,
+        n=2,
+        progress=False,
+        manoeuvre_names=("straight", "left", "right", "u_turn", "curve"),
+    )
     for name in ("grid_straight", "grid_left", "grid_right", "grid_curve", "figure6", "error_by_waypoint"):
         assert cv2.imread(str(written[name])) is not None, name
     assert "grid_u_turn" not in written and "loss_curves" not in written

@@ -185,23 +185,46 @@ def make_scenario(shared_data, root, scenario_id="0a1b2c3d-test"):
     yaw = np.interp(ts, t, np.unwrap(yaw_from_quaternion(raw["qw"], raw["qx"], raw["qy"], raw["qz"])))
     tracks = {
         "AV": ("vehicle", x, y, yaw),
-        "follower": ("vehicle", np.interp(ts - 2.0, t, raw["tx_m"]), np.interp(ts - 2.0, t, raw["ty_m"]),
-                     np.interp(ts - 2.0, t, np.unwrap(yaw_from_quaternion(raw["qw"], raw["qx"], raw["qy"],
-                                                                          raw["qz"])))),
+        "follower": (
+            "vehicle",
+            np.interp(ts - 2.0, t, raw["tx_m"]),
+            np.interp(ts - 2.0, t, raw["ty_m"]),
+            np.interp(ts - 2.0, t, np.unwrap(yaw_from_quaternion(raw["qw"], raw["qx"], raw["qy"], raw["qz"]))),
+        ),
         "parked": ("vehicle", x[0] + 5 + 0 * steps, y[0] + 0 * steps, 0 * ts),
         "walker": ("pedestrian", x[0] + 0.1 * steps, y[0] + 3 + 0 * steps, 0 * ts),
     }
-    rows: dict[str, list] = {k: [] for k in ("observed", "track_id", "object_type", "object_category", "timestep",
-                                             "position_x", "position_y", "heading", "velocity_x", "velocity_y")}
+    rows: dict[str, list] = {
+        k: []
+        for k in (
+            "observed",
+            "track_id",
+            "object_type",
+            "object_category",
+            "timestep",
+            "position_x",
+            "position_y",
+            "heading",
+            "velocity_x",
+            "velocity_y",
+        )
+    }
     for tid, (otype, tx, ty, th) in tracks.items():
         vx, vy = np.gradient(tx, 0.1), np.gradient(ty, 0.1)
         for k in steps:
-            for col, v in zip(rows, (bool(k < 50), tid, otype, 2, int(k), tx[k], ty[k], th[k], vx[k], vy[k]),
-                              strict=True):
+            for col, v in zip(
+                rows, (bool(k < 50), tid, otype, 2, int(k), tx[k], ty[k], th[k], vx[k], vy[k]), strict=True
+            ):
                 rows[col].append(v)
     n = len(rows["timestep"])
-    rows.update(scenario_id=[scenario_id] * n, start_timestamp=[0] * n, end_timestamp=[0] * n,
-                num_timestamps=[110] * n, focal_track_id=["AV"] * n, city=["PIT"] * n)
+    rows.update(
+        scenario_id=[scenario_id] * n,
+        start_timestamp=[0] * n,
+        end_timestamp=[0] * n,
+        num_timestamps=[110] * n,
+        focal_track_id=["AV"] * n,
+        city=["PIT"] * n,
+    )
     folder = root / scenario_id
     folder.mkdir(parents=True)
     pq.write_table(pa.table(rows), folder / f"scenario_{scenario_id}.parquet")

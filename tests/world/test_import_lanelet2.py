@@ -30,11 +30,19 @@ def write_map(path, nodes_xy, ways, relations):
         lat, lon = PROJ.to_latlon(np.array(xy, dtype=float))
         out.append(f"<node id='{nid}' lat='{lat:.10f}' lon='{lon:.10f}'/>")
     for wid, (refs, tags) in ways.items():
-        out.append(f"<way id='{wid}'>" + "".join(f"<nd ref='{r}'/>" for r in refs)
-                   + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items()) + "</way>")
+        out.append(
+            f"<way id='{wid}'>"
+            + "".join(f"<nd ref='{r}'/>" for r in refs)
+            + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items())
+            + "</way>"
+        )
     for rid, (members, tags) in relations.items():
-        out.append(f"<relation id='{rid}'>" + "".join(f"<member type='way' ref='{w}' role='{r}'/>" for r, w in members)
-                   + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items()) + "</relation>")
+        out.append(
+            f"<relation id='{rid}'>"
+            + "".join(f"<member type='way' ref='{w}' role='{r}'/>" for r, w in members)
+            + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items())
+            + "</relation>"
+        )
     out.append("</osm>")
     path.write_text("\n".join(out))
     return path
@@ -44,18 +52,38 @@ def write_map(path, nodes_xy, ways, relations):
 def chain_map(tmp_path):
     """Lanelets 100 → 101 along +x (4 m wide, 20 m each), 101's right bound stored reversed; a two-way
     lanelet 102 after 101; a 10 × 4 m walkway area and a vegetation area."""
-    nodes = {1: (0, 4), 2: (20, 4), 3: (40, 4), 4: (60, 4), 11: (0, 0), 12: (20, 0), 13: (40, 0), 14: (60, 0),
-             21: (0, 10), 22: (10, 10), 23: (10, 14), 24: (0, 14), 31: (30, 10), 32: (40, 10), 33: (40, 20)}
+    nodes = {
+        1: (0, 4),
+        2: (20, 4),
+        3: (40, 4),
+        4: (60, 4),
+        11: (0, 0),
+        12: (20, 0),
+        13: (40, 0),
+        14: (60, 0),
+        21: (0, 10),
+        22: (10, 10),
+        23: (10, 14),
+        24: (0, 14),
+        31: (30, 10),
+        32: (40, 10),
+        33: (40, 20),
+    }
     ways = {
-        200: ([1, 2], {"type": "line_thin", "subtype": "dashed"}), 201: ([11, 12], {"type": "line_thin",
-                                                                                     "subtype": "solid"}),
-        202: ([2, 3], {"type": "line_thin", "subtype": "solid"}), 203: ([13, 12], {"type": "curbstone"}),
-        204: ([3, 4], {"type": "virtual"}), 205: ([13, 14], {"type": "virtual"}),
-        206: ([21, 22, 23], {}), 207: ([23, 24, 21], {}), 208: ([31, 32, 33, 31], {}),
+        200: ([1, 2], {"type": "line_thin", "subtype": "dashed"}),
+        201: ([11, 12], {"type": "line_thin", "subtype": "solid"}),
+        202: ([2, 3], {"type": "line_thin", "subtype": "solid"}),
+        203: ([13, 12], {"type": "curbstone"}),
+        204: ([3, 4], {"type": "virtual"}),
+        205: ([13, 14], {"type": "virtual"}),
+        206: ([21, 22, 23], {}),
+        207: ([23, 24, 21], {}),
+        208: ([31, 32, 33, 31], {}),
     }
     road = {"type": "lanelet", "subtype": "road"}
     rels = {
-        100: ([("left", 200), ("right", 201)], road), 101: ([("left", 202), ("right", 203)], road),
+        100: ([("left", 200), ("right", 201)], road),
+        101: ([("left", 202), ("right", 203)], road),
         102: ([("left", 204), ("right", 205)], {**road, "one_way": "no"}),
         300: ([("outer", 206), ("outer", 207)], {"type": "multipolygon", "subtype": "walkway"}),
         301: ([("outer", 208)], {"type": "multipolygon", "subtype": "vegetation"}),
@@ -115,8 +143,23 @@ def test_karlsruhe_world_end_to_end(shared_data, tmp_path):
     sys.modules.setdefault("_av2_tests", helpers)
     spec.loader.exec_module(helpers)
     out = tmp_path / "ka"
-    assert helpers.run_cli(["world", "import", "lanelet2", str(shared_data(KARLSRUHE)), "--out", str(out),
-                            "--drives", "5", "--seed", "4"]) == 0
+    assert (
+        helpers.run_cli(
+            [
+                "world",
+                "import",
+                "lanelet2",
+                str(shared_data(KARLSRUHE)),
+                "--out",
+                str(out),
+                "--drives",
+                "5",
+                "--seed",
+                "4",
+            ]
+        )
+        == 0
+    )
     world = World(out)
     smap = world.semantic_map
     counts = np.bincount(smap.class_ids.ravel(), minlength=classes.NUM_CLASSES)

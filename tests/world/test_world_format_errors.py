@@ -50,12 +50,18 @@ def test_write_world_refuses_another_format(tmp_path):
     tiny_world(tmp_path / "w")  # rewriting a world is fine
 
 
-@pytest.mark.parametrize("text, problem", [
-    ('{"format": "tridentnet-world", "version": "one"}', "version"),
-    ("[1, 2, 3]", "not a tridentnet world manifest"),
-    ('{"format": "tridentnet-world", "version": 1, "name": "x", "source": "u", "origin_lat_deg": 0, '
-     '"origin_lon_deg": 0, "drives": {"a": 1}}', "drives"),
-])
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ('{"format": "tridentnet-world", "version": "one"}', "version"),
+        ("[1, 2, 3]", "not a tridentnet world manifest"),
+        (
+            '{"format": "tridentnet-world", "version": 1, "name": "x", "source": "u", "origin_lat_deg": 0, '
+            '"origin_lon_deg": 0, "drives": {"a": 1}}',
+            "drives",
+        ),
+    ],
+)
 def test_malformed_manifest(tmp_path, text, problem):
     root = tiny_world(tmp_path / "w")
     (root / "manifest.json").write_text(text)

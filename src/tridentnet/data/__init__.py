@@ -11,5 +11,12 @@ from tridentnet.data.manoeuvre import MANOEUVRE_NAMES, label_manoeuvre
 from tridentnet.data.store import DatasetReader, SplitView
 from tridentnet.data.waypoints import DriveFuture, select_spaced, waypoints_ego
 
-__all__ = ["MANOEUVRE_NAMES", "DatasetReader", "DriveFuture", "SplitView", "label_manoeuvre", "select_spaced",
-           "waypoints_ego"]
+__all__ = [
+    "MANOEUVRE_NAMES",
+    "DatasetReader",
+    "DriveFuture",
+    "SplitView",
+    "label_manoeuvre",
+    "select_spaced",
+    "waypoints_ego",
+]

@@ -80,7 +80,7 @@ def ego_box_slice(size_px: int) -> tuple[slice, slice]:
 def semantic_to_bgr(class_ids: np.ndarray) -> np.ndarray:
     """(H, W) class ids → (H, W, 3) BGR colour crop with the red ego box at the centre."""
     lut = np.zeros((256, 3), dtype=np.uint8)
-    lut[: _EGO_INDEX] = _SEMANTIC_BGR[:_EGO_INDEX]
+    lut[:_EGO_INDEX] = _SEMANTIC_BGR[:_EGO_INDEX]
     img = lut[class_ids]
     rows, cols = ego_box_slice(class_ids.shape[0])
     img[rows, cols] = EGO_BOX_BGR
@@ -111,7 +111,7 @@ def bgr_to_semantic(img_bgr: np.ndarray) -> np.ndarray:
         r0, r1 = max(rows.start - 1, 0), min(rows.stop + 1, h)
         c0, c1 = max(cols.start - 1, 0), min(cols.stop + 1, img_bgr.shape[1])
         ring = np.ones((r1 - r0, c1 - c0), dtype=bool)
-        ring[rows.start - r0: rows.stop - r0, cols.start - c0: cols.stop - c0] = False
+        ring[rows.start - r0 : rows.stop - r0, cols.start - c0 : cols.stop - c0] = False
         ring_idx = idx[r0:r1, c0:c1][ring]
         ring_idx = ring_idx[ring_idx != _EGO_INDEX]
         fill = int(np.bincount(ring_idx).argmax()) if len(ring_idx) else UNKNOWN
@@ -141,8 +141,10 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
     reader = DatasetReader(dataset_dir)
     out = Path(out_dir)
     if (out / "manifest.json").exists():  # a dataset or a world: the avl-v1 layout has no manifest
-        raise TridentnetError(f"{out}: holds a manifest.json (a tridentnet dataset or world), not an avl-v1 "
-                              "export; refusing to write over it (choose another folder)")
+        raise TridentnetError(
+            f"{out}: holds a manifest.json (a tridentnet dataset or world), not an avl-v1 "
+            "export; refusing to write over it (choose another folder)"
+        )
     m = reader.manifest
     sequences = []
     total = int(m["n_train"]) + int(m["n_test"])
@@ -155,8 +157,9 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
                     with np.load(sdir / "drive.npz", allow_pickle=False) as z:
                         xy, yaw, speed = z["xy_m"], z["yaw_rad"], z["speed_mps"]
                 except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-                    raise InputFileError(sdir / "drive.npz",
-                                         f"unreadable (truncated or corrupt) archive ({exc})") from exc
+                    raise InputFileError(
+                        sdir / "drive.npz", f"unreadable (truncated or corrupt) archive ({exc})"
+                    ) from exc
                 seq = out / shard.drive_id
                 tmp = out / f".tmp-{shard.drive_id}"
                 if tmp.exists():
@@ -176,10 +179,15 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
                         raise TridentnetError(f"{seq}: exists and is not an avl-v1 sequence; refusing to replace it")
                     shutil.rmtree(seq)
                 os.replace(tmp, seq)  # a sequence appears whole or not at all
-                sequences.append({"name": shard.drive_id, "split": split, "n_frames": len(speed),
-                                  "n_images": shard.n})
-    index = {"format": FORMAT, "written_by": "tridentnet", "horizon": reader.horizon, "spacing_m": reader.spacing_m,
-             "frame_rate_hz": FRAME_RATE_HZ, "sequences": sorted(sequences, key=lambda s: s["name"])}
+                sequences.append({"name": shard.drive_id, "split": split, "n_frames": len(speed), "n_images": shard.n})
+    index = {
+        "format": FORMAT,
+        "written_by": "tridentnet",
+        "horizon": reader.horizon,
+        "spacing_m": reader.spacing_m,
+        "frame_rate_hz": FRAME_RATE_HZ,
+        "sequences": sorted(sequences, key=lambda s: s["name"]),
+    }
     atomic_write_json(out / "sequences.json", index)
     return out
 
@@ -275,8 +283,11 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
     out = Path(out_dir)
     refuse_foreign_folder(out, DATASET_FORMAT_NAME)
     world_info = {"name": src.name, "source": FORMAT, "world_id": "", "file_sha256": {}, "n_drives": len(names)}
-    fingerprint = {"format_version": FORMAT_VERSION, "import": FORMAT, "build": {"horizon": cfg.horizon,
-                                                                                "spacing_m": cfg.spacing_m}}
+    fingerprint = {
+        "format_version": FORMAT_VERSION,
+        "import": FORMAT,
+        "build": {"horizon": cfg.horizon, "spacing_m": cfg.spacing_m},
+    }
     samples: dict[str, DriveSamples] = {}
     plans = []
     for index_i, name in enumerate(names):
@@ -322,11 +333,16 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
                 writer.plan[k] = bgr_to_plan(_read_png(seq / "routed" / f"{int(j)}.png", p_hw))
                 bar.update(1)
             writer.finish(drive, smp, fingerprint)
-    extra = {"imported_from": {"format": FORMAT, "name": src.name, "frame_rate_hz": FRAME_RATE_HZ,
-                               "absent": ["gps pose (NaN)", "route_points (zeros, valid 0)"]}}
+    extra = {
+        "imported_from": {
+            "format": FORMAT,
+            "name": src.name,
+            "frame_rate_hz": FRAME_RATE_HZ,
+            "absent": ["gps pose (NaN)", "route_points (zeros, valid 0)"],
+        }
+    }
     drive_ids = [d.drive_id for _, d in plans]
     hint = None
     if split_hint and all(split_hint.get(d) in ("train", "test") for d in drive_ids if len(samples[d].frames)):
         hint = {s: [d for d in drive_ids if len(samples[d].frames) and split_hint[d] == s] for s in ("train", "test")}
     return write_manifest(out, cfg, world_info, drive_ids, samples, extra=extra, splits=hint)
-

@@ -95,9 +95,16 @@ class BuildConfig:
 
     def input_spec(self) -> InputSpec:
         """The per-frame input sizes of this build (shared with online inference)."""
-        return InputSpec(self.semantic_size_px, self.semantic_resolution_m_per_px, self.plan_size_px,
-                         self.plan_resolution_m_per_px, self.route_points_each, self.route_points_spacing_m,
-                         self.reroute_distance_m, ROUTE_RETRY_FRAMES)
+        return InputSpec(
+            self.semantic_size_px,
+            self.semantic_resolution_m_per_px,
+            self.plan_size_px,
+            self.plan_resolution_m_per_px,
+            self.route_points_each,
+            self.route_points_spacing_m,
+            self.reroute_distance_m,
+            ROUTE_RETRY_FRAMES,
+        )
 
     @property
     def needed_future_m(self) -> float:
@@ -171,8 +178,15 @@ def plan_drive_samples(
 _STATE: dict = {}
 
 
-def _init_state(world, graph, router, cfg: BuildConfig, out_dir: Path, fingerprints: dict[str, dict],
-                samples: dict[str, DriveSamples]) -> None:
+def _init_state(
+    world,
+    graph,
+    router,
+    cfg: BuildConfig,
+    out_dir: Path,
+    fingerprints: dict[str, dict],
+    samples: dict[str, DriveSamples],
+) -> None:
     from tridentnet.globalplan import GlobalPlanRenderer
 
     _STATE.clear()
@@ -196,8 +210,7 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
     drive = st["world"].load_drive(drive_id)
     n = len(smp.frames)
     writer = ShardWriter(st["out_dir"] / "shards", drive_id, n, cfg)
-    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m,
-                         cfg.input_spec())
+    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec())
     for k, i in enumerate(smp.frames):
         i = int(i)
         pose = Pose2(float(drive.xy_m[i, 0]), float(drive.xy_m[i, 1]), float(drive.yaw_rad[i]))
@@ -237,27 +250,40 @@ class ShardWriter:
         tmp, f = self.tmp, smp.frames
         np.save(tmp / "route_points.npy", self.route_points, allow_pickle=False)
         np.save(tmp / "waypoints.npy", smp.waypoints_ego_m.astype(np.float32), allow_pickle=False)
-        write_npz_deterministic(tmp / "frames.npz", {
-            "frame": f.astype(np.int32),
-            "t_s": drive.t_s[f].astype(np.float64),
-            "pose_xy_m": drive.xy_m[f].astype(np.float64),
-            "pose_yaw_rad": drive.yaw_rad[f].astype(np.float64),
-            "gps_xy_m": drive.gps_xy_m[f].astype(np.float64),
-            "gps_yaw_rad": drive.gps_yaw_rad[f].astype(np.float64),
-            "speed_mps": drive.speed_mps[f].astype(np.float32),
-            "manoeuvre": smp.manoeuvre.astype(np.uint8),
-        })
-        write_npz_deterministic(tmp / "drive.npz", {
-            "t_s": drive.t_s.astype(np.float64),
-            "xy_m": drive.xy_m.astype(np.float64),
-            "yaw_rad": drive.yaw_rad.astype(np.float64),
-            "speed_mps": drive.speed_mps.astype(np.float64),
-            "destination_xy_m": np.asarray(drive.destination_xy_m, dtype=np.float64),
-        })
-        _finish_shard(tmp, self.shards_dir / self.drive_id, {
-            "drive_id": self.drive_id, "drive_index": smp.drive_index, "n": len(f), "fingerprint": fingerprint,
-            "manoeuvre_counts": manoeuvre_counts(smp.manoeuvre),
-        })
+        write_npz_deterministic(
+            tmp / "frames.npz",
+            {
+                "frame": f.astype(np.int32),
+                "t_s": drive.t_s[f].astype(np.float64),
+                "pose_xy_m": drive.xy_m[f].astype(np.float64),
+                "pose_yaw_rad": drive.yaw_rad[f].astype(np.float64),
+                "gps_xy_m": drive.gps_xy_m[f].astype(np.float64),
+                "gps_yaw_rad": drive.gps_yaw_rad[f].astype(np.float64),
+                "speed_mps": drive.speed_mps[f].astype(np.float32),
+                "manoeuvre": smp.manoeuvre.astype(np.uint8),
+            },
+        )
+        write_npz_deterministic(
+            tmp / "drive.npz",
+            {
+                "t_s": drive.t_s.astype(np.float64),
+                "xy_m": drive.xy_m.astype(np.float64),
+                "yaw_rad": drive.yaw_rad.astype(np.float64),
+                "speed_mps": drive.speed_mps.astype(np.float64),
+                "destination_xy_m": np.asarray(drive.destination_xy_m, dtype=np.float64),
+            },
+        )
+        _finish_shard(
+            tmp,
+            self.shards_dir / self.drive_id,
+            {
+                "drive_id": self.drive_id,
+                "drive_index": smp.drive_index,
+                "n": len(f),
+                "fingerprint": fingerprint,
+                "manoeuvre_counts": manoeuvre_counts(smp.manoeuvre),
+            },
+        )
 
 
 def _fsync_dir_files(folder: Path) -> None:
@@ -306,7 +332,10 @@ def split_drives(drive_ids: list[str], n_samples: list[int], test_fraction: floa
 
 
 def build_dataset(
-    world_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, workers: int | None = None,
+    world_dir: str | Path,
+    out_dir: str | Path,
+    cfg: BuildConfig,
+    workers: int | None = None,
     progress: bool = True,
 ) -> dict:
     """Build (or resume building) the dataset of ``world_dir`` into ``out_dir``; returns the manifest.
@@ -325,12 +354,18 @@ def build_dataset(
     out_dir = Path(out_dir)
     refuse_foreign_folder(out_dir, FORMAT_NAME)
     wm = world.manifest
-    world_info = {"name": wm.name, "source": wm.source, "world_id": wm.world_id,
-                  "file_sha256": dict(sorted(wm.file_sha256.items())), "n_drives": len(wm.drives)}
+    world_info = {
+        "name": wm.name,
+        "source": wm.source,
+        "world_id": wm.world_id,
+        "file_sha256": dict(sorted(wm.file_sha256.items())),
+        "n_drives": len(wm.drives),
+    }
     # A shard depends on the world's OSM file and semantic map and on its own drive log (not the others').
     drive_files = {e.file for e in wm.drives}
-    base_world = dict(world_info, file_sha256={k: v for k, v in world_info["file_sha256"].items()
-                                               if k not in drive_files})
+    base_world = dict(
+        world_info, file_sha256={k: v for k, v in world_info["file_sha256"].items() if k not in drive_files}
+    )
     base_fingerprint = {"format_version": FORMAT_VERSION, "build": asdict(cfg), "world": base_world}
 
     drive_ids = world.drive_ids()
@@ -377,8 +412,9 @@ def build_dataset(
         (out_dir / "manifest.json").unlink(missing_ok=True)  # not a dataset again until the manifest is rewritten
         _init_state(world, graph, router, cfg, out_dir, fingerprints, samples)
         n_workers = min(workers or min(2, os.cpu_count() or 1), len(todo))
-        bar = tqdm(total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress,
-                   dynamic_ncols=True)
+        bar = tqdm(
+            total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress, dynamic_ncols=True
+        )
         try:
             if n_workers <= 1:
                 for d in todo:
@@ -427,12 +463,20 @@ def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarra
     """
     if len(pose_xy_m) == 0:
         return
-    poses_box = (float(pose_xy_m[:, 0].min()), float(pose_xy_m[:, 1].min()),
-                 float(pose_xy_m[:, 0].max()), float(pose_xy_m[:, 1].max()))
+    poses_box = (
+        float(pose_xy_m[:, 0].min()),
+        float(pose_xy_m[:, 1].min()),
+        float(pose_xy_m[:, 0].max()),
+        float(pose_xy_m[:, 1].max()),
+    )
     pts = graph.point_xy_m if len(graph.point_xy_m) else graph.node_xy_m
     r = snap_radius_m
-    road_box = (float(pts[:, 0].min()) - r, float(pts[:, 1].min()) - r,
-                float(pts[:, 0].max()) + r, float(pts[:, 1].max()) + r)
+    road_box = (
+        float(pts[:, 0].min()) - r,
+        float(pts[:, 1].min()) - r,
+        float(pts[:, 0].max()) + r,
+        float(pts[:, 1].max()) + r,
+    )
     frac = _fraction_inside(pose_xy_m, road_box)
     if frac < MIN_POSES_INSIDE:
         raise InputFileError(
@@ -469,8 +513,13 @@ def check_routes_found(world, shards_dir: Path, drive_ids: list[str], n_total: i
 
 
 def write_manifest(
-    out_dir: Path, cfg: BuildConfig, world_info: dict, drive_ids: list[str], samples: dict[str, DriveSamples],
-    extra: dict | None = None, splits: dict[str, list[str]] | None = None,
+    out_dir: Path,
+    cfg: BuildConfig,
+    world_info: dict,
+    drive_ids: list[str],
+    samples: dict[str, DriveSamples],
+    extra: dict | None = None,
+    splits: dict[str, list[str]] | None = None,
 ) -> dict:
     """Split the drives (unless ``splits`` is given), gather the shards' hashes and write ``manifest.json``
     (the last file of a build)."""
@@ -498,22 +547,41 @@ def write_manifest(
         "world": world_info,
         "build": asdict(cfg),
         "images": {
-            "semantic": {"shape_hw": [cfg.semantic_size_px] * 2,
-                         "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
-                         "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2, "pose": "precise", "dtype": "uint8",
-                         "values": "class ids (tridentnet.scene.classes)"},
-            "plan": {"shape_hw": [cfg.plan_size_px] * 2, "resolution_m_per_px": cfg.plan_resolution_m_per_px,
-                     "ego_pixel_uv": [cfg.plan_size_px // 2] * 2, "pose": "gps", "dtype": "uint8",
-                     "values": {"0": "background", "1": "road", "2": "route"}},
+            "semantic": {
+                "shape_hw": [cfg.semantic_size_px] * 2,
+                "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
+                "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2,
+                "pose": "precise",
+                "dtype": "uint8",
+                "values": "class ids (tridentnet.scene.classes)",
+            },
+            "plan": {
+                "shape_hw": [cfg.plan_size_px] * 2,
+                "resolution_m_per_px": cfg.plan_resolution_m_per_px,
+                "ego_pixel_uv": [cfg.plan_size_px // 2] * 2,
+                "pose": "gps",
+                "dtype": "uint8",
+                "values": {"0": "background", "1": "road", "2": "route"},
+            },
         },
-        "route_points": {"n_each": cfg.route_points_each, "spacing_m": cfg.route_points_spacing_m,
-                         "columns": list(ROUTE_POINT_COLUMNS), "pose": "gps"},
-        "waypoints": {"frame": "ego (x forward, y left, rear axle)", "unit": "m", "pose": "precise",
-                      "rule": "reference.md §2: densify 0.2 m up to 60 m, keep each point >= S m from the last"},
+        "route_points": {
+            "n_each": cfg.route_points_each,
+            "spacing_m": cfg.route_points_spacing_m,
+            "columns": list(ROUTE_POINT_COLUMNS),
+            "pose": "gps",
+        },
+        "waypoints": {
+            "frame": "ego (x forward, y left, rear axle)",
+            "unit": "m",
+            "pose": "precise",
+            "rule": "reference.md §2: densify 0.2 m up to 60 m, keep each point >= S m from the last",
+        },
         "manoeuvre_names": list(MANOEUVRE_NAMES),
         "sample_id": "drive index * 1000000 + frame",
-        "drives": [{"id": d, "index": samples[d].drive_index, "n_samples": len(samples[d].frames),
-                    "split": split_of.get(d)} for d in drive_ids],
+        "drives": [
+            {"id": d, "index": samples[d].drive_index, "n_samples": len(samples[d].frames), "split": split_of.get(d)}
+            for d in drive_ids
+        ],
         "split_rule": {"by": "drive", "test_fraction": cfg.test_fraction, "seed": cfg.split_seed},
         "splits": splits,
         "n_train": int(sum(len(samples[d].frames) for d in splits["train"])),

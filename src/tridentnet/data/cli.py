@@ -35,8 +35,10 @@ def _cmd_build(args: argparse.Namespace) -> int:
         raise TridentnetError(f"--workers must be at least 1, got {args.workers}")
     m = build_dataset(args.world, args.out, cfg, workers=args.workers, progress=not args.quiet)
     n_drives = f"{len(m['splits']['train'])} / {len(m['splits']['test'])} drives"
-    print(f"{args.out}: {m['n_train']} train / {m['n_test']} test samples "
-          f"(H={m['horizon']}, S={m['spacing_m']:g} m; {n_drives})")
+    print(
+        f"{args.out}: {m['n_train']} train / {m['n_test']} test samples "
+        f"(H={m['horizon']}, S={m['spacing_m']:g} m; {n_drives})"
+    )
     return 0
 
 
@@ -95,8 +97,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--out", required=True, help="dataset folder to create or resume")
     _add_rule_options(b)
     b.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, CPUs))")
-    b.add_argument("--split-seed", type=non_negative_int, default=None,
-                   help="seed of the train/test drive split, >= 0 (default 0)")
+    b.add_argument(
+        "--split-seed", type=non_negative_int, default=None, help="seed of the train/test drive split, >= 0 (default 0)"
+    )
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_cmd_build)
 
@@ -112,9 +115,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_export)
 
-    m = sub.add_parser("import", help="convert a dataset in another layout into tridentnet's",
-                       description="Without --preset/--horizon/--spacing the rule recorded in the export's "
-                       "sequences.json is used (h10s3 when it records none).")
+    m = sub.add_parser(
+        "import",
+        help="convert a dataset in another layout into tridentnet's",
+        description="Without --preset/--horizon/--spacing the rule recorded in the export's "
+        "sequences.json is used (h10s3 when it records none).",
+    )
     m.add_argument("source", help="folder in the given layout")
     m.add_argument("--format", required=True, help="avl-v1")
     m.add_argument("--out", required=True, help="dataset folder to write")

@@ -57,23 +57,26 @@ class FrameInputs:
         spec: sizes and resolutions.
     """
 
-    def __init__(self, semantic_map: SemanticMap, router, renderer, destination_xy_m: np.ndarray,
-                 spec: InputSpec = InputSpec()) -> None:
+    def __init__(
+        self, semantic_map: SemanticMap, router, renderer, destination_xy_m: np.ndarray, spec: InputSpec = InputSpec()
+    ) -> None:
         from tridentnet.globalplan import Replanner
 
         self.semantic_map = semantic_map
         self.renderer = renderer
         self.spec = spec
-        self.replanner = Replanner(router, np.asarray(destination_xy_m, dtype=np.float64).reshape(2),
-                                   max_deviation_m=spec.reroute_distance_m)
+        self.replanner = Replanner(
+            router, np.asarray(destination_xy_m, dtype=np.float64).reshape(2), max_deviation_m=spec.reroute_distance_m
+        )
         self._calls = 0
         self._last_failure = -(10**9)
 
     def semantic(self, pose_local: Pose2, out: np.ndarray | None = None) -> np.ndarray:
         """(S, S) u8 heading-up crop at the precise pose (written into ``out`` when given)."""
         s = self.spec
-        crop = crop_ego_centric(self.semantic_map, pose_local, (s.semantic_size_px, s.semantic_size_px),
-                                s.semantic_resolution_m_per_px)
+        crop = crop_ego_centric(
+            self.semantic_map, pose_local, (s.semantic_size_px, s.semantic_size_px), s.semantic_resolution_m_per_px
+        )
         if out is None:
             return crop
         out[...] = crop
@@ -97,12 +100,16 @@ class FrameInputs:
             except TridentnetError:  # e.g. the GPS pose is beyond the snap radius of every road
                 self.replanner.route, self._last_failure = None, call
         if route is None:
-            return (self.renderer.render_codes(gps_pose_local, None),
-                    np.zeros((2 * s.route_points_each, 6), dtype=np.float32), False)
+            return (
+                self.renderer.render_codes(gps_pose_local, None),
+                np.zeros((2 * s.route_points_each, 6), dtype=np.float32),
+                False,
+            )
         progress = self.replanner.progress_m
         plan = self.renderer.render_codes(gps_pose_local, route, progress_m=progress)
-        points = route_points_ego(route, gps_pose_local, n_each=s.route_points_each,
-                                  spacing_m=s.route_points_spacing_m, progress_m=progress)
+        points = route_points_ego(
+            route, gps_pose_local, n_each=s.route_points_each, spacing_m=s.route_points_spacing_m, progress_m=progress
+        )
         return plan, np.asarray(points, dtype=np.float32), True
 
     def frame(self, pose_local: Pose2, gps_pose_local: Pose2) -> Frame:

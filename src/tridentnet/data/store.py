@@ -36,8 +36,7 @@ FORMAT_NAME = "tridentnet-dataset"
 FORMAT_VERSION = 1
 SAMPLE_ID_STRIDE = 1_000_000
 SHARD_ARRAYS = ("semantic", "plan", "route_points", "waypoints")
-SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz",
-               "shard.json")
+SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz", "shard.json")
 FRAME_FIELDS = ("frame", "t_s", "pose_xy_m", "pose_yaw_rad", "gps_xy_m", "gps_yaw_rad", "speed_mps", "manoeuvre")
 SPLITS = ("train", "test")
 
@@ -113,7 +112,8 @@ class SplitView:
         self.frame = cat("frame", np.int64)
         self.sample_ids = (
             np.concatenate([sample_ids_for(s.drive_index, s.frames["frame"]) for s in shards])
-            if shards else np.zeros(0, dtype=np.int64)
+            if shards
+            else np.zeros(0, dtype=np.int64)
         )
         self.drive_ids = [s.drive_id for s in shards]
 
@@ -176,7 +176,7 @@ class DatasetReader:
             raise InputFileError(mpath, f"not a {FORMAT_NAME} manifest")
         version = manifest.get("version", FORMAT_VERSION)
         if isinstance(version, bool) or not isinstance(version, int):
-            raise InputFileError(mpath, f"\"version\" must be an integer, got {version!r}")
+            raise InputFileError(mpath, f'"version" must be an integer, got {version!r}')
         if version > FORMAT_VERSION:
             raise InputFileError(mpath, f"dataset format version {manifest['version']} is newer than this tridentnet")
         for key in ("horizon", "spacing_m", "splits", "drives"):
@@ -213,8 +213,9 @@ class DatasetReader:
             if arr.shape[0] != n:
                 raise InputFileError(sdir / f"{key}.npy", f"has {arr.shape[0]} samples, frames.npz has {n}")
         if arrays["waypoints"].shape[1:] != (self.horizon, 2):
-            raise InputFileError(sdir / "waypoints.npy",
-                                 f"shape {arrays['waypoints'].shape} does not match horizon {self.horizon}")
+            raise InputFileError(
+                sdir / "waypoints.npy", f"shape {arrays['waypoints'].shape} does not match horizon {self.horizon}"
+            )
         return _Shard(drive_id, self._drive_index[drive_id], arrays, frames)
 
     def split(self, name: str) -> SplitView:

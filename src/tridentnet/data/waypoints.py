@@ -43,7 +43,10 @@ class DriveFuture:
     """
 
     def __init__(
-        self, xy_local_m: np.ndarray, yaw_rad: np.ndarray, step_m: float = DENSIFY_STEP_M,
+        self,
+        xy_local_m: np.ndarray,
+        yaw_rad: np.ndarray,
+        step_m: float = DENSIFY_STEP_M,
         lookahead_m: float = LOOKAHEAD_M,
     ) -> None:
         self.xy_local_m = np.asarray(xy_local_m, dtype=np.float64)
@@ -109,7 +112,7 @@ def select_spaced(points_m: np.ndarray, horizon: int, spacing_m: float) -> np.nd
     last = 0
     s2 = (spacing_m - SPACING_TOLERANCE_M) ** 2
     for h in range(horizon):
-        d2 = np.sum((points_m[last + 1:] - points_m[last]) ** 2, axis=1)
+        d2 = np.sum((points_m[last + 1 :] - points_m[last]) ** 2, axis=1)
         hit = np.flatnonzero(d2 >= s2)
         if len(hit) == 0:
             return None
@@ -119,8 +122,13 @@ def select_spaced(points_m: np.ndarray, horizon: int, spacing_m: float) -> np.nd
 
 
 def waypoints_ego(
-    xy_local_m: np.ndarray, yaw_rad: np.ndarray, i: int, horizon: int, spacing_m: float,
-    step_m: float = DENSIFY_STEP_M, lookahead_m: float = LOOKAHEAD_M,
+    xy_local_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    i: int,
+    horizon: int,
+    spacing_m: float,
+    step_m: float = DENSIFY_STEP_M,
+    lookahead_m: float = LOOKAHEAD_M,
 ) -> np.ndarray | None:
     """One-frame convenience: the (H, 2) ego-frame waypoints of frame ``i`` of a drive, or None."""
     out = DriveFuture(xy_local_m, yaw_rad, step_m, lookahead_m).waypoints(i, horizon, spacing_m)

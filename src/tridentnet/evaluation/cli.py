@@ -25,11 +25,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--predictions", type=Path, default=None, help="also write predictions.npz here")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, ...")
-    p.add_argument("--lane-offset-m", type=float, default=DEFAULT_LANE_OFFSET_M,
-                   help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})")
+    p.add_argument(
+        "--lane-offset-m",
+        type=float,
+        default=DEFAULT_LANE_OFFSET_M,
+        help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})",
+    )
     p.add_argument("--max-samples", type=int, default=None, help="evaluate at most N samples, evenly spaced")
-    p.add_argument("--robustness-samples", type=int, default=1000,
-                   help="samples for each robustness perturbation (0: skip robustness)")
+    p.add_argument(
+        "--robustness-samples",
+        type=int,
+        default=1000,
+        help="samples for each robustness perturbation (0: skip robustness)",
+    )
     p.add_argument("--timing-frames", type=int, default=20, help="frames timed at batch 1 (0: skip)")
     p.set_defaults(func=_run)
 
@@ -44,11 +52,18 @@ def _run(args: argparse.Namespace) -> int:
     if args.max_samples is not None and args.max_samples < 1:
         raise TridentnetError(f"--max-samples must be at least 1, got {args.max_samples}")
     result = evaluate_run(
-        args.run, args.data, split=args.split, out_path=args.out, predictions_path=args.predictions,
-        device=args.device, batch_size=args.batch_size, lane_offset_m=args.lane_offset_m,
+        args.run,
+        args.data,
+        split=args.split,
+        out_path=args.out,
+        predictions_path=args.predictions,
+        device=args.device,
+        batch_size=args.batch_size,
+        lane_offset_m=args.lane_offset_m,
         max_samples=args.max_samples,
         perturbations=DEFAULT_PERTURBATIONS if args.robustness_samples > 0 else (),
-        robustness_max_samples=max(args.robustness_samples, 1), timing_frames=args.timing_frames,
+        robustness_max_samples=max(args.robustness_samples, 1),
+        timing_frames=args.timing_frames,
     )
     print(result.markdown)
     summary = {k: result.metrics[k] for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "n_samples")}

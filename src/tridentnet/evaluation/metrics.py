@@ -236,9 +236,7 @@ def per_sample_metrics(
         out["nll"] = per_sample_mixture_nll(modes_xy, modes_cov, mode_probs, gt_xy)
     else:
         out["nll"] = None
-    out["compliance"] = (
-        per_sample_compliance(pred_xy, semantic, resolution_m_per_px) if semantic is not None else None
-    )
+    out["compliance"] = per_sample_compliance(pred_xy, semantic, resolution_m_per_px) if semantic is not None else None
     return out
 
 

@@ -20,7 +20,7 @@ PREDICTION_KEYS: tuple[str, ...] = ("best_xy", "best_cov", "modes_xy", "modes_co
 
 
 def resolve_device(device: str = "auto") -> torch.device:
-    """"auto" → CUDA when present, else the CPU; otherwise the named device (an unknown or unavailable one is a
+    """ "auto" → CUDA when present, else the CPU; otherwise the named device (an unknown or unavailable one is a
     TridentnetError, one line)."""
     from tridentnet.train.distributed import pick_device
 
@@ -108,5 +108,9 @@ def time_inference_ms(model, split, n_frames: int = 20, warmup: int = 3) -> dict
             if j >= min(warmup, len(samples) - 1):
                 times.append((time.perf_counter() - t0) * 1e3)
     t = np.asarray(times)
-    return {"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)), "mean_ms": float(t.mean()),
-            "n_frames": len(t)}
+    return {
+        "median_ms": float(np.median(t)),
+        "p90_ms": float(np.percentile(t, 90)),
+        "mean_ms": float(t.mean()),
+        "n_frames": len(t),
+    }

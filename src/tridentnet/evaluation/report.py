@@ -84,41 +84,57 @@ def table1_markdown(rows: Sequence[tuple[str, Mapping]], title: str = "") -> str
         lines += [f"**{title}**", ""]
     lines += ["| Model | ADE_FULL (m) | ADE_HALF (m) | FDE (m) | MDE (m) |", "|---|---:|---:|---:|---:|"]
     for name, m in rows:
-        lines.append(f"| {name} | {_fmt(m.get('ade_full_m'))} | {_fmt(m.get('ade_half_m'))} | "
-                     f"{_fmt(m.get('fde_m'))} | {_fmt(m.get('mde_m'))} |")
-    lines += ["", "| Model | minADE_K (m) | minFDE_K (m) | NLL (nats/waypoint) | road compliance | samples |",
-              "|---|---:|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {name} | {_fmt(m.get('ade_full_m'))} | {_fmt(m.get('ade_half_m'))} | "
+            f"{_fmt(m.get('fde_m'))} | {_fmt(m.get('mde_m'))} |"
+        )
+    lines += [
+        "",
+        "| Model | minADE_K (m) | minFDE_K (m) | NLL (nats/waypoint) | road compliance | samples |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for name, m in rows:
         comp = m.get("compliance")
-        lines.append(f"| {name} | {_fmt(m.get('min_ade_k_m'))} | {_fmt(m.get('min_fde_k_m'))} | "
-                     f"{_fmt(m.get('nll'))} | {'—' if comp is None else f'{100 * comp:.1f} %'} | "
-                     f"{m.get('n_samples', '—')} |")
+        lines.append(
+            f"| {name} | {_fmt(m.get('min_ade_k_m'))} | {_fmt(m.get('min_fde_k_m'))} | "
+            f"{_fmt(m.get('nll'))} | {'—' if comp is None else f'{100 * comp:.1f} %'} | "
+            f"{m.get('n_samples', '—')} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def per_manoeuvre_markdown(name: str, per_manoeuvre: Mapping[str, Mapping]) -> str:
     """ADE_FULL, ADE_HALF, FDE, MDE, compliance and the sample count of one predictor by manoeuvre."""
-    lines = [f"**{name} by manoeuvre**", "",
-             "| Manoeuvre | samples | ADE_FULL (m) | ADE_HALF (m) | FDE (m) | MDE (m) | compliance |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"**{name} by manoeuvre**",
+        "",
+        "| Manoeuvre | samples | ADE_FULL (m) | ADE_HALF (m) | FDE (m) | MDE (m) | compliance |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for man, m in per_manoeuvre.items():
         comp = m.get("compliance")
-        lines.append(f"| {man} | {m.get('n_samples', 0)} | {_fmt(m.get('ade_full_m'))} | {_fmt(m.get('ade_half_m'))}"
-                     f" | {_fmt(m.get('fde_m'))} | {_fmt(m.get('mde_m'))} | "
-                     f"{'—' if comp is None else f'{100 * comp:.1f} %'} |")
+        lines.append(
+            f"| {man} | {m.get('n_samples', 0)} | {_fmt(m.get('ade_full_m'))} | {_fmt(m.get('ade_half_m'))}"
+            f" | {_fmt(m.get('fde_m'))} | {_fmt(m.get('mde_m'))} | "
+            f"{'—' if comp is None else f'{100 * comp:.1f} %'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def robustness_markdown(robustness: Mapping[str, Mapping]) -> str:
     """Change of each Table 1 metric (and compliance) under each perturbation."""
-    lines = ["| Perturbation | samples | ΔADE_FULL (m) | ΔADE_HALF (m) | ΔFDE (m) | ΔMDE (m) | Δcompliance |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| Perturbation | samples | ΔADE_FULL (m) | ΔADE_HALF (m) | ΔFDE (m) | ΔMDE (m) | Δcompliance |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for name, r in robustness.items():
         d = r["delta"]
         comp = d.get("compliance")
-        lines.append(f"| {name} | {r.get('n_samples', '—')} | {_fmt(d.get('ade_full_m'))} | "
-                     f"{_fmt(d.get('ade_half_m'))} | {_fmt(d.get('fde_m'))} | {_fmt(d.get('mde_m'))} | "
-                     f"{'—' if comp is None else f'{100 * comp:+.1f} pp'} |")
+        lines.append(
+            f"| {name} | {r.get('n_samples', '—')} | {_fmt(d.get('ade_full_m'))} | "
+            f"{_fmt(d.get('ade_half_m'))} | {_fmt(d.get('fde_m'))} | {_fmt(d.get('mde_m'))} | "
+            f"{'—' if comp is None else f'{100 * comp:+.1f} pp'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -130,8 +146,10 @@ def report_markdown(doc: Mapping, model_name: str, title: str = "", gt_complianc
     if doc.get("robustness"):
         parts.append(robustness_markdown(doc["robustness"]))
     if gt_compliance is not None:
-        parts.append(f"Ground truth on drivable classes: {100 * gt_compliance:.1f} % of its waypoints (the semantic "
-                     "map's own ceiling for road compliance).\n")
+        parts.append(
+            f"Ground truth on drivable classes: {100 * gt_compliance:.1f} % of its waypoints (the semantic "
+            "map's own ceiling for road compliance).\n"
+        )
     if doc.get("inference_ms_per_frame") is not None:
         parts.append(f"Inference: {doc['inference_ms_per_frame']:.2f} ms per frame (median, batch 1, all modes).\n")
     return "\n".join(parts)

@@ -89,8 +89,12 @@ def warp_ego_images(
     out = np.empty_like(imgs)
     for i in range(imgs.shape[0]):
         out[i] = cv2.warpAffine(
-            np.ascontiguousarray(imgs[i]), m, (w_px, h_px),
-            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+            np.ascontiguousarray(imgs[i]),
+            m,
+            (w_px, h_px),
+            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
         )
     return out
 

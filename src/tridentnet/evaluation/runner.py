@@ -69,8 +69,16 @@ class EvaluationResult:
 
     def prediction_arrays(self) -> dict[str, np.ndarray]:
         """The arrays of predictions.npz."""
-        keys = ("gt_xy_ego", "pred_xy_ego", "modes_xy_ego", "mode_probs", "sample_ids", "manoeuvre",
-                "modes_cov_ego", "best_mode")
+        keys = (
+            "gt_xy_ego",
+            "pred_xy_ego",
+            "modes_xy_ego",
+            "mode_probs",
+            "sample_ids",
+            "manoeuvre",
+            "modes_cov_ego",
+            "best_mode",
+        )
         return {k: self.arrays[k] for k in keys}
 
 
@@ -92,8 +100,12 @@ def _posterior_outputs(model, batch: dict, out: dict, source: str) -> dict:
     """Posterior-best-mode trajectory of a batch, with the posterior weights and the modes they weigh."""
     if source == "predict":
         post = predict_numpy(model, batch, use_posterior=True)
-        return {"xy": post["best_xy"], "probs": post.get("mode_probs", out["mode_probs"]),
-                "modes_xy": post.get("modes_xy", out["modes_xy"]), "modes_cov": post.get("modes_cov", out["modes_cov"])}
+        return {
+            "xy": post["best_xy"],
+            "probs": post.get("mode_probs", out["mode_probs"]),
+            "modes_xy": post.get("modes_xy", out["modes_xy"]),
+            "modes_cov": post.get("modes_cov", out["modes_cov"]),
+        }
     if source == "recognition":
         probs = recognition_probs_numpy(model, batch)
     else:
@@ -108,12 +120,25 @@ def _check_outputs(out: dict, n: int, horizon: int) -> None:
         if key not in out:
             raise TridentnetError(f"the model's predict() returned no {key!r}")
     if out["best_xy"].shape != (n, horizon, 2):
-        raise TridentnetError(f"the model predicts {out['best_xy'].shape[1]} waypoints but the dataset has horizon "
-                              f"{horizon}: the run and the dataset do not match")
+        raise TridentnetError(
+            f"the model predicts {out['best_xy'].shape[1]} waypoints but the dataset has horizon "
+            f"{horizon}: the run and the dataset do not match"
+        )
 
 
-def _pass(model, split, indices: np.ndarray, horizon: int, spacing_m: float, batch_size: int,
-          perturbation: Perturbation | None, lane_offset_m: float, full: bool, desc: str, progress: bool) -> dict:
+def _pass(
+    model,
+    split,
+    indices: np.ndarray,
+    horizon: int,
+    spacing_m: float,
+    batch_size: int,
+    perturbation: Perturbation | None,
+    lane_offset_m: float,
+    full: bool,
+    desc: str,
+    progress: bool,
+) -> dict:
     """One pass over ``indices`` of ``split``; returns per-sample arrays (see EvaluationResult.arrays)."""
     source = None
     acc: dict[str, list] = {}
@@ -162,13 +187,30 @@ def _pass(model, split, indices: np.ndarray, horizon: int, spacing_m: float, bat
 
 
 def predict_with_baselines(
-    model, split, indices: np.ndarray, horizon: int, spacing_m: float, batch_size: int = 32,
-    lane_offset_m: float = bl.DEFAULT_LANE_OFFSET_M, progress: bool = True,
+    model,
+    split,
+    indices: np.ndarray,
+    horizon: int,
+    spacing_m: float,
+    batch_size: int = 32,
+    lane_offset_m: float = bl.DEFAULT_LANE_OFFSET_M,
+    progress: bool = True,
 ) -> dict[str, np.ndarray]:
     """Model outputs, posterior best mode and baselines on ``indices`` of ``split`` (the arrays of
     :class:`EvaluationResult`, plus per-sample compliance "compliance_<model|posterior|route|constant>")."""
-    a = _pass(model, split, np.asarray(indices, dtype=np.int64), horizon, spacing_m, batch_size, None,
-              lane_offset_m, True, "predict", progress)
+    a = _pass(
+        model,
+        split,
+        np.asarray(indices, dtype=np.int64),
+        horizon,
+        spacing_m,
+        batch_size,
+        None,
+        lane_offset_m,
+        True,
+        "predict",
+        progress,
+    )
     a.pop("posterior_source", None)
     return a
 
@@ -230,8 +272,12 @@ def evaluate_model(
     predictors = {
         "route_following": _scores(a, "route_following_xy_ego", "compliance_route", None),
         "constant_heading": _scores(a, "constant_heading_xy_ego", "compliance_constant", None),
-        "posterior_best_mode": _scores(a, "posterior_xy_ego", "compliance_posterior",
-                                       ("posterior_modes_xy", "posterior_modes_cov", "posterior_probs")),
+        "posterior_best_mode": _scores(
+            a,
+            "posterior_xy_ego",
+            "compliance_posterior",
+            ("posterior_modes_xy", "posterior_modes_cov", "posterior_probs"),
+        ),
     }
     baselines = {}
     for bname, ps in predictors.items():
@@ -248,17 +294,37 @@ def evaluate_model(
         nominal_sub = {k: v[sub] for k, v in model_ps.items() if v is not None}
         nominal = mt.aggregate({**{k: None for k in mt.METRIC_KEYS}, **nominal_sub})
         for p in perturbations:
-            r = _pass(model, split, indices[sub], horizon, spacing_m, batch_size, p, lane_offset_m, False,
-                      f"robustness {p.name}", progress)
-            pm = mt.aggregate(_scores(r, "pred_xy_ego", "compliance_model",
-                                      ("modes_xy_ego", "modes_cov_ego", "mode_probs")))
-            robustness[p.name] = {"perturbation": p.describe(), "n_samples": pm["n_samples"], "metrics": pm,
-                                  "nominal": nominal, "delta": metric_deltas(pm, nominal)}
+            r = _pass(
+                model,
+                split,
+                indices[sub],
+                horizon,
+                spacing_m,
+                batch_size,
+                p,
+                lane_offset_m,
+                False,
+                f"robustness {p.name}",
+                progress,
+            )
+            pm = mt.aggregate(
+                _scores(r, "pred_xy_ego", "compliance_model", ("modes_xy_ego", "modes_cov_ego", "mode_probs"))
+            )
+            robustness[p.name] = {
+                "perturbation": p.describe(),
+                "n_samples": pm["n_samples"],
+                "metrics": pm,
+                "nominal": nominal,
+                "delta": metric_deltas(pm, nominal),
+            }
 
     timing = time_inference_ms(model, split, timing_frames) if timing_frames > 0 else None
     doc = metrics_document(
-        mt.aggregate(model_ps), mt.per_manoeuvre(model_ps, man, manoeuvre_names), baselines,
-        None if timing is None else timing["median_ms"], robustness,
+        mt.aggregate(model_ps),
+        mt.per_manoeuvre(model_ps, man, manoeuvre_names),
+        baselines,
+        None if timing is None else timing["median_ms"],
+        robustness,
     )
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}
     arrays["manoeuvre"] = arrays["manoeuvre"].astype(np.uint8)
@@ -310,11 +376,15 @@ def evaluate_run(
     model, cfg, _meta = load_run_model(run_dir, device, reader)
     selected_on_test = getattr(getattr(cfg, "data", None), "val_split", "holdout") == "test"
     if selected_on_test and split == "test":
-        print(f"evaluate: warning: {run_dir} chose its best checkpoint on the test split (data.val_split=test); "
-              "these test figures are optimistic", file=sys.stderr)
+        print(
+            f"evaluate: warning: {run_dir} chose its best checkpoint on the test split (data.val_split=test); "
+            "these test figures are optimistic",
+            file=sys.stderr,
+        )
     kwargs.setdefault("manoeuvre_names", reader.manoeuvre_names)
-    kwargs.setdefault("title", f"{Path(data_dir).name}, {split} split ({len(view)} samples), "
-                               f"H{reader.horizon}-S{reader.spacing_m:g}")
+    kwargs.setdefault(
+        "title", f"{Path(data_dir).name}, {split} split ({len(view)} samples), H{reader.horizon}-S{reader.spacing_m:g}"
+    )
     result = evaluate_model(model, view, reader.horizon, reader.spacing_m, **kwargs)
     result.metrics["model_selected_on_split"] = "test" if selected_on_test else "holdout of train"
     if out_path is not None:

@@ -90,9 +90,7 @@ def apply_transform(matrix: npt.ArrayLike, points: npt.ArrayLike) -> FloatArray:
     return p @ m[:2, :2].T + m[:2, 2]
 
 
-def pixel_from_ego_matrix(
-    resolution_m_per_px: float, ego_pixel_uv: tuple[float, float]
-) -> FloatArray:
+def pixel_from_ego_matrix(resolution_m_per_px: float, ego_pixel_uv: tuple[float, float]) -> FloatArray:
     """3×3 ``pixel_from_ego`` of a heading-up ego-centric image.
 
     Ego +x (forward) points up the image (-v), ego +y (left) points left (-u); the ego origin lands on

@@ -78,8 +78,19 @@ class ModelConfig:
     step_scale_m: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "num_modes", "num_classes", "image_feature_dim", "fusion_hidden", "map_code_dim",
-                     "future_hidden", "decoder_hidden", "route_points_rows", "route_points_hidden", "conv_stride"):
+        for name in (
+            "horizon",
+            "num_modes",
+            "num_classes",
+            "image_feature_dim",
+            "fusion_hidden",
+            "map_code_dim",
+            "future_hidden",
+            "decoder_hidden",
+            "route_points_rows",
+            "route_points_hidden",
+            "conv_stride",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be ≥ 1, got {getattr(self, name)}")
         if self.num_modes < 2:
@@ -89,8 +100,10 @@ class ModelConfig:
                 f"conv_channels ({len(self.conv_channels)} layers) and conv_kernels ({len(self.conv_kernels)}) "
                 "must have the same, non-zero length"
             )
-        for name, size, inp in (("semantic", self.semantic_size_px, self.semantic_input_px),
-                                ("plan", self.plan_size_px, self.plan_input_px)):
+        for name, size, inp in (
+            ("semantic", self.semantic_size_px, self.semantic_input_px),
+            ("plan", self.plan_size_px, self.plan_input_px),
+        ):
             if name == "plan" and self.plan_encoder != "raster":
                 continue
             if inp < 1 or size % inp:

@@ -49,23 +49,39 @@ class TridentNet(nn.Module):
         self.semantic_fractions = ClassFractions(
             cfg.num_classes, cfg.semantic_size_px // cfg.semantic_input_px, cfg.drop_background
         )
-        self.semantic_encoder = ConvEncoder(cfg.semantic_channels, cfg.semantic_input_px, cfg.conv_channels,
-                                            cfg.conv_kernels, cfg.conv_stride, cfg.image_feature_dim)
+        self.semantic_encoder = ConvEncoder(
+            cfg.semantic_channels,
+            cfg.semantic_input_px,
+            cfg.conv_channels,
+            cfg.conv_kernels,
+            cfg.conv_stride,
+            cfg.image_feature_dim,
+        )
         features = cfg.image_feature_dim
         self.plan_fractions: ClassFractions | None = None
         self.plan_encoder: nn.Module | None = None
         if cfg.plan_encoder == "raster":
-            self.plan_fractions = ClassFractions(NUM_PLAN_CODES, cfg.plan_size_px // cfg.plan_input_px,
-                                                 cfg.drop_background)
-            self.plan_encoder = ConvEncoder(cfg.plan_channels, cfg.plan_input_px, cfg.conv_channels,
-                                            cfg.conv_kernels, cfg.conv_stride, cfg.image_feature_dim)
+            self.plan_fractions = ClassFractions(
+                NUM_PLAN_CODES, cfg.plan_size_px // cfg.plan_input_px, cfg.drop_background
+            )
+            self.plan_encoder = ConvEncoder(
+                cfg.plan_channels,
+                cfg.plan_input_px,
+                cfg.conv_channels,
+                cfg.conv_kernels,
+                cfg.conv_stride,
+                cfg.image_feature_dim,
+            )
             features += cfg.image_feature_dim
         elif cfg.plan_encoder == "route_points":
-            self.plan_encoder = RoutePointsEncoder(cfg.route_points_rows, cfg.route_points_hidden,
-                                                   cfg.image_feature_dim)
+            self.plan_encoder = RoutePointsEncoder(
+                cfg.route_points_rows, cfg.route_points_hidden, cfg.image_feature_dim
+            )
             features += cfg.image_feature_dim
         self.fusion = nn.Sequential(
-            nn.Linear(features, cfg.fusion_hidden), nn.LeakyReLU(0.01), nn.Linear(cfg.fusion_hidden, D),
+            nn.Linear(features, cfg.fusion_hidden),
+            nn.LeakyReLU(0.01),
+            nn.Linear(cfg.fusion_hidden, D),
             nn.LeakyReLU(0.01),
         )
         self.prior = nn.Linear(D, K)
@@ -174,5 +190,11 @@ class TridentNet(nn.Module):
         cov = covariance_from(sigma, rho)
         best = probs.argmax(dim=-1)
         idx = torch.arange(len(best), device=best.device)
-        return {"best_xy": mu[idx, best], "best_cov": cov[idx, best], "modes_xy": mu, "modes_cov": cov,
-                "mode_probs": probs, "best_mode": best}
+        return {
+            "best_xy": mu[idx, best],
+            "best_cov": cov[idx, best],
+            "modes_xy": mu,
+            "modes_cov": cov,
+            "mode_probs": probs,
+            "best_mode": best,
+        }

@@ -69,8 +69,15 @@ class ConvEncoder(nn.Module):
     Input (B, C, S, S) float (channels_last is fastest on CPU); output (B, feature_dim).
     """
 
-    def __init__(self, in_channels: int, input_px: int, channels: tuple[int, ...], kernels: tuple[int, ...],
-                 stride: int, feature_dim: int) -> None:
+    def __init__(
+        self,
+        in_channels: int,
+        input_px: int,
+        channels: tuple[int, ...],
+        kernels: tuple[int, ...],
+        stride: int,
+        feature_dim: int,
+    ) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         c_in = in_channels

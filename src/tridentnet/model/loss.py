@@ -74,8 +74,9 @@ def gaussian_log_prob(xy: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor, r
     return -LOG_2PI - torch.log(sigma).sum(-1) - 0.5 * torch.log(one_m_r2) - 0.5 * quad
 
 
-def tridentnet_loss(out: dict[str, torch.Tensor], waypoints_xy_m: torch.Tensor, cfg: LossConfig,
-                    kl_weight: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+def tridentnet_loss(
+    out: dict[str, torch.Tensor], waypoints_xy_m: torch.Tensor, cfg: LossConfig, kl_weight: float
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one batch.
 
     Args:
@@ -110,7 +111,12 @@ def tridentnet_loss(out: dict[str, torch.Tensor], waypoints_xy_m: torch.Tensor, 
     mse = ((best_xy - waypoints_xy_m) ** 2).sum(-1).mean()
     total = nll + kl_weight * kl_term + cfg.mse_weight * mse - cfg.mi_weight * mi
     terms = {
-        "loss": total.detach(), "nll": nll.detach(), "kl": kl.detach(), "mse": mse.detach(), "mi": mi.detach(),
-        "kl_weight": torch.tensor(float(kl_weight)), "modes_used": h_marginal.detach().exp(),
+        "loss": total.detach(),
+        "nll": nll.detach(),
+        "kl": kl.detach(),
+        "mse": mse.detach(),
+        "mi": mi.detach(),
+        "kl_weight": torch.tensor(float(kl_weight)),
+        "modes_used": h_marginal.detach().exp(),
     }
     return total, terms

@@ -116,7 +116,7 @@ class SemanticMap:
             raise InputFileError(side_path, f"not a {FORMAT_NAME} sidecar")
         version = side.get("version", FORMAT_VERSION)
         if isinstance(version, bool) or not isinstance(version, int):
-            raise InputFileError(side_path, f"\"version\" must be an integer, got {version!r}")
+            raise InputFileError(side_path, f'"version" must be an integer, got {version!r}')
         if version > FORMAT_VERSION:
             raise InputFileError(side_path, f"version {version} is newer than this tridentnet")
         pixel_from_local, resolution_m_per_px, shape_hw = _check_sidecar(side, side_path)
@@ -142,13 +142,13 @@ def _check_sidecar(side: dict, side_path: Path) -> tuple[np.ndarray, float, tupl
     except (TypeError, ValueError):
         m = None
     if m is None or m.shape != (3, 3) or not np.all(np.isfinite(m)):
-        raise InputFileError(side_path, "\"pixel_from_local\" must be a 3×3 matrix of finite numbers")
+        raise InputFileError(side_path, '"pixel_from_local" must be a 3×3 matrix of finite numbers')
     if not np.allclose(m[2], [0.0, 0.0, 1.0]) or abs(np.linalg.det(m[:2, :2])) < 1e-12:
-        raise InputFileError(side_path, "\"pixel_from_local\" must be an invertible affine matrix (last row 0, 0, 1)")
+        raise InputFileError(side_path, '"pixel_from_local" must be an invertible affine matrix (last row 0, 0, 1)')
     res = side["resolution_m_per_px"]
     if isinstance(res, bool) or not isinstance(res, int | float) or not (np.isfinite(res) and res > 0):
-        raise InputFileError(side_path, f"\"resolution_m_per_px\" must be a positive number, got {res!r}")
+        raise InputFileError(side_path, f'"resolution_m_per_px" must be a positive number, got {res!r}')
     shape = side["shape_hw"]
     if not (isinstance(shape, list) and len(shape) == 2 and all(isinstance(v, int) and v > 0 for v in shape)):
-        raise InputFileError(side_path, f"\"shape_hw\" must be [height, width] in pixels, got {shape!r}")
+        raise InputFileError(side_path, f'"shape_hw" must be [height, width] in pixels, got {shape!r}')
     return m, float(res), (int(shape[0]), int(shape[1]))

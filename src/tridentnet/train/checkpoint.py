@@ -40,8 +40,9 @@ def unwrap(model: nn.Module) -> nn.Module:
     return getattr(model, "_orig_mod", model)
 
 
-def save_checkpoint(path: str | Path, model: nn.Module, cfg: TrainConfig, meta: dict[str, Any],
-                    training: dict[str, Any] | None = None) -> Path:
+def save_checkpoint(
+    path: str | Path, model: nn.Module, cfg: TrainConfig, meta: dict[str, Any], training: dict[str, Any] | None = None
+) -> Path:
     """Write a checkpoint atomically (serialise in memory, tmp file, fsync, rename)."""
     payload = {
         "format": FORMAT_NAME,
@@ -87,8 +88,9 @@ def read_checkpoint(path_or_run_dir: str | Path, which: str = "best") -> dict[st
     return payload
 
 
-def load_checkpoint(path_or_run_dir: str | Path, which: str = "best",
-                    device: str | torch.device = "cpu") -> tuple[TridentNet, TrainConfig, dict[str, Any]]:
+def load_checkpoint(
+    path_or_run_dir: str | Path, which: str = "best", device: str | torch.device = "cpu"
+) -> tuple[TridentNet, TrainConfig, dict[str, Any]]:
     """Rebuild the model of a checkpoint (or of a run folder: its best.pt, else last.pt), in eval mode.
 
     Returns:
@@ -102,8 +104,10 @@ def load_checkpoint(path_or_run_dir: str | Path, which: str = "best",
     model = TridentNet(cfg.model)
     missing, unexpected = model.load_state_dict(payload["model_state"], strict=False)
     if missing or unexpected:
-        raise InputFileError(payload["path"], f"weights do not fit the stored model arguments "
-                                              f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+        raise InputFileError(
+            payload["path"],
+            f"weights do not fit the stored model arguments (missing {missing[:3]}, unexpected {unexpected[:3]})",
+        )
     model.to(device).eval()
     meta = dict(payload["meta"])
     meta["path"] = payload["path"]

@@ -69,8 +69,11 @@ def all_reduce_sum(values: dict[str, float], ctx: DistContext) -> dict[str, floa
     key_sets: list[list[str] | None] = [None] * ctx.world_size
     dist.all_gather_object(key_sets, sorted(values))
     keys = sorted({k for ks in key_sets for k in (ks or [])})
-    t = torch.tensor([float(values.get(k, 0.0)) for k in keys], dtype=torch.float64,
-                     device=ctx.device if ctx.device.type == "cuda" else "cpu")
+    t = torch.tensor(
+        [float(values.get(k, 0.0)) for k in keys],
+        dtype=torch.float64,
+        device=ctx.device if ctx.device.type == "cuda" else "cpu",
+    )
     dist.all_reduce(t, op=dist.ReduceOp.SUM)
     return {k: float(v) for k, v in zip(keys, t.tolist(), strict=True)}
 

@@ -72,8 +72,12 @@ def rng_state() -> dict[str, Any]:
     return {
         "torch": torch.get_rng_state(),
         "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-        "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)), "pos": int(np_state[2]),
-                  "has_gauss": int(np_state[3]), "cached": float(np_state[4])},
+        "numpy": {
+            "keys": torch.from_numpy(np_state[1].astype(np.int64)),
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "cached": float(np_state[4]),
+        },
         "python": [py_state[0], list(py_state[1]), py_state[2]],
     }
 
@@ -96,9 +100,19 @@ def seed_everything(seed: int) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- epoch
-def train_one_epoch(model: nn.Module, loader, optimizer: torch.optim.Optimizer, scheduler, loss_cfg: LossConfig,
-                    ctx: DistContext, step: int, epoch: int, cfg: TrainConfig, scaler=None, writer=None
-                    ) -> tuple[dict[str, float], int]:
+def train_one_epoch(
+    model: nn.Module,
+    loader,
+    optimizer: torch.optim.Optimizer,
+    scheduler,
+    loss_cfg: LossConfig,
+    ctx: DistContext,
+    step: int,
+    epoch: int,
+    cfg: TrainConfig,
+    scaler=None,
+    writer=None,
+) -> tuple[dict[str, float], int]:
     """One pass over the training batches.
 
     Returns:
@@ -107,10 +121,17 @@ def train_one_epoch(model: nn.Module, loader, optimizer: torch.optim.Optimizer, 
     model.train()
     sums: dict[str, float] = {}
     n_seen = 0
-    n_batches = len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader),
-                                                                                cfg.train.max_steps_per_epoch)
-    bar = tqdm(total=n_batches, desc=f"epoch {epoch + 1}/{cfg.train.epochs}", file=sys.stderr, leave=False,
-               disable=not (ctx.is_main and cfg.log.progress), dynamic_ncols=True)
+    n_batches = (
+        len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader), cfg.train.max_steps_per_epoch)
+    )
+    bar = tqdm(
+        total=n_batches,
+        desc=f"epoch {epoch + 1}/{cfg.train.epochs}",
+        file=sys.stderr,
+        leave=False,
+        disable=not (ctx.is_main and cfg.log.progress),
+        dynamic_ncols=True,
+    )
     t0 = time.perf_counter()
     for i, batch in enumerate(loader):
         if i >= n_batches:
@@ -188,8 +209,13 @@ def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, a
         ll = gaussian_log_prob(y.unsqueeze(1), out["modes_xy"], out["modes_sigma"], out["modes_rho"]).mean(-1)
         mixture_nll = -torch.logsumexp(log_p + ll, dim=-1)
         b = len(y)
-        per = {"ade": err.mean(-1).sum(), "fde": err[:, -1].sum(), "min_ade": err_all.min(-1).values.sum(),
-               "nll": mixture_nll.sum(), **{k: v * b for k, v in terms.items() if k != "kl_weight"}}
+        per = {
+            "ade": err.mean(-1).sum(),
+            "fde": err[:, -1].sum(),
+            "min_ade": err_all.min(-1).values.sum(),
+            "nll": mixture_nll.sum(),
+            **{k: v * b for k, v in terms.items() if k != "kl_weight"},
+        }
         for k, v in per.items():
             sums[k] = sums.get(k, 0.0) + float(v)
         n += b
@@ -263,14 +289,22 @@ def _prepare_config(cfg: TrainConfig, spec: dict[str, Any], data_dir: Path) -> T
         if key == "plan_size_px" and m.plan_encoder != "raster":
             continue
         if getattr(m, key) != spec[key]:
-            raise TridentnetError(f"{data_dir}: {key} is {spec[key]} but model.{key} is {getattr(m, key)} "
-                                  f"(use --set model.{key}={spec[key]} and a fitting input size)")
+            raise TridentnetError(
+                f"{data_dir}: {key} is {spec[key]} but model.{key} is {getattr(m, key)} "
+                f"(use --set model.{key}={spec[key]} and a fitting input size)"
+            )
     return replace(cfg, model=m)
 
 
 # ---------------------------------------------------------------------------------------------------- main
-def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bool = False,
-         overrides: tuple[str, ...] = (), epochs_this_run: int | None = None) -> dict[str, Any]:
+def main(
+    cfg: TrainConfig,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    resume: bool = False,
+    overrides: tuple[str, ...] = (),
+    epochs_this_run: int | None = None,
+) -> dict[str, Any]:
     """Train a model on the dataset ``data_dir`` into the run folder ``out_dir``.
 
     With ``resume``, the run continues from ``out_dir/checkpoints/last.pt`` with the stored configuration
@@ -303,12 +337,13 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
     seed_everything(cfg.train.seed)
 
     train_ds, val_ds = train_val_datasets(reader, cfg.data)
-    loader, sampler = train_loader(train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size,
-                                   cfg.data.num_workers)
-    val_loader = eval_loader(val_ds, cfg.train.batch_size, ctx.rank, ctx.world_size,
-                             cfg.data.num_workers)
-    steps_per_epoch = len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader),
-                                                                                      cfg.train.max_steps_per_epoch)
+    loader, sampler = train_loader(
+        train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size, cfg.data.num_workers
+    )
+    val_loader = eval_loader(val_ds, cfg.train.batch_size, ctx.rank, ctx.world_size, cfg.data.num_workers)
+    steps_per_epoch = (
+        len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader), cfg.train.max_steps_per_epoch)
+    )
     total_steps = max(1, steps_per_epoch * cfg.train.epochs)
 
     model: nn.Module = TridentNet(cfg.model).to(ctx.device, memory_format=torch.channels_last)
@@ -328,8 +363,9 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
         set_rng_state(tr["rng"])
         start_epoch, step, history, best_ade = tr["epoch"], tr["step"], list(tr["history"]), tr["best_ade"]
     if ctx.distributed:
-        model = nn.parallel.DistributedDataParallel(model, device_ids=[ctx.device.index] if ctx.device.type == "cuda"
-                                                    else None)
+        model = nn.parallel.DistributedDataParallel(
+            model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None
+        )
 
     writer = None
     if ctx.is_main:
@@ -345,27 +381,40 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
             # (Not ≥ step: the last completed epoch logged its validation at exactly `step`.)
             writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step + 1 if stored is not None else None)
         n_params = sum(p.numel() for p in unwrap(model).parameters())
-        todo = (f"epochs {start_epoch + 1}..{cfg.train.epochs}" if start_epoch < cfg.train.epochs
-                else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)")
-        print(f"tridentnet train: {len(train_ds)} train / {len(val_ds)} val samples, H={cfg.model.horizon}, "
-              f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), {todo}",
-              file=sys.stderr)
+        todo = (
+            f"epochs {start_epoch + 1}..{cfg.train.epochs}"
+            if start_epoch < cfg.train.epochs
+            else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)"
+        )
+        print(
+            f"tridentnet train: {len(train_ds)} train / {len(val_ds)} val samples, H={cfg.model.horizon}, "
+            f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), {todo}",
+            file=sys.stderr,
+        )
     meta_base = {"data_spec": spec, "data_dir": str(data_dir)}
 
     stop_at = cfg.train.epochs
     for epoch in range(start_epoch, cfg.train.epochs):
         sampler.set_epoch(epoch)
-        train_means, step = train_one_epoch(model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg,
-                                            scaler, writer)
+        train_means, step = train_one_epoch(
+            model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg, scaler, writer
+        )
         val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp)
         history.append({"epoch": epoch + 1, "step": step, "train": train_means, "val": val})
         improved = val["ade"] < best_ade
         best_ade = min(best_ade, val["ade"])
         if ctx.is_main:
             meta = {**meta_base, "epoch": epoch + 1, "step": step, "val": val}
-            training = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-                        "scaler": scaler.state_dict() if scaler is not None else {}, "rng": rng_state(),
-                        "epoch": epoch + 1, "step": step, "history": history, "best_ade": best_ade}
+            training = {
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "scaler": scaler.state_dict() if scaler is not None else {},
+                "rng": rng_state(),
+                "epoch": epoch + 1,
+                "step": step,
+                "history": history,
+                "best_ade": best_ade,
+            }
             if improved:
                 save_checkpoint(ckpt_dir / "best.pt", model, cfg, meta)
             save_checkpoint(last_path, model, cfg, meta, training)
@@ -377,11 +426,14 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
                 writer.flush()
             if cfg.log.plot:
                 plot_history(history, out_dir / "loss_curves.png")
-            print(f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
-                  f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
-                  f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
-                  f"{val['ade']:.3f} m FDE {val['fde']:.3f} m minADE {val['min_ade']:.3f} m nll {val['nll']:.3f}"
-                  f"{' *' if improved else ''}", file=sys.stderr)
+            print(
+                f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
+                f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
+                f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
+                f"{val['ade']:.3f} m FDE {val['fde']:.3f} m minADE {val['min_ade']:.3f} m nll {val['nll']:.3f}"
+                f"{' *' if improved else ''}",
+                file=sys.stderr,
+            )
         barrier(ctx)
         if epochs_this_run is not None and epoch + 1 - start_epoch >= epochs_this_run:
             stop_at = epoch + 1
@@ -390,6 +442,10 @@ def main(cfg: TrainConfig, data_dir: str | Path, out_dir: str | Path, resume: bo
         writer.close()
     shutdown(ctx)
     last = history[-1]["val"] if history else {}
-    return {"epochs_done": stop_at if history else start_epoch, "val": last, "best_ade": best_ade,
-            "run": str(out_dir), "history": history}
-
+    return {
+        "epochs_done": stop_at if history else start_epoch,
+        "val": last,
+        "best_ade": best_ade,
+        "run": str(out_dir),
+        "history": history,
+    }

@@ -70,7 +70,7 @@ class ShardedBatches(Sampler[list[int]]):
 
     def __iter__(self) -> Iterator[list[int]]:
         for s in range(0, len(self.positions), self.batch_size):
-            yield self.positions[s:s + self.batch_size].tolist()
+            yield self.positions[s : s + self.batch_size].tolist()
 
     def __len__(self) -> int:
         return math.ceil(len(self.positions) / self.batch_size)
@@ -103,19 +103,23 @@ def train_val_datasets(reader: DatasetReader, cfg: DataConfig) -> tuple[BatchDat
     return BatchDataset(train, train_idx), BatchDataset(val_view, val_idx)
 
 
-def train_loader(ds: BatchDataset, batch_size: int, seed: int, rank: int = 0, world_size: int = 1,
-                 num_workers: int = 0) -> tuple[DataLoader, DistributedSampler]:
+def train_loader(
+    ds: BatchDataset, batch_size: int, seed: int, rank: int = 0, world_size: int = 1, num_workers: int = 0
+) -> tuple[DataLoader, DistributedSampler]:
     """Shuffled batches (the last incomplete one dropped); call ``sampler.set_epoch(e)`` before each epoch."""
     sampler = DistributedSampler(ds, num_replicas=world_size, rank=rank, shuffle=True, seed=seed)
     drop_last = len(ds) // world_size >= batch_size
     batches = BatchSampler(sampler, batch_size, drop_last=drop_last)
-    loader = DataLoader(ds, sampler=batches, batch_size=None, num_workers=num_workers,
-                        persistent_workers=num_workers > 0)
+    loader = DataLoader(
+        ds, sampler=batches, batch_size=None, num_workers=num_workers, persistent_workers=num_workers > 0
+    )
     return loader, sampler
 
 
-def eval_loader(ds: BatchDataset, batch_size: int, rank: int = 0, world_size: int = 1,
-                num_workers: int = 0) -> DataLoader:
+def eval_loader(
+    ds: BatchDataset, batch_size: int, rank: int = 0, world_size: int = 1, num_workers: int = 0
+) -> DataLoader:
     """Every sample once across ranks, in order."""
-    return DataLoader(ds, sampler=ShardedBatches(len(ds), batch_size, rank, world_size), batch_size=None,
-                      num_workers=num_workers)
+    return DataLoader(
+        ds, sampler=ShardedBatches(len(ds), batch_size, rank, world_size), batch_size=None, num_workers=num_workers
+    )

@@ -33,8 +33,9 @@ def _run(args: argparse.Namespace) -> int:
         raise TridentnetError(f"--n must be at least 1, got {args.n}")
     if args.error_samples < 1:
         raise TridentnetError(f"--error-samples must be at least 1, got {args.error_samples}")
-    written = visualize_run(args.run, args.data, args.out, n=args.n, split=args.split, device=args.device,
-                            error_samples=args.error_samples)
+    written = visualize_run(
+        args.run, args.data, args.out, n=args.n, split=args.split, device=args.device, error_samples=args.error_samples
+    )
     for kind, path in written.items():
         if isinstance(path, list):
             print(f"wrote {len(path)} {kind} under {args.out}", file=sys.stderr)

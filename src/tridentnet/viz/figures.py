@@ -116,8 +116,9 @@ def figure6_panel(sample: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarra
         pred: "best_xy" (H,2), "modes_xy" (K,H,2), "mode_probs" (K,) of that sample.
         text: caption.
     """
-    scene = scene_panel(sample["semantic"], sample.get("waypoints"), pred.get("best_xy"), pred.get("modes_xy"),
-                        pred.get("mode_probs"))
+    scene = scene_panel(
+        sample["semantic"], sample.get("waypoints"), pred.get("best_xy"), pred.get("modes_xy"), pred.get("mode_probs")
+    )
     gap = np.full((scene.shape[0], 4, 3), 255, dtype=np.uint8)
     img = np.hstack([scene, gap, plan_panel(sample["plan"], scene.shape[0])])
     return caption(img, text) if text else img
@@ -211,7 +212,7 @@ def plot_loss_curves(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: 
     cols = min(3, max(1, len(names)))
     rows = -(-len(names) // cols) if names else 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
-    for ax in axes.ravel()[len(names):]:
+    for ax in axes.ravel()[len(names) :]:
         ax.axis("off")
     for ax, name in zip(axes.ravel(), names, strict=False):
         for tag in sorted(groups[name]):

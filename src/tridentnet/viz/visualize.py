@@ -89,16 +89,21 @@ def visualize_model(
                 p = {k: pred[k][j] for k in ("best_xy", "modes_xy", "mode_probs")}
                 ade = float(np.linalg.norm(p["best_xy"] - sample["waypoints"], axis=-1).mean())
                 text = f"{int(batch['sample_id'][j])}  {name}  ADE {ade:.2f} m  p* {float(p['mode_probs'].max()):.2f}"
-                scene = fg.scene_panel(sample["semantic"], sample["waypoints"], p["best_xy"], p["modes_xy"],
-                                       p["mode_probs"])
+                scene = fg.scene_panel(
+                    sample["semantic"], sample["waypoints"], p["best_xy"], p["modes_xy"], p["mode_probs"]
+                )
                 scene_panels.setdefault(mid, []).append(fg.caption(scene, text))
                 full_panels.setdefault(mid, []).append((int(batch["sample_id"][j]), fg.figure6_panel(sample, p, text)))
         written[f"grid_{name}"] = fg.write_png(out / f"grid_{name}.png", fg.tile(scene_panels[mid], cols=4))
 
     # single panels, round-robin over manoeuvres (turns first) so that each kind appears
     order = [m for m in TURNS_FIRST if m in full_panels] + [m for m in full_panels if m not in TURNS_FIRST]
-    round_robin = [full_panels[m][i] for i in range(max(len(v) for v in full_panels.values()))
-                   for m in order if i < len(full_panels[m])]
+    round_robin = [
+        full_panels[m][i]
+        for i in range(max(len(v) for v in full_panels.values()))
+        for m in order
+        if i < len(full_panels[m])
+    ]
     singles = []
     for sid, panel in round_robin[: max(1, n)]:
         singles.append(fg.write_png(out / "samples" / f"{sid}.png", panel))
@@ -113,18 +118,27 @@ def visualize_model(
         idx = np.unique(np.linspace(0, n_all - 1, min(n_all, error_samples)).astype(np.int64))
         arrays = predict_with_baselines(model, split, idx, horizon, spacing_m, batch_size, progress=progress)
     lines = {"TridentNet (most likely mode)": arrays["pred_xy_ego"]}
-    for key, label in (("posterior_xy_ego", "posterior best mode"), ("route_following_xy_ego", "route following"),
-                       ("constant_heading_xy_ego", "constant heading")):
+    for key, label in (
+        ("posterior_xy_ego", "posterior best mode"),
+        ("route_following_xy_ego", "route following"),
+        ("constant_heading_xy_ego", "constant heading"),
+    ):
         if key in arrays:
             lines[label] = arrays[key]
-    written["error_by_waypoint"] = fg.plot_error_by_waypoint(arrays["gt_xy_ego"], lines, out / "error_by_waypoint.png",
-                                                             spacing_m)
+    written["error_by_waypoint"] = fg.plot_error_by_waypoint(
+        arrays["gt_xy_ego"], lines, out / "error_by_waypoint.png", spacing_m
+    )
     return written
 
 
 def visualize_run(
-    run_dir: str | Path, data_dir: str | Path, out_dir: str | Path, n: int = 8, split: str = "test",
-    device: str = "auto", **kwargs,
+    run_dir: str | Path,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    n: int = 8,
+    split: str = "test",
+    device: str = "auto",
+    **kwargs,
 ) -> dict[str, Path | list[Path]]:
     """Load a run and a dataset, then :func:`visualize_model` (``kwargs`` pass through)."""
     from tridentnet.data.store import DatasetReader

@@ -53,8 +53,11 @@ class DriveLog:
     def __post_init__(self) -> None:
         n = len(self.t_s)
         for name, arr, tail in (
-            ("xy_m", self.xy_m, (2,)), ("yaw_rad", self.yaw_rad, ()), ("speed_mps", self.speed_mps, ()),
-            ("gps_xy_m", self.gps_xy_m, (2,)), ("gps_yaw_rad", self.gps_yaw_rad, ()),
+            ("xy_m", self.xy_m, (2,)),
+            ("yaw_rad", self.yaw_rad, ()),
+            ("speed_mps", self.speed_mps, ()),
+            ("gps_xy_m", self.gps_xy_m, (2,)),
+            ("gps_yaw_rad", self.gps_yaw_rad, ()),
         ):
             if arr.shape != (n, *tail):
                 raise ValueError(f"drive {self.drive_id}: {name} has shape {arr.shape}, expected {(n, *tail)}")
@@ -63,9 +66,7 @@ class DriveLog:
         return len(self.t_s)
 
     def to_csv(self) -> str:
-        table = np.column_stack(
-            [self.t_s, self.xy_m, self.yaw_rad, self.speed_mps, self.gps_xy_m, self.gps_yaw_rad]
-        )
+        table = np.column_stack([self.t_s, self.xy_m, self.yaw_rad, self.speed_mps, self.gps_xy_m, self.gps_yaw_rad])
         buf = io.StringIO()
         buf.write(",".join(DRIVE_COLUMNS) + "\n")
         np.savetxt(buf, table, fmt="%.6f", delimiter=",")
@@ -94,8 +95,16 @@ class DriveLog:
             raise InputFileError(path, "drive log holds NaN or infinite values")
         if len(table) > 1 and np.any(np.diff(table[:, 0]) <= 0):
             raise InputFileError(path, "timestamps t_s are not strictly increasing")
-        return cls(drive_id, table[:, 0], table[:, 1:3], table[:, 3], table[:, 4], table[:, 5:7], table[:, 7],
-                   np.asarray(destination_xy_m, dtype=np.float64))
+        return cls(
+            drive_id,
+            table[:, 0],
+            table[:, 1:3],
+            table[:, 3],
+            table[:, 4],
+            table[:, 5:7],
+            table[:, 7],
+            np.asarray(destination_xy_m, dtype=np.float64),
+        )
 
 
 @dataclass
@@ -142,11 +151,11 @@ class WorldManifest:
             raise InputFileError(path, f"not a tridentnet world manifest (format is {d.get('format')!r})")
         version = d.get("version", FORMAT_VERSION)
         if isinstance(version, bool) or not isinstance(version, int):
-            raise InputFileError(path, f"\"version\" must be an integer, got {version!r}")
+            raise InputFileError(path, f'"version" must be an integer, got {version!r}')
         if version > FORMAT_VERSION:
             raise InputFileError(path, f"world format version {version} is newer than this tridentnet")
         if not isinstance(d.get("drives", []), list) or not isinstance(d.get("file_sha256", {}), dict):
-            raise InputFileError(path, "malformed manifest (\"drives\" must be a list, \"file_sha256\" an object)")
+            raise InputFileError(path, 'malformed manifest ("drives" must be a list, "file_sha256" an object)')
         d = dict(d)
         try:
             d["drives"] = [DriveEntry(**e) for e in d.get("drives", [])]
@@ -226,8 +235,11 @@ class World:
             require_file(p)
             if sha256_file(p) != expected:
                 if rel in drive_files:
-                    raise InputFileError(p, "drive log changed since manifest.json was written (checksum differs); "
-                                            "rewrite the world with write_world")
+                    raise InputFileError(
+                        p,
+                        "drive log changed since manifest.json was written (checksum differs); "
+                        "rewrite the world with write_world",
+                    )
                 raise InputFileError(
                     p, f"does not belong to world {self.manifest.name!r} (checksum differs from manifest.json)"
                 )
@@ -236,8 +248,9 @@ class World:
         """SHA-256 of a drive's CSV: from the manifest when listed there (checked by :meth:`verify`), else hashed."""
         for e in self.manifest.drives:
             if e.id == drive_id:
-                return self.manifest.file_sha256.get(e.file) or sha256_file(require_file(self.root / e.file,
-                                                                                          "drive log"))
+                return self.manifest.file_sha256.get(e.file) or sha256_file(
+                    require_file(self.root / e.file, "drive log")
+                )
         raise TridentnetError(f"{self.root}: no drive {drive_id!r} in manifest.json")
 
     @property

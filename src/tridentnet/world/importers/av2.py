@@ -57,8 +57,16 @@ CITY_ORIGINS: dict[str, tuple[float, float, int]] = {
 
 SENSOR_POSES = "city_SE3_egovehicle.feather"
 POSE_COLUMNS = ("timestamp_ns", "qw", "qx", "qy", "qz", "tx_m", "ty_m", "tz_m")
-SCENARIO_COLUMNS = ("track_id", "object_type", "timestep", "position_x", "position_y", "heading", "velocity_x",
-                    "velocity_y")
+SCENARIO_COLUMNS = (
+    "track_id",
+    "object_type",
+    "timestep",
+    "position_x",
+    "position_y",
+    "heading",
+    "velocity_x",
+    "velocity_y",
+)
 #: object types of a forecasting scenario that may serve as ego drives with ``--tracks all``.
 VEHICLE_TYPES = ("vehicle", "bus")
 #: Lane types that go into the road graph (BIKE lanes do not).
@@ -198,8 +206,9 @@ def _read_sensor_log(folder: Path) -> Av2Log:
     pose_path = folder / SENSOR_POSES
     maps = sorted((folder / "map").glob("log_map_archive_*.json"))
     if not maps:
-        raise InputFileError(folder, f"AV2 sensor log without a vector map (no map/log_map_archive_*.json beside "
-                                     f"{SENSOR_POSES})")
+        raise InputFileError(
+            folder, f"AV2 sensor log without a vector map (no map/log_map_archive_*.json beside {SENSOR_POSES})"
+        )
     city = _city_from_map_name(maps[0])
     if city is None:
         raise InputFileError(maps[0], "cannot tell the city from the map's name (expected ____<CITY>_city_)")
@@ -210,8 +219,10 @@ def _read_sensor_log(folder: Path) -> Av2Log:
     missing = [c for c in POSE_COLUMNS if c not in table.column_names]
     if missing:
         raise InputFileError(pose_path, f"missing columns {', '.join(missing)}")
-    col = {c: np.asarray(table.column(c).to_numpy(), dtype=np.float64 if c != "timestamp_ns" else np.int64)
-           for c in POSE_COLUMNS}
+    col = {
+        c: np.asarray(table.column(c).to_numpy(), dtype=np.float64 if c != "timestamp_ns" else np.int64)
+        for c in POSE_COLUMNS
+    }
     order = np.argsort(col["timestamp_ns"], kind="stable")
     ts = col["timestamp_ns"][order]
     t_s = (ts - ts[0]).astype(np.float64) * 1e-9
@@ -225,8 +236,9 @@ def _read_scenario(folder: Path, parquet_path: Path, tracks: str, min_track_m: f
 
     maps = sorted(folder.glob("log_map_archive_*.json"))
     if not maps:
-        raise InputFileError(folder, f"AV2 scenario without a vector map (no log_map_archive_*.json beside "
-                                     f"{parquet_path.name})")
+        raise InputFileError(
+            folder, f"AV2 scenario without a vector map (no log_map_archive_*.json beside {parquet_path.name})"
+        )
     try:
         table = pq.read_table(parquet_path)
     except Exception as exc:
@@ -338,8 +350,13 @@ class CityFrame:
 
 
 def split_at_jumps(
-    t_s: FloatArray, xy_m: FloatArray, yaw_rad: FloatArray, name: str,
-    max_gap_s: float = 0.5, max_speed_mps: float = 45.0, max_yaw_rate_rps: float = 3.0,
+    t_s: FloatArray,
+    xy_m: FloatArray,
+    yaw_rad: FloatArray,
+    name: str,
+    max_gap_s: float = 0.5,
+    max_speed_mps: float = 45.0,
+    max_yaw_rate_rps: float = 3.0,
 ) -> list[slice]:
     """Split a track where its poses jump: a time gap over ``max_gap_s``, a step faster than
     ``max_speed_mps`` (and over 0.5 m), or a turn faster than ``max_yaw_rate_rps`` (and over 0.5 rad).
@@ -359,7 +376,8 @@ def split_at_jumps(
         warnings.warn(
             f"{name}: pose jumps {step[i]:.1f} m / {np.degrees(dyaw[i]):.0f}° in {dt[i]:.3f} s between "
             f"t={t_s[i]:.2f} s and t={t_s[i + 1]:.2f} s; the drive is split there",
-            ImportDataWarning, stacklevel=2,
+            ImportDataWarning,
+            stacklevel=2,
         )
     bounds = [0, *(cuts + 1).tolist(), n]
     return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
@@ -403,8 +421,12 @@ def make_drives(
             length = float(np.sum(np.hypot(*np.diff(xy_c, axis=0).T)))
             if t[-1] < min_drive_s or length < min_drive_m:
                 if len(parts) > 1:
-                    warnings.warn(f"{log.log_id} track {tr.name}: part {k} ({t[-1]:.1f} s, {length:.1f} m) is too "
-                                  "short for a drive and is dropped", ImportDataWarning, stacklevel=2)
+                    warnings.warn(
+                        f"{log.log_id} track {tr.name}: part {k} ({t[-1]:.1f} s, {length:.1f} m) is too "
+                        "short for a drive and is dropped",
+                        ImportDataWarning,
+                        stacklevel=2,
+                    )
                 continue
             xy = frame.to_local(xy_c)
             yaw = frame.yaw_to_local(yaw_c)
@@ -443,8 +465,13 @@ def mark_patterns(mark_type: str) -> list[tuple[float, tuple[float, float] | Non
     return []
 
 
-def rasterise_map(m: Av2Map, frame: CityFrame, extra_points_local: FloatArray, resolution_m_per_px: float = 0.2,
-                  margin_m: float = 20.0) -> MapCanvas:
+def rasterise_map(
+    m: Av2Map,
+    frame: CityFrame,
+    extra_points_local: FloatArray,
+    resolution_m_per_px: float = 0.2,
+    margin_m: float = 20.0,
+) -> MapCanvas:
     """Road from drivable areas, crosswalks from pedestrian crossings, lane markings from lane boundaries."""
     da = [frame.to_local(p) for _, p in sorted(m.drivable_areas_city.items())]
     cw = [frame.to_local(p) for _, p in sorted(m.crossings_city.items())]
@@ -463,8 +490,7 @@ def rasterise_map(m: Av2Map, frame: CityFrame, extra_points_local: FloatArray, r
             drawn.add(key)
             xy = frame.to_local(bound)
             for off, dash in mark_patterns(mark):
-                canvas.draw_polyline(offset_polyline(xy, off) if off else xy, classes.LANE_MARKING, MARK_WIDTH_M,
-                                     dash)
+                canvas.draw_polyline(offset_polyline(xy, off) if off else xy, classes.LANE_MARKING, MARK_WIDTH_M, dash)
     return canvas
 
 
@@ -485,8 +511,12 @@ def road_lines(m: Av2Map, frame: CityFrame) -> list:
     for lid in centre:
         ln = m.lanes[lid]
         for nb in (ln.left_neighbor_id, ln.right_neighbor_id):
-            if nb in centre and not ln.is_intersection and not m.lanes[nb].is_intersection \
-                    and float(direction(lid) @ direction(nb)) > 0.7:
+            if (
+                nb in centre
+                and not ln.is_intersection
+                and not m.lanes[nb].is_intersection
+                and float(direction(lid) @ direction(nb)) > 0.7
+            ):
                 pairs.append((lid, nb))
     return lane_graph_lines(centre, succ, dict.fromkeys(centre, True), pairs)
 
@@ -603,15 +633,28 @@ def import_av2(
         world_id = f"av2-{name}-{hashlib.sha256(ids.encode()).hexdigest()[:12]}"
         world_dir = out if len(areas) == 1 else out / name
         manifest = WorldManifest(
-            name=f"av2-{name.lower()}", source="av2",
-            origin_lat_deg=frame.projection.origin_lat_deg, origin_lon_deg=frame.projection.origin_lon_deg,
-            classes_mapped=list(CLASSES_MAPPED), world_id=world_id,
-            notes=("Argoverse 2 (CC BY-NC-SA 4.0). Sidewalk and vegetation are not in AV2 vector maps and stay "
-                   "unknown. roads.osm: " + ("a user's OSM extract." if osm_path else
-                                             "lane centre lines, coarsened and offset 0.5-3 m like real OSM.")),
-            extra={"city": city, "logs": [{"id": log.log_id, "kind": log.kind, "folder": str(log.folder)}
-                                          for log in city_logs],
-                   "tracks": tracks, "seed": seed, "local_from_city_rotation_rad": frame.rotation_rad},
+            name=f"av2-{name.lower()}",
+            source="av2",
+            origin_lat_deg=frame.projection.origin_lat_deg,
+            origin_lon_deg=frame.projection.origin_lon_deg,
+            classes_mapped=list(CLASSES_MAPPED),
+            world_id=world_id,
+            notes=(
+                "Argoverse 2 (CC BY-NC-SA 4.0). Sidewalk and vegetation are not in AV2 vector maps and stay "
+                "unknown. roads.osm: "
+                + (
+                    "a user's OSM extract."
+                    if osm_path
+                    else "lane centre lines, coarsened and offset 0.5-3 m like real OSM."
+                )
+            ),
+            extra={
+                "city": city,
+                "logs": [{"id": log.log_id, "kind": log.kind, "folder": str(log.folder)} for log in city_logs],
+                "tracks": tracks,
+                "seed": seed,
+                "local_from_city_rotation_rad": frame.rotation_rad,
+            },
         )
         refuse_foreign_folder(world_dir, WORLD_FORMAT_NAME)  # before roads.osm is copied in
         osm_xml = None

@@ -15,16 +15,27 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
 
-    a = sub.add_parser("av2", help="Argoverse 2 sensor logs or motion-forecasting scenarios",
-                       description="One world per city (per area of a city when its logs lie far apart): a single "
-                                   "world is written to --out, several to --out/<CITY> (or <CITY>-<k>).")
+    a = sub.add_parser(
+        "av2",
+        help="Argoverse 2 sensor logs or motion-forecasting scenarios",
+        description="One world per city (per area of a city when its logs lie far apart): a single "
+        "world is written to --out, several to --out/<CITY> (or <CITY>-<k>).",
+    )
     a.add_argument("path", help="a sensor-log folder, a scenario folder, or a folder holding several")
     a.add_argument("--out", required=True, help="output world folder")
     a.add_argument("--osm", default=None, help="use this real OSM extract as roads.osm instead of the lane graph")
-    a.add_argument("--tracks", choices=("ego", "all"), default="ego",
-                   help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)")
-    a.add_argument("--min-track-m", type=float, default=20.0,
-                   help="minimum path length of a non-ego track to become a drive, metres (default 20)")
+    a.add_argument(
+        "--tracks",
+        choices=("ego", "all"),
+        default="ego",
+        help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)",
+    )
+    a.add_argument(
+        "--min-track-m",
+        type=float,
+        default=20.0,
+        help="minimum path length of a non-ego track to become a drive, metres (default 20)",
+    )
     a.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
     a.set_defaults(func=_run_av2)
 
@@ -47,8 +58,9 @@ def _run_av2(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            results = import_av2(args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed,
-                                 min_track_m=args.min_track_m)
+            results = import_av2(
+                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
+            )
         finally:
             _print_warnings(caught)
     for r in results:
@@ -66,6 +78,8 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
             path, lengths = import_lanelet2(args.file, args.out, n_drives=args.drives, seed=args.seed)
         finally:
             _print_warnings(caught)
-    print(f"{path}: Lanelet2 world, {len(lengths)} drive(s), {min(lengths):.0f}-{max(lengths):.0f} m "
-          f"(total {sum(lengths) / 1000:.2f} km)")
+    print(
+        f"{path}: Lanelet2 world, {len(lengths)} drive(s), {min(lengths):.0f}-{max(lengths):.0f} m "
+        f"(total {sum(lengths) / 1000:.2f} km)"
+    )
     return 0

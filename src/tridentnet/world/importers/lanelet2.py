@@ -181,8 +181,12 @@ def load_lanelet2(path: str | Path) -> Lanelet2Map:
         rtype = tags.get("type")
         if rtype == "lanelet":
             roles = {role: ref for mtype, ref, role in members if mtype == "way"}
-            if "left" not in roles or "right" not in roles or roles["left"] not in data.ways \
-                    or roles["right"] not in data.ways:
+            if (
+                "left" not in roles
+                or "right" not in roles
+                or roles["left"] not in data.ways
+                or roles["right"] not in data.ways
+            ):
                 skipped += 1
                 continue
             ln_, lt = data.ways[roles["left"]]
@@ -198,11 +202,26 @@ def load_lanelet2(path: str | Path) -> Lanelet2Map:
                 rxy, rn = rxy[::-1], rn[::-1]
             subtype = tags.get("subtype", "road")
             ow = tags.get("one_way", "yes" if subtype in ("road", "highway", "bus_lane") else "no")
-            lanelets[rid] = Lanelet(rid, subtype, ow.lower() in ("yes", "true", "1"), lxy, rxy, list(ln_), list(rn),
-                                    roles["left"], roles["right"], rev, lt.get("type", ""), rt.get("type", ""))
+            lanelets[rid] = Lanelet(
+                rid,
+                subtype,
+                ow.lower() in ("yes", "true", "1"),
+                lxy,
+                rxy,
+                list(ln_),
+                list(rn),
+                roles["left"],
+                roles["right"],
+                rev,
+                lt.get("type", ""),
+                rt.get("type", ""),
+            )
         elif rtype == "multipolygon":
-            outer = [data.ways[ref][0] for mtype, ref, role in members
-                     if mtype == "way" and role in ("outer", "") and ref in data.ways]
+            outer = [
+                data.ways[ref][0]
+                for mtype, ref, role in members
+                if mtype == "way" and role in ("outer", "") and ref in data.ways
+            ]
             for ring in assemble_rings(outer):
                 xy = way_xy(ring)
                 if xy is None:
@@ -221,12 +240,17 @@ def rasterise(m: Lanelet2Map, resolution_m_per_px: float = 0.2, margin_m: float 
     canvas = MapCanvas(lo[0], lo[1], hi[0], hi[1], resolution_m_per_px)
     lanelets = [m.lanelets[k] for k in sorted(m.lanelets)]
     canvas.fill_polygons(m.areas.get("vegetation", []), classes.VEGETATION)
-    canvas.fill_polygons(m.areas.get("walkway", []) + [ln.polygon for ln in lanelets if ln.subtype == "walkway"],
-                         classes.SIDEWALK)
-    canvas.fill_polygons(m.areas.get("parking", []) + [ln.polygon for ln in lanelets if ln.subtype in ROAD_SUBTYPES],
-                         classes.ROAD)
-    zebra = [ln.polygon for ln in lanelets
-             if ln.subtype == "crosswalk" or (ln.left_type == "zebra_marking" and ln.right_type == "zebra_marking")]
+    canvas.fill_polygons(
+        m.areas.get("walkway", []) + [ln.polygon for ln in lanelets if ln.subtype == "walkway"], classes.SIDEWALK
+    )
+    canvas.fill_polygons(
+        m.areas.get("parking", []) + [ln.polygon for ln in lanelets if ln.subtype in ROAD_SUBTYPES], classes.ROAD
+    )
+    zebra = [
+        ln.polygon
+        for ln in lanelets
+        if ln.subtype == "crosswalk" or (ln.left_type == "zebra_marking" and ln.right_type == "zebra_marking")
+    ]
     canvas.fill_polygons(zebra, classes.CROSSWALK)
     for ltype, _, xy in m.lines:
         if ltype == "zebra_marking":
@@ -240,8 +264,12 @@ def rasterise(m: Lanelet2Map, resolution_m_per_px: float = 0.2, margin_m: float 
         for off, kind in patterns:
             if kind not in ("solid", "dashed"):
                 continue
-            canvas.draw_polyline(offset_polyline(xy, off) if off else xy, classes.LANE_MARKING, width,
-                                 DASH_M if kind == "dashed" else None)
+            canvas.draw_polyline(
+                offset_polyline(xy, off) if off else xy,
+                classes.LANE_MARKING,
+                width,
+                DASH_M if kind == "dashed" else None,
+            )
     return canvas
 
 
@@ -270,13 +298,17 @@ def routing_graph(m: Lanelet2Map) -> tuple[dict[DirectedLanelet, list[DirectedLa
         fwd = DirectedLanelet(k, False)
         ends[fwd] = ((ln.left_nodes[0], ln.right_nodes[0]), (ln.left_nodes[-1], ln.right_nodes[-1]))
         if not ln.one_way:  # driven the other way, the right bound becomes the left
-            ends[DirectedLanelet(k, True)] = ((ln.right_nodes[-1], ln.left_nodes[-1]),
-                                               (ln.right_nodes[0], ln.left_nodes[0]))
+            ends[DirectedLanelet(k, True)] = (
+                (ln.right_nodes[-1], ln.left_nodes[-1]),
+                (ln.right_nodes[0], ln.left_nodes[0]),
+            )
     by_start: dict[tuple[int, int], list[DirectedLanelet]] = {}
     for d, (start, _) in ends.items():
         by_start.setdefault(start, []).append(d)
-    succ = {d: sorted((b for b in by_start.get(end, []) if b.id != d.id), key=lambda x: (x.id, x.reverse))
-            for d, (_, end) in ends.items()}
+    succ = {
+        d: sorted((b for b in by_start.get(end, []) if b.id != d.id), key=lambda x: (x.id, x.reverse))
+        for d, (_, end) in ends.items()
+    }
     return succ, centres
 
 
@@ -290,13 +322,14 @@ def road_lines(m: Lanelet2Map) -> list:
         if k in centres and nb is not None and nb != k and ln.one_way and m.lanelets[nb].one_way:
             pairs.append((str(k), str(nb)))
     hw = {str(k): ("primary" if m.lanelets[k].subtype == "highway" else "residential") for k in centres}
-    return lane_graph_lines({str(k): c for k, c in centres.items()}, {},
-                            {str(k): m.lanelets[k].one_way for k in centres}, pairs, hw,
-                            joins)
+    return lane_graph_lines(
+        {str(k): c for k, c in centres.items()}, {}, {str(k): m.lanelets[k].one_way for k in centres}, pairs, hw, joins
+    )
 
 
-def generate_drives(m: Lanelet2Map, n_drives: int, rng: np.random.Generator, min_length_m: float = 60.0,
-                    progress: bool = True) -> list[DriveLog]:
+def generate_drives(
+    m: Lanelet2Map, n_drives: int, rng: np.random.Generator, min_length_m: float = 60.0, progress: bool = True
+) -> list[DriveLog]:
     """``n_drives`` drives along random successor walks (see the module docstring)."""
     succ, centres = routing_graph(m)
     starts = sorted(succ, key=lambda d: (d.id, d.reverse))
@@ -313,8 +346,10 @@ def generate_drives(m: Lanelet2Map, n_drives: int, rng: np.random.Generator, min
     while len(drives) < n_drives:
         attempts += 1
         if attempts > 50 * n_drives:
-            raise TridentnetError(f"could not find {n_drives} lanelet sequences of at least {min_length_m:.0f} m "
-                                  f"(found {len(drives)}); the map's lanelets may not connect")
+            raise TridentnetError(
+                f"could not find {n_drives} lanelet sequences of at least {min_length_m:.0f} m "
+                f"(found {len(drives)}); the map's lanelets may not connect"
+            )
         target = rng.uniform(150.0, 400.0)
         d = starts[int(rng.integers(len(starts)))]
         seq, seen = [d], {d.id}
@@ -342,8 +377,14 @@ def generate_drives(m: Lanelet2Map, n_drives: int, rng: np.random.Generator, min
     return drives
 
 
-def import_lanelet2(path: str | Path, out: str | Path, n_drives: int = 20, seed: int = 0,
-                    resolution_m_per_px: float = 0.2, progress: bool = True) -> tuple[Path, list[float]]:
+def import_lanelet2(
+    path: str | Path,
+    out: str | Path,
+    n_drives: int = 20,
+    seed: int = 0,
+    resolution_m_per_px: float = 0.2,
+    progress: bool = True,
+) -> tuple[Path, list[float]]:
     """Import a Lanelet2 map as a world at ``out``; returns the folder and the drive lengths (m)."""
     if n_drives < 1:
         raise TridentnetError(f"--drives must be at least 1, got {n_drives}")
@@ -354,11 +395,14 @@ def import_lanelet2(path: str | Path, out: str | Path, n_drives: int = 20, seed:
     canvas = rasterise(m, resolution_m_per_px)
     osm_xml = build_osm_xml(road_lines(m), m.projection, rng, source="tridentnet-lanelet2")
     manifest = WorldManifest(
-        name=f"lanelet2-{path.stem}", source="lanelet2",
-        origin_lat_deg=m.projection.origin_lat_deg, origin_lon_deg=m.projection.origin_lon_deg,
-        classes_mapped=list(CLASSES_MAPPED), world_id=f"lanelet2-{path.stem}-seed{seed}",
+        name=f"lanelet2-{path.stem}",
+        source="lanelet2",
+        origin_lat_deg=m.projection.origin_lat_deg,
+        origin_lon_deg=m.projection.origin_lon_deg,
+        classes_mapped=list(CLASSES_MAPPED),
+        world_id=f"lanelet2-{path.stem}-seed{seed}",
         notes="Lanelet2 map; drives generated along lanelet successor walks; roads.osm from lanelet centre "
-              "lines, coarsened and offset 0.5-3 m like real OSM.",
+        "lines, coarsened and offset 0.5-3 m like real OSM.",
         extra={"source_file": str(path), "seed": seed, "n_lanelets": len(m.lanelets), "skipped_elements": m.skipped},
     )
     write_world(out, manifest, canvas.to_semantic_map(), drives, osm_xml)

@@ -141,8 +141,12 @@ def build_osm_xml(
     for wid, (refs, ln) in enumerate(ways, start=1):
         out.append(f"  <way id='{wid}' version='1'>")
         out.extend(f"    <nd ref='{r}' />" for r in refs)
-        tags = {"highway": ln.highway, "oneway": "yes" if ln.oneway else "no", "lanes": "1",
-                "tridentnet:source": source}
+        tags = {
+            "highway": ln.highway,
+            "oneway": "yes" if ln.oneway else "no",
+            "lanes": "1",
+            "tridentnet:source": source,
+        }
         if ln.name:
             tags["name"] = ln.name
         out.extend(f"    <tag k={quoteattr(k)} v={quoteattr(v)} />" for k, v in tags.items())
@@ -250,6 +254,5 @@ def lane_graph_lines(
         if a in mids and b in mids and pair not in done:
             done.add(pair)
             hw = (highway or {}).get(a, "residential")
-            lines.append(RoadLine(np.vstack([mids[pair[0]], mids[pair[1]]]), f"m:{pair[0]}", f"m:{pair[1]}",
-                                  False, hw))
+            lines.append(RoadLine(np.vstack([mids[pair[0]], mids[pair[1]]]), f"m:{pair[0]}", f"m:{pair[1]}", False, hw))
     return lines

@@ -61,8 +61,13 @@ class MapCanvas:
         each polygon by itself (one ``fillPoly`` call with several would cut overlaps out, even-odd)."""
         for p in polygons_xy_m:
             if len(p) >= 3:
-                cv2.fillPoly(self.class_ids, [self._fixed_px(p).reshape(-1, 1, 2)], int(class_id),
-                             lineType=cv2.LINE_8, shift=_SHIFT)
+                cv2.fillPoly(
+                    self.class_ids,
+                    [self._fixed_px(p).reshape(-1, 1, 2)],
+                    int(class_id),
+                    lineType=cv2.LINE_8,
+                    shift=_SHIFT,
+                )
 
     def draw_polyline(
         self,
@@ -80,8 +85,9 @@ class MapCanvas:
         pieces = dash_pieces(xy, *dash_m) if dash_m else [xy]
         pts = [self._fixed_px(p).reshape(-1, 1, 2) for p in pieces if len(p) >= 2]
         if pts:
-            cv2.polylines(self.class_ids, pts, False, int(class_id), thickness=thickness, lineType=cv2.LINE_8,
-                          shift=_SHIFT)
+            cv2.polylines(
+                self.class_ids, pts, False, int(class_id), thickness=thickness, lineType=cv2.LINE_8, shift=_SHIFT
+            )
 
     def to_semantic_map(self) -> SemanticMap:
         return SemanticMap(self.class_ids, self.pixel_from_local.copy(), self.resolution_m_per_px)
