@@ -38,3 +38,26 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert (tmp_path / "p.txt").stat().st_mode & 0o777 == 0o644
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("{not json", "not valid JSON"),
+        ("[1]", "a JSON list, not an object"),
+        ('{"format": "other", "version": 1}', "format is 'other'"),
+        ('{"format": "tn-x", "version": "one"}', "must be an integer"),
+        ('{"format": "tn-x", "version": 3}', "version 3 is newer"),
+    ],
+)
+def test_read_format_json_header_errors(tmp_path, text, message):
+    from tridentnet.errors import InputFileError
+    from tridentnet.io import read_format_json
+
+    p = tmp_path / "m.json"
+    p.write_text(text)
+    with pytest.raises(InputFileError, match=message) as info:
+        read_format_json(p, "tn-x", 2, "x manifest")
+    assert str(info.value).startswith(str(p))
+    p.write_text('{"format": "tn-x", "version": 2, "a": 1}')
+    assert read_format_json(p, "tn-x", 2, "x manifest")["a"] == 1

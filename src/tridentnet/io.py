@@ -60,3 +60,35 @@ def atomic_save_npy(path: str | Path, array: np.ndarray) -> None:
     """``np.save`` atomically (memory-mappable .npy, deterministic bytes)."""
     with atomic_open(path) as fh:
         np.save(fh, np.ascontiguousarray(array), allow_pickle=False)
+
+
+def read_format_json(path: str | Path, format_name: str, max_version: int, what: str) -> dict[str, Any]:
+    """Read a versioned JSON document of tridentnet (a manifest or a sidecar) and check its header.
+
+    Args:
+        path: the JSON file.
+        format_name: the value its ``"format"`` key must hold, e.g. "tridentnet-world".
+        max_version: the newest ``"version"`` this tridentnet reads.
+        what: how to name the document in errors, e.g. "world manifest".
+
+    Raises:
+        InputFileError: unreadable or invalid JSON, not an object, another format, or a version that is not an
+            integer or is newer than ``max_version`` — one line naming the file.
+    """
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputFileError(p, f"{what} not found") from None
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputFileError(p, f"{what} is not valid JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise InputFileError(p, f"not a tridentnet {what} (a JSON {type(doc).__name__}, not an object)")
+    if doc.get("format") != format_name:
+        raise InputFileError(p, f"not a tridentnet {what} (format is {doc.get('format')!r}, not {format_name!r})")
+    version = doc.get("version", max_version)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise InputFileError(p, f'"version" must be an integer, got {version!r}')
+    if version > max_version:
+        raise InputFileError(p, f"{what} version {version} is newer than this tridentnet (reads up to {max_version})")
+    return doc

@@ -50,5 +50,5 @@ def test_malformed_sidecar(saved, edit, problem):
 
 def test_sidecar_that_is_a_list(saved):
     saved.with_suffix(".json").write_text("[1, 2]")
-    with pytest.raises(InputFileError, match="not a tridentnet-semantic-map sidecar"):
+    with pytest.raises(InputFileError, match="not a tridentnet semantic map sidecar"):
         SemanticMap.load(saved)

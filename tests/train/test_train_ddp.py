@@ -31,27 +31,20 @@ TINY = [
 ]
 
 
+def _torchrun_train(data, out, sets: list[str]) -> subprocess.CompletedProcess:
+    """``tridentnet train`` under ``torchrun --nproc_per_node=2`` on the CPU (gloo), one thread per process."""
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+           "-m", "tridentnet", "train", "--data", str(data), "--out", str(out),
+           *[a for s in sets for a in ("--set", s)]]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
 @pytest.mark.slow
 def test_two_process_gloo_run(fake_dataset, tmp_path):
     out = tmp_path / "ddp"
-    cmd = [
-        sys.executable,
-        "-m",
-        "torch.distributed.run",
-        "--standalone",
-        "--nproc_per_node=2",
-        "-m",
-        "tridentnet",
-        "train",
-        "--data",
-        str(fake_dataset),
-        "--out",
-        str(out),
-        *[a for s in TINY for a in ("--set", s)],
-    ]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    _torchrun_train(fake_dataset, out, TINY)
     history = json.loads((out / "history.json").read_text())
     assert [h["epoch"] for h in history] == [1, 2]
     ckpt = read_checkpoint(out / "checkpoints" / "last.pt")
@@ -72,24 +65,7 @@ def test_two_process_gloo_run(fake_dataset, tmp_path):
 def test_two_process_run_with_fewer_validation_batches_than_ranks(fake_dataset, tmp_path):
     # one validation sample: rank 1 sees no validation batch and must still join the reduction
     out = tmp_path / "ddp1"
-    sets = [*TINY[:-1], "train.epochs=1", "data.max_val_samples=1"]
-    cmd = [
-        sys.executable,
-        "-m",
-        "torch.distributed.run",
-        "--standalone",
-        "--nproc_per_node=2",
-        "-m",
-        "tridentnet",
-        "train",
-        "--data",
-        str(fake_dataset),
-        "--out",
-        str(out),
-        *[a for s in sets for a in ("--set", s)],
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = _torchrun_train(fake_dataset, out, [*TINY[:-1], "train.epochs=1", "data.max_val_samples=1"])
     assert proc.stdout.count('"run"') == 1  # only rank 0 prints the summary
     history = json.loads((out / "history.json").read_text())
     assert history[-1]["val"]["ade"] > 0

@@ -31,6 +31,7 @@ import numpy as np
 
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.io import read_format_json
 
 FORMAT_NAME = "tridentnet-dataset"
 FORMAT_VERSION = 1
@@ -168,17 +169,7 @@ class DatasetReader:
             raise InputFileError(self.root, "dataset folder not found")
         if not mpath.is_file():
             raise InputFileError(self.root, "not a tridentnet dataset (no manifest.json; was the build interrupted?)")
-        try:
-            manifest = json.loads(mpath.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputFileError(mpath, f"not valid JSON ({exc})") from exc
-        if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
-            raise InputFileError(mpath, f"not a {FORMAT_NAME} manifest")
-        version = manifest.get("version", FORMAT_VERSION)
-        if isinstance(version, bool) or not isinstance(version, int):
-            raise InputFileError(mpath, f'"version" must be an integer, got {version!r}')
-        if version > FORMAT_VERSION:
-            raise InputFileError(mpath, f"dataset format version {manifest['version']} is newer than this tridentnet")
+        manifest = read_format_json(mpath, FORMAT_NAME, FORMAT_VERSION, "dataset manifest")
         for key in ("horizon", "spacing_m", "splits", "drives"):
             if key not in manifest:
                 raise InputFileError(mpath, f"manifest lacks {key!r}")

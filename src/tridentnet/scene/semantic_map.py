@@ -23,6 +23,7 @@ import numpy as np
 
 from tridentnet.errors import InputFileError, require_file
 from tridentnet.geometry.se2 import apply_transform
+from tridentnet.io import atomic_write_bytes, read_format_json
 from tridentnet.scene.classes import CLASS_NAMES, NUM_CLASSES, PALETTE_RGB, colorize
 
 FORMAT_NAME = "tridentnet-semantic-map"
@@ -89,7 +90,6 @@ class SemanticMap:
 
     def save(self, png_path: str | Path, preview: bool = True) -> None:
         """Write ``png_path`` (class ids), its ``.json`` sidecar and ``*_preview.png`` atomically."""
-        from tridentnet.io import atomic_write_bytes
 
         png_path = Path(png_path)
         ok, buf = cv2.imencode(".png", self.class_ids)
@@ -106,19 +106,7 @@ class SemanticMap:
         """Read a map written by :meth:`save`; clear errors for a missing sidecar or corrupt PNG."""
         png_path = require_file(png_path, "semantic map")
         side_path = require_file(png_path.with_suffix(".json"), "semantic map sidecar")
-        try:
-            side = json.loads(side_path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputFileError(side_path, f"not valid JSON ({exc})") from exc
-        if not isinstance(side, dict):
-            raise InputFileError(side_path, f"not a {FORMAT_NAME} sidecar (a JSON {type(side).__name__})")
-        if side.get("format") != FORMAT_NAME:
-            raise InputFileError(side_path, f"not a {FORMAT_NAME} sidecar")
-        version = side.get("version", FORMAT_VERSION)
-        if isinstance(version, bool) or not isinstance(version, int):
-            raise InputFileError(side_path, f'"version" must be an integer, got {version!r}')
-        if version > FORMAT_VERSION:
-            raise InputFileError(side_path, f"version {version} is newer than this tridentnet")
+        side = read_format_json(side_path, FORMAT_NAME, FORMAT_VERSION, "semantic map sidecar")
         pixel_from_local, resolution_m_per_px, shape_hw = _check_sidecar(side, side_path)
         ids = cv2.imread(str(png_path), cv2.IMREAD_UNCHANGED)
         if ids is None:

@@ -29,7 +29,7 @@ import numpy as np
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
 from tridentnet.geometry.projection import LocalProjection
-from tridentnet.io import atomic_write_json, atomic_write_text
+from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json
 from tridentnet.scene.semantic_map import SemanticMap
 
 FORMAT_NAME = "tridentnet-world"
@@ -145,15 +145,7 @@ class WorldManifest:
 
     @classmethod
     def from_json(cls, d: dict, path: Path) -> WorldManifest:
-        if not isinstance(d, dict):
-            raise InputFileError(path, f"not a tridentnet world manifest (a JSON {type(d).__name__}, not an object)")
-        if d.get("format") != FORMAT_NAME:
-            raise InputFileError(path, f"not a tridentnet world manifest (format is {d.get('format')!r})")
-        version = d.get("version", FORMAT_VERSION)
-        if isinstance(version, bool) or not isinstance(version, int):
-            raise InputFileError(path, f'"version" must be an integer, got {version!r}')
-        if version > FORMAT_VERSION:
-            raise InputFileError(path, f"world format version {version} is newer than this tridentnet")
+        """``d`` is the manifest's JSON object, whose header :func:`tridentnet.io.read_format_json` checked."""
         if not isinstance(d.get("drives", []), list) or not isinstance(d.get("file_sha256", {}), dict):
             raise InputFileError(path, 'malformed manifest ("drives" must be a list, "file_sha256" an object)')
         d = dict(d)
@@ -202,10 +194,7 @@ class World:
         if not self.root.is_dir():
             raise InputFileError(self.root, "world folder not found")
         mpath = require_file(self.root / "manifest.json", "world manifest")
-        try:
-            raw = json.loads(mpath.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputFileError(mpath, f"not valid JSON ({exc})") from exc
+        raw = read_format_json(mpath, FORMAT_NAME, FORMAT_VERSION, "world manifest")
         self.manifest = WorldManifest.from_json(raw, mpath)
         self._semantic_map: SemanticMap | None = None
         require_file(self.osm_path, "OSM file")
