@@ -98,3 +98,14 @@ def test_unknown_kind_is_refused():
 
     with pytest.raises(TridentnetError, match="kind"):
         Perturbation("x", "lidar")
+
+
+def test_datasets_at_other_resolutions_are_refused():
+    from tridentnet.errors import TridentnetError
+    from tridentnet.evaluation.robustness import check_image_resolutions
+
+    ok = {"images": {"semantic": {"resolution_m_per_px": 0.2}, "plan": {"resolution_m_per_px": 0.5}}}
+    check_image_resolutions(ok, "d")
+    bad = {"images": {"semantic": {"resolution_m_per_px": 0.1}, "plan": {"resolution_m_per_px": 0.5}}}
+    with pytest.raises(TridentnetError, match="semantic images are 0.1 m/px"):
+        check_image_resolutions(bad, "d")

@@ -28,8 +28,21 @@ from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.metrics import METRIC_KEYS
 from tridentnet.geometry.se2 import Pose2, apply_transform, pixel_from_ego_matrix
 
+#: The image resolutions evaluation (robustness warps, compliance, figures) works in: the dataset builder's.
 SEMANTIC_RESOLUTION_M_PER_PX = 0.2
 PLAN_RESOLUTION_M_PER_PX = 0.5
+
+
+def check_image_resolutions(manifest: Mapping, where: str) -> None:
+    """Refuse (one line) a dataset whose semantic crop or plan resolution is not the one evaluation works in,
+    rather than scoring it with wrong pixel positions."""
+    images = manifest.get("images", {})
+    for key, expected in (("semantic", SEMANTIC_RESOLUTION_M_PER_PX), ("plan", PLAN_RESOLUTION_M_PER_PX)):
+        res = images.get(key, {}).get("resolution_m_per_px", expected)
+        if abs(float(res) - expected) > 1e-9:
+            raise TridentnetError(
+                f"{where}: {key} images are {res} m/px; evaluation and figures work at {expected} m/px"
+            )
 
 
 @dataclass(frozen=True)

@@ -370,8 +370,10 @@ def evaluate_run(
         device: "auto", "cpu", "cuda", ...
     """
     from tridentnet.data.store import DatasetReader
+    from tridentnet.evaluation.robustness import check_image_resolutions
 
     reader = DatasetReader(data_dir)
+    check_image_resolutions(reader.manifest, str(data_dir))
     view = reader.split(split)
     model, cfg, _meta = load_run_model(run_dir, device, reader)
     selected_on_test = getattr(getattr(cfg, "data", None), "val_split", "holdout") == "test"

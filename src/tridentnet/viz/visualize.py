@@ -142,9 +142,11 @@ def visualize_run(
 ) -> dict[str, Path | list[Path]]:
     """Load a run and a dataset, then :func:`visualize_model` (``kwargs`` pass through)."""
     from tridentnet.data.store import DatasetReader
+    from tridentnet.evaluation.robustness import check_image_resolutions
     from tridentnet.evaluation.runner import load_run_model
 
     reader = DatasetReader(data_dir)
+    check_image_resolutions(reader.manifest, str(data_dir))
     view = reader.split(split)
     if len(view) == 0:
         from tridentnet.errors import TridentnetError
