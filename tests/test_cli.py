@@ -1,11 +1,12 @@
 """The CLI dispatcher: one-line errors, coordinates with a leading minus sign."""
 
-from tridentnet.cli import _join_negative_coordinates, main
+from tridentnet.cli import main
+from tridentnet.cli_args import join_negative_coordinates
 
 
 def test_negative_coordinates_are_read_as_values():
     argv = ["route", "--start", "-33.86,151.2,90", "--goal", "-33.87,151.21", "--osm", "-x.osm"]
-    assert _join_negative_coordinates(argv) == [
+    assert join_negative_coordinates(argv) == [
         "route",
         "--start=-33.86,151.2,90",
         "--goal=-33.87,151.21",

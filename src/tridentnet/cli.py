@@ -1,86 +1,100 @@
 """The ``tridentnet`` command line. Thin: each part of the system registers its own subcommands.
 
 Every subcommand module exposes ``register(subparsers)``, which adds its parsers and sets
-``func=callable(args) -> int`` on them. A :class:`~tridentnet.errors.TridentnetError` becomes one line on
-stderr and exit code 2.
+``func=callable(args) -> int`` on them. A :class:`~tridentnet.errors.TridentnetError` and a usage error each
+become one line on stderr and exit code 2.
+
+Output: results on stdout; progress, "wrote ..." lines and warnings on stderr, all through the ``tridentnet``
+logger, configured here once per invocation (``--quiet`` keeps only warnings and errors). Library code logs and
+never prints to stderr. Argument types shared by the commands live in :mod:`tridentnet.cli_args`.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import logging
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
-from tridentnet import __version__
+from tridentnet import __version__, demo, progress
+from tridentnet.cli_args import join_negative_coordinates
+from tridentnet.data import cli as data_cli
 from tridentnet.errors import TridentnetError
+from tridentnet.evaluation import cli as evaluation_cli
+from tridentnet.globalplan import cli as globalplan_cli
+from tridentnet.train import cli as train_cli
+from tridentnet.viz import cli as viz_cli
+from tridentnet.world import cli as world_cli
 
-#: Modules that register subcommands, in the order they appear in ``--help``. A module that cannot be
-#: imported (e.g. a part not yet installed) is skipped only if it is missing; real import errors surface.
-COMMAND_MODULES: tuple[str, ...] = (
-    "tridentnet.globalplan.cli",
-    "tridentnet.world.cli",
-    "tridentnet.data.cli",
-    "tridentnet.train.cli",
-    "tridentnet.evaluation.cli",
-    "tridentnet.viz.cli",
-    "tridentnet.demo",
-)
+#: Modules that register subcommands, in the order they appear in ``--help``.
+COMMAND_MODULES = (globalplan_cli, world_cli, data_cli, train_cli, evaluation_cli, viz_cli, demo)
+
+
+class UsageError(Exception):
+    """A command line argparse rejects (unknown option, missing or malformed value)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (``tridentnet: error: argument --seed: ...``), exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see: {self.prog} --help)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    """The ``tridentnet`` parser with every command module's subcommands."""
+    parser = _Parser(
         prog="tridentnet",
         description="Map-free trajectory generation: OSM global plans, semantic local scenes, TridentNet CVAE.",
     )
     parser.add_argument("--version", action="version", version=f"tridentnet {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
+    for module in COMMAND_MODULES:
         module.register(sub)
     return parser
 
 
-#: Options whose value is a comma-separated list of numbers that may start with a minus sign (southern or western
-#: coordinates, e.g. ``--start -33.86,151.2``); argparse would take such a value for an option.
-COORDINATE_OPTIONS = ("--start", "--goal", "--origin")
+class _StderrFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.levelno >= logging.WARNING:
+            return f"tridentnet: {record.levelname.lower()}: {text}"
+        return text
 
 
-def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
-    """``["--start", "-33.8,151.2"]`` → ``["--start=-33.8,151.2"]`` so argparse reads it as the option's value."""
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        a = argv[i]
-        nxt = argv[i + 1] if i + 1 < len(argv) else None
-        if a in COORDINATE_OPTIONS and nxt is not None and nxt.startswith("-") and _is_number_list(nxt):
-            out.append(f"{a}={nxt}")
-            i += 2
-            continue
-        out.append(a)
-        i += 1
-    return out
+def configure_logging(quiet: bool = False) -> logging.Handler:
+    """Send the ``tridentnet`` logger to the current stderr: INFO and up, or WARNING and up (and no progress bars)
+    when ``quiet``.
 
-
-def _is_number_list(text: str) -> bool:
-    try:
-        [float(v) for v in text.split(",")]
-    except ValueError:
-        return False
-    return True
+    Replaces the handler an earlier call installed (``main`` runs once per invocation; tests call it often).
+    """
+    logger = logging.getLogger("tridentnet")
+    for h in list(logger.handlers):
+        if getattr(h, "_tridentnet_cli", False):
+            logger.removeHandler(h)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_StderrFormatter())
+    handler._tridentnet_cli = True  # type: ignore[attr-defined]
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if quiet else logging.INFO)
+    logger.propagate = False
+    progress.silence(quiet)
+    return handler
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``tridentnet ARGS``; returns the exit code (0 ok, 2 bad input, 130 interrupted)."""
     parser = build_parser()
-    args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else list(argv)))
+    try:
+        args = parser.parse_args(join_negative_coordinates(sys.argv[1:] if argv is None else list(argv)))
+    except UsageError as exc:
+        print(f"tridentnet: error: {exc}", file=sys.stderr)
+        return 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    configure_logging(quiet=bool(getattr(args, "quiet", False)))
     try:
         return int(args.func(args) or 0)
     except TridentnetError as exc:

@@ -191,7 +191,7 @@ def parse_override(cls: type, item: str) -> tuple[str, Any]:
         ``null`` → None, ``true`` → bool); type coercion happens when the tree is rebuilt.
     """
     if "=" not in item:
-        raise ConfigError(f"--set {item!r}: expected key=value, e.g. train.epochs=3")
+        raise ConfigError(f"override {item!r}: expected key=value, e.g. train.epochs=3")
     key, raw = item.split("=", 1)
     key = key.strip()
     tp = _field_type(cls, key)
@@ -237,7 +237,7 @@ def apply_overrides(cfg: T, overrides: Iterable[str]) -> T:
         try:
             result = from_dict(type(cfg), data)
         except ConfigError as exc:
-            raise ConfigError(f"--set {item}: {exc}") from None
+            raise ConfigError(f"override {item}: {exc}") from None
     return result
 
 

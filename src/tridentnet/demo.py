@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tridentnet.cli_args import add_quiet, non_negative_int
 from tridentnet.errors import TridentnetError
 from tridentnet.io import atomic_write_text
+
+log = logging.getLogger(__name__)
 
 #: The paper's Table 1 (UC San Diego campus data), for comparison in the report.
 PAPER_H10S3 = {"ade_full_m": 1.056, "ade_half_m": 0.337, "fde_m": 2.448, "mde_m": 2.495}
@@ -53,11 +56,11 @@ class StepClock:
     seconds: dict[str, float] = field(default_factory=dict)
 
     def run(self, name: str, fn, *args, **kwargs):
-        print(f"\n== demo: {name} ==", file=sys.stderr, flush=True)
+        log.info("== demo: %s ==", name)
         t0 = time.perf_counter()
         out = fn(*args, **kwargs)
         self.seconds[name] = round(time.perf_counter() - t0, 1)
-        print(f"== demo: {name} done in {self.seconds[name]:.1f} s ==", file=sys.stderr, flush=True)
+        log.info("== demo: %s done in %.1f s ==", name, self.seconds[name])
         return out
 
 
@@ -72,9 +75,9 @@ def _world(out: Path, plan: DemoPlan) -> Path:
         if world.manifest.name != wanted:
             raise TridentnetError(
                 f"{out}: holds a demo of world {world.manifest.name!r}, not {wanted!r} "
-                "(choose another --out, or delete it)"
+                "(choose another output folder, or delete it)"
             )
-        print(f"world: reusing {world_dir}", file=sys.stderr)
+        log.info("world: reusing %s", world_dir)
         return world_dir
     synthesize_world(world_dir, preset=plan.world_preset, seed=plan.seed)
     return world_dir
@@ -90,7 +93,7 @@ def _dataset(out: Path, world_dir: Path, plan: DemoPlan) -> Path:
 
 def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
     from tridentnet.train.config import resolve_config
-    from tridentnet.train.loop import main
+    from tridentnet.train.loop import train_run
 
     run_dir = out / "run"
     cfg = resolve_config(plan.train_config, plan.train_overrides)
@@ -102,10 +105,10 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
         stored = read_checkpoint(run_dir / "checkpoints" / "last.pt", which="last")["config"]
         if any(stored.get(k) != to_dict(cfg)[k] for k in ("train", "loss")):
             raise TridentnetError(
-                f"{run_dir}: holds a run of another demo configuration (choose another --out, or delete it)"
+                f"{run_dir}: holds a run of another demo configuration (choose another output folder, or delete it)"
             )
-        print(f"train: continuing {run_dir}", file=sys.stderr)
-    return main(cfg, data_dir, run_dir, resume=resume, overrides=plan.train_overrides)
+        log.info("train: continuing %s", run_dir)
+    return train_run(cfg, data_dir, run_dir, resume=resume, overrides=plan.train_overrides)
 
 
 def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
@@ -231,11 +234,12 @@ def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
     report = _report(out, plan, clock, summary, evaluation, figures)
     m = evaluation.metrics
     print(json.dumps({k: round(m[k], 3) for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m")}))
-    print(f"demo: report written to {report} ({clock.seconds['total']:.0f} s in all)", file=sys.stderr)
+    log.info("demo: report written to %s (%.0f s in all)", report, clock.seconds["total"])
     return report
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``demo --out DIR [--quick]``."""
     p = subparsers.add_parser(
         "demo",
         help="the main job: synthesize the campus, build H10-S3, train, evaluate, draw, write report.md",
@@ -243,5 +247,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("demo"), help="output folder (default: demo)")
     p.add_argument("--quick", action="store_true", help="a small world and a short training run (a few minutes)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic world (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic world (default 0)")
+    add_quiet(p)
     p.set_defaults(func=lambda a: (run_demo(a.out, quick=a.quick, seed=a.seed), 0)[1])

@@ -265,9 +265,7 @@ def test_header_only_drive_log_says_no_rows(small_world, tmp_path, capsys):
 )
 def test_negative_seeds_are_usage_errors(argv, tmp_path, capsys):
     argv = [str(tmp_path / a) if a in ("X", "W") else a for a in argv]
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
+    assert main(argv) == 2
     assert "non-negative integer" in capsys.readouterr().err
     assert not (tmp_path / "X").exists()
     with pytest.raises(TridentnetError, match="split seed"):

@@ -15,7 +15,7 @@ import torch
 
 from tridentnet.train.checkpoint import read_checkpoint
 from tridentnet.train.config import resolve_config
-from tridentnet.train.loop import main, remove_stray_temp_files
+from tridentnet.train.loop import remove_stray_temp_files, train_run
 
 # batch 4 → 6 optimizer steps per epoch on the 24 training samples, about a second per epoch on 2 cores
 SETTINGS = [
@@ -52,7 +52,7 @@ def _scalar_steps(tb_dir: Path, tag: str) -> list[int]:
 
 @pytest.mark.slow
 def test_sigkill_mid_epoch_then_resume_equals_uninterrupted(fake_dataset, tmp_path):
-    full = main(resolve_config(None, SETTINGS), fake_dataset, tmp_path / "full")
+    full = train_run(resolve_config(None, SETTINGS), fake_dataset, tmp_path / "full")
 
     run = tmp_path / "killed"
     last = run / "checkpoints" / "last.pt"

@@ -14,7 +14,7 @@ from tridentnet.errors import TridentnetError
 from tridentnet.inference import TrajectoryGenerator
 from tridentnet.train.checkpoint import check_compatible, load_checkpoint, read_checkpoint, save_checkpoint
 from tridentnet.train.config import resolve_config
-from tridentnet.train.loop import main
+from tridentnet.train.loop import train_run
 from tridentnet.train.torch_data import dataset_spec
 
 TINY = [
@@ -37,7 +37,7 @@ def tiny_cfg(*extra: str):
 @pytest.fixture(scope="module")
 def trained_run(fake_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "run"
-    summary = main(tiny_cfg("train.epochs=2"), fake_dataset, out)
+    summary = train_run(tiny_cfg("train.epochs=2"), fake_dataset, out)
     return out, summary
 
 
@@ -85,11 +85,11 @@ def test_checkpoint_round_trip_predictions_identical(trained_run, fake_dataset, 
 def test_resume_equals_uninterrupted(fake_dataset, tmp_path, trained_run):
     out_full, _ = trained_run
     out = tmp_path / "resumed"
-    main(tiny_cfg("train.epochs=2"), fake_dataset, out, epochs_this_run=1)
+    train_run(tiny_cfg("train.epochs=2"), fake_dataset, out, epochs_this_run=1)
     assert read_checkpoint(out / "checkpoints" / "last.pt")["training"]["epoch"] == 1
     with pytest.raises(TridentnetError, match="already holds a run"):
-        main(tiny_cfg("train.epochs=2"), fake_dataset, out)
-    main(tiny_cfg(), fake_dataset, out, resume=True)
+        train_run(tiny_cfg("train.epochs=2"), fake_dataset, out)
+    train_run(tiny_cfg(), fake_dataset, out, resume=True)
     a = read_checkpoint(out_full / "checkpoints" / "last.pt")
     b = read_checkpoint(out / "checkpoints" / "last.pt")
     assert b["training"]["epoch"] == 2 and b["training"]["step"] == a["training"]["step"]
@@ -106,7 +106,7 @@ def test_mismatched_checkpoint_refused(trained_run, fake_dataset_h15):
     with pytest.raises(TridentnetError, match=expected):
         check_compatible(meta, spec, "h15s2")
     with pytest.raises(TridentnetError, match="does not match"):
-        main(tiny_cfg(), fake_dataset_h15, out, resume=True)
+        train_run(tiny_cfg(), fake_dataset_h15, out, resume=True)
 
 
 def test_cli_train_and_errors(fake_dataset, tmp_path, capsys):

@@ -255,7 +255,7 @@ def test_cli_world_synth_end_to_end(tmp_path, capsys):
     assert world.semantic_map.world_id == world.manifest.world_id
     for d in drives:
         assert np.allclose(d.destination_xy_m, d.xy_m[-1], atol=0.5)
-    assert "wrote" in capsys.readouterr().out
+    assert f"{out}: synthetic world" in capsys.readouterr().out
 
 
 def test_cli_unknown_preset_is_one_line_and_exit_2(tmp_path, capsys):

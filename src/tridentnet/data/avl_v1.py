@@ -32,13 +32,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.data.build import BuildConfig, DriveSamples, ShardWriter, plan_drive_samples, write_manifest
 from tridentnet.data.store import FORMAT_NAME as DATASET_FORMAT_NAME
 from tridentnet.data.store import FORMAT_VERSION, DatasetReader
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.io import atomic_write_json
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene.classes import PALETTE_RGB, UNKNOWN
 from tridentnet.world.format import DriveLog, refuse_foreign_folder
 
@@ -148,7 +148,7 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
     m = reader.manifest
     sequences = []
     total = int(m["n_train"]) + int(m["n_test"])
-    with tqdm(total=total, unit="sample", desc="export avl-v1", disable=not progress, dynamic_ncols=True) as bar:
+    with progress_bar(total=total, unit="sample", desc="export avl-v1", disable=not progress) as bar:
         for split in ("train", "test"):
             view = reader.split(split)
             for shard in view._shards:
@@ -322,7 +322,7 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
     for old in sorted(shards_dir.iterdir()):
         if old.is_dir() and (old.name.startswith(".tmp-") or (old / "shard.json").is_file()):
             shutil.rmtree(old)
-    with tqdm(total=n_total, unit="sample", desc="import avl-v1", disable=not progress, dynamic_ncols=True) as bar:
+    with progress_bar(total=n_total, unit="sample", desc="import avl-v1", disable=not progress) as bar:
         for seq, drive in plans:
             smp = samples[drive.drive_id]
             if len(smp.frames) == 0:

@@ -33,7 +33,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet import __version__
 from tridentnet.data.frame_inputs import FrameInputs, InputSpec
@@ -51,6 +50,7 @@ from tridentnet.data.waypoints import DriveFuture
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.io import atomic_write_json, atomic_write_text
+from tridentnet.progress import progress as progress_bar
 
 #: name → (horizon H, spacing S in metres): the paper's two settings.
 PRESETS: dict[str, tuple[int, float]] = {"h10s3": (10, 3.0), "h15s2": (15, 2.0)}
@@ -116,13 +116,13 @@ def resolve_config(preset: str | None, horizon: int | None, spacing_m: float | N
     """A :class:`BuildConfig` from ``--preset`` or ``--horizon``/``--spacing`` (exactly one of the two forms)."""
     if preset is not None:
         if horizon is not None or spacing_m is not None:
-            raise TridentnetError("give either --preset or --horizon and --spacing, not both")
+            raise TridentnetError("give either a preset or a horizon and a spacing, not both")
         key = preset.lower()
         if key not in PRESETS:
             raise TridentnetError(f"unknown preset {preset!r} (choose one of {', '.join(PRESETS)})")
         horizon, spacing_m = PRESETS[key]
     elif horizon is None or spacing_m is None:
-        raise TridentnetError("give --preset h10s3|h15s2, or both --horizon H and --spacing S")
+        raise TridentnetError("give a preset (h10s3, h15s2), or both a horizon H and a spacing S")
     return BuildConfig(horizon=int(horizon), spacing_m=float(spacing_m), **kwargs)
 
 
@@ -412,9 +412,7 @@ def build_dataset(
         (out_dir / "manifest.json").unlink(missing_ok=True)  # not a dataset again until the manifest is rewritten
         _init_state(world, graph, router, cfg, out_dir, fingerprints, samples)
         n_workers = min(workers or min(2, os.cpu_count() or 1), len(todo))
-        bar = tqdm(
-            total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress, dynamic_ncols=True
-        )
+        bar = progress_bar(total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress)
         try:
             if n_workers <= 1:
                 for d in todo:

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
+from tridentnet.cli_args import add_quiet, non_negative_int, positive_float, positive_int
 from tridentnet.errors import TridentnetError
-from tridentnet.world.cli import non_negative_int
 
 
 def _add_rule_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", help="h10s3 (10 waypoints 3 m apart) or h15s2 (15 waypoints 2 m apart)")
-    p.add_argument("--horizon", type=int, help="H, the number of waypoints (with --spacing)")
-    p.add_argument("--spacing", type=float, help="S, metres between waypoints (with --horizon)")
+    p.add_argument("--horizon", type=positive_int, help="H, the number of waypoints (with --spacing)")
+    p.add_argument("--spacing", type=positive_float, help="S, metres between waypoints (with --horizon)")
 
 
 def _config(args: argparse.Namespace, default_preset: str | None = None):
@@ -21,6 +22,10 @@ def _config(args: argparse.Namespace, default_preset: str | None = None):
     preset = args.preset
     if preset is None and args.horizon is None and args.spacing is None:
         preset = default_preset
+    if preset is not None and (args.horizon is not None or args.spacing is not None):
+        raise TridentnetError("give either --preset or --horizon and --spacing, not both")
+    if preset is None and (args.horizon is None or args.spacing is None):
+        raise TridentnetError("give --preset h10s3|h15s2, or both --horizon H and --spacing S")
     extra = {}
     if getattr(args, "split_seed", None) is not None:
         extra["split_seed"] = args.split_seed
@@ -31,8 +36,6 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from tridentnet.data.build import build_dataset
 
     cfg = _config(args)
-    if args.workers is not None and args.workers < 1:
-        raise TridentnetError(f"--workers must be at least 1, got {args.workers}")
     m = build_dataset(args.world, args.out, cfg, workers=args.workers, progress=not args.quiet)
     n_drives = f"{len(m['splits']['train'])} / {len(m['splits']['test'])} drives"
     print(
@@ -88,31 +91,39 @@ def _cmd_import(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``dataset build``, ``dataset info DATASET``, ``dataset export DATASET`` and ``dataset import SOURCE``."""
     p = subparsers.add_parser("dataset", help="build, inspect, export and import training datasets")
     sub = p.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     b = sub.add_parser("build", help="build a dataset from a world folder (resumable)")
-    b.add_argument("--world", required=True, help="world folder (manifest.json, roads.osm, semantic.png, drives/)")
-    b.add_argument("--out", required=True, help="dataset folder to create or resume")
+    b.add_argument(
+        "--world",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="world folder (manifest.json, roads.osm, semantic.png, drives/)",
+    )
+    b.add_argument("--out", required=True, type=Path, metavar="DIR", help="dataset folder to create or resume")
     _add_rule_options(b)
-    b.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, CPUs))")
+    b.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: min(2, CPUs))")
     b.add_argument(
         "--split-seed", type=non_negative_int, default=None, help="seed of the train/test drive split, >= 0 (default 0)"
     )
-    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(b)
     b.set_defaults(func=_cmd_build)
 
     i = sub.add_parser("info", help="summary of a dataset")
-    i.add_argument("dataset", help="dataset folder")
+    i.add_argument("dataset", type=Path, metavar="DATASET", help="dataset folder")
     i.add_argument("--json", action="store_true", help="print JSON")
+    add_quiet(i)
     i.set_defaults(func=_cmd_info)
 
     e = sub.add_parser("export", help="write a dataset in another layout")
-    e.add_argument("dataset", help="dataset folder")
+    e.add_argument("dataset", type=Path, metavar="DATASET", help="dataset folder")
     e.add_argument("--format", required=True, help="avl-v1")
-    e.add_argument("--out", required=True, help="output folder")
-    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    add_quiet(e)
     e.set_defaults(func=_cmd_export)
 
     m = sub.add_parser(
@@ -121,9 +132,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Without --preset/--horizon/--spacing the rule recorded in the export's "
         "sequences.json is used (h10s3 when it records none).",
     )
-    m.add_argument("source", help="folder in the given layout")
+    m.add_argument("source", type=Path, metavar="SOURCE", help="folder in the given layout")
     m.add_argument("--format", required=True, help="avl-v1")
-    m.add_argument("--out", required=True, help="dataset folder to write")
+    m.add_argument("--out", required=True, type=Path, metavar="DIR", help="dataset folder to write")
     _add_rule_options(m)
-    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(m)
     m.set_defaults(func=_cmd_import)

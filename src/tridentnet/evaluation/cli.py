@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import logging
 from pathlib import Path
 
+from tridentnet.cli_args import add_quiet, finite_float, non_negative_int, positive_int
 from tridentnet.evaluation.baselines import DEFAULT_LANE_OFFSET_M
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``evaluate --run RUN --data DIR``."""
     p = subparsers.add_parser(
         "evaluate",
         help="score a trained run and the baselines on a dataset split",
@@ -23,34 +27,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="test", help="split to evaluate (default: test)")
     p.add_argument("--out", type=Path, default=Path("metrics.json"), help="metrics.json to write (a .md beside it)")
     p.add_argument("--predictions", type=Path, default=None, help="also write predictions.npz here")
-    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--batch-size", type=positive_int, default=32)
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, ...")
     p.add_argument(
         "--lane-offset-m",
-        type=float,
+        type=finite_float,
         default=DEFAULT_LANE_OFFSET_M,
         help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})",
     )
-    p.add_argument("--max-samples", type=int, default=None, help="evaluate at most N samples, evenly spaced")
+    p.add_argument("--max-samples", type=positive_int, default=None, help="evaluate at most N samples, evenly spaced")
     p.add_argument(
         "--robustness-samples",
-        type=int,
+        type=non_negative_int,
         default=1000,
         help="samples for each robustness perturbation (0: skip robustness)",
     )
-    p.add_argument("--timing-frames", type=int, default=20, help="frames timed at batch 1 (0: skip)")
+    p.add_argument("--timing-frames", type=non_negative_int, default=20, help="frames timed at batch 1 (0: skip)")
+    add_quiet(p)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tridentnet.errors import TridentnetError
     from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS
     from tridentnet.evaluation.runner import evaluate_run
 
-    if args.batch_size < 1:
-        raise TridentnetError(f"--batch-size must be at least 1, got {args.batch_size}")
-    if args.max_samples is not None and args.max_samples < 1:
-        raise TridentnetError(f"--max-samples must be at least 1, got {args.max_samples}")
     result = evaluate_run(
         args.run,
         args.data,
@@ -64,10 +64,11 @@ def _run(args: argparse.Namespace) -> int:
         perturbations=DEFAULT_PERTURBATIONS if args.robustness_samples > 0 else (),
         robustness_max_samples=max(args.robustness_samples, 1),
         timing_frames=args.timing_frames,
+        progress=not args.quiet,
     )
     print(result.markdown)
     summary = {k: result.metrics[k] for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "n_samples")}
-    print(json.dumps(summary), file=sys.stderr)
+    log.info("%s", json.dumps(summary))
     for kind, path in result.paths.items():
-        print(f"wrote {kind}: {path}", file=sys.stderr)
+        log.info("wrote %s: %s", kind, path)
     return 0

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation import baselines as bl
@@ -42,6 +41,7 @@ from tridentnet.evaluation.robustness import (
     perturb_batch,
     restore_predictions,
 )
+from tridentnet.progress import progress as progress_bar
 
 DEFAULT_MANOEUVRE_NAMES: tuple[str, ...] = ("straight", "left", "right", "u_turn", "curve")
 
@@ -147,7 +147,7 @@ def _pass(
         acc.setdefault(key, []).append(np.asarray(value))
 
     chunks = batch_indices(len(indices), batch_size)
-    for chunk in tqdm(chunks, desc=desc, unit="batch", disable=not progress, leave=False):
+    for chunk in progress_bar(chunks, desc=desc, unit="batch", disable=not progress, leave=False):
         batch = split.get(indices[chunk])
         model_batch = perturb_batch(batch, perturbation) if perturbation else batch
         out = predict_numpy(model, model_batch)

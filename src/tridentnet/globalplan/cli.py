@@ -4,26 +4,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 from pathlib import Path
 
 import cv2
 
+from tridentnet.cli_args import add_quiet, lat_lon, lat_lon_heading, positive_float
 from tridentnet.errors import TridentnetError
 from tridentnet.geometry.se2 import Pose2, yaw_from_heading_deg
 from tridentnet.io import atomic_write_bytes, atomic_write_json
 
+log = logging.getLogger(__name__)
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``osm-info FILE`` and ``route --osm FILE --start ... --goal ...``."""
     p = subparsers.add_parser(
         "osm-info",
         help="counts of an OSM file's drivable road graph",
         description="Summarise an OSM file's "
         "drivable road graph: nodes, ways, drivable edges, drivable km, strongly connected components.",
     )
-    p.add_argument("file", metavar="FILE", help=".osm, .osm.bz2, .osm.gz or .osm.pbf")
+    p.add_argument("file", metavar="FILE", type=Path, help=".osm, .osm.bz2, .osm.gz or .osm.pbf")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    add_quiet(p)
     p.set_defaults(func=_osm_info)
 
     r = subparsers.add_parser(
@@ -31,41 +37,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="route between two GPS points on an OSM file",
         description="Route from a GPS pose to a destination on an OSM file; print the length in metres.",
     )
-    r.add_argument("--osm", required=True, metavar="FILE", help=".osm, .osm.bz2, .osm.gz or .osm.pbf")
+    r.add_argument("--osm", required=True, type=Path, metavar="FILE", help=".osm, .osm.bz2, .osm.gz or .osm.pbf")
     r.add_argument(
         "--start",
         required=True,
+        type=lat_lon_heading,
         metavar="LAT,LON[,HEADING_DEG]",
         help="start; optional compass heading in degrees, clockwise from north",
     )
-    r.add_argument("--goal", required=True, metavar="LAT,LON")
+    r.add_argument("--goal", required=True, type=lat_lon, metavar="LAT,LON")
     r.add_argument("--json", metavar="OUT", type=Path, help="write the route as JSON")
     r.add_argument("--png", metavar="OUT", type=Path, help="write the global-plan image at the start pose")
     r.add_argument(
         "--snap-radius",
-        type=float,
+        type=positive_float,
         default=50.0,
         metavar="M",
         help="farthest a point may be from a drivable road, metres (default 50)",
     )
+    add_quiet(r)
     r.set_defaults(func=_route)
-
-
-def _parse_point(text: str, what: str, allow_heading: bool) -> tuple[float, float, float | None]:
-    parts = [p.strip() for p in text.split(",")]
-    form = "LAT,LON[,HEADING_DEG]" if allow_heading else "LAT,LON"
-    if len(parts) not in ((2, 3) if allow_heading else (2,)):
-        raise TridentnetError(f"{what} '{text}': expected {form}")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise TridentnetError(f"{what} '{text}': expected {form} with numbers") from None
-    if not all(math.isfinite(v) for v in values):
-        raise TridentnetError(f"{what} '{text}': values must be finite")
-    lat, lon = values[0], values[1]
-    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-        raise TridentnetError(f"{what} '{text}': latitude must be in [-90, 90] and longitude in [-180, 180]")
-    return lat, lon, (values[2] if len(values) == 3 else None)
 
 
 def _osm_info(args: argparse.Namespace) -> int:
@@ -89,10 +80,8 @@ def _route(args: argparse.Namespace) -> int:
     from tridentnet.globalplan.road_graph import load_road_graph
     from tridentnet.globalplan.routing import Router
 
-    s_lat, s_lon, heading = _parse_point(args.start, "start", allow_heading=True)
-    g_lat, g_lon, _ = _parse_point(args.goal, "goal", allow_heading=False)
-    if not (args.snap_radius > 0 and math.isfinite(args.snap_radius)):
-        raise TridentnetError(f"--snap-radius {args.snap_radius}: must be a positive number of metres")
+    s_lat, s_lon, heading = args.start
+    g_lat, g_lon = args.goal
     graph = load_road_graph(args.osm)
     router = Router(graph, snap_radius_m=args.snap_radius)
     start_xy = graph.projection.to_local(s_lat, s_lon)
@@ -102,6 +91,7 @@ def _route(args: argparse.Namespace) -> int:
     print(f"{route.length_m:.1f} m")
     if args.json:
         atomic_write_json(args.json, route.to_json_dict())
+        log.info("wrote route: %s", args.json)
     if args.png:
         if yaw is None:  # heading of the route's first metres
             ahead = route.points_at(min(5.0, route.cumulative_m[-1]))
@@ -113,5 +103,6 @@ def _route(args: argparse.Namespace) -> int:
         if not ok:
             raise TridentnetError(f"{args.png}: could not encode the PNG")
         atomic_write_bytes(args.png, buf.tobytes())
+        log.info("wrote global plan: %s", args.png)
     sys.stdout.flush()
     return 0

@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
+from pathlib import Path
+
+from tridentnet.cli_args import add_quiet
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``train --data DIR --out RUN``."""
     p = subparsers.add_parser(
         "train",
         help="train TridentNet on a dataset (also under torchrun --nproc_per_node=N)",
@@ -16,8 +23,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "history.json, loss_curves.png and tensorboard/. Under torchrun the same command trains "
         "with DistributedDataParallel.",
     )
-    p.add_argument("--data", required=True, help="dataset folder (tridentnet dataset build)")
-    p.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
+    p.add_argument("--data", required=True, type=Path, metavar="DIR", help="dataset folder (tridentnet dataset build)")
+    p.add_argument(
+        "--out", required=True, type=Path, metavar="RUN", help="run folder to create (or to continue with --resume)"
+    )
     p.add_argument(
         "--config",
         default=None,
@@ -36,21 +45,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="continue RUN from checkpoints/last.pt with its stored config (plus --set overrides)",
     )
+    add_quiet(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    """``tridentnet train``: the JSON summary of the run on stdout (rank 0 only under torchrun)."""
     from tridentnet.train.config import resolve_config
-    from tridentnet.train.loop import main
+    from tridentnet.train.loop import train_run
 
     if args.resume and args.config:
-        print(
-            "tridentnet train: --config is ignored with --resume (the run continues with its stored config.yaml, "
-            "plus any --set)",
-            file=sys.stderr,
-        )
+        log.warning("--config is ignored with --resume (the run continues with its stored config.yaml, plus any --set)")
     cfg = resolve_config(args.config, tuple(args.overrides))
-    summary = main(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
+    summary = train_run(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
         brief = {k: round(summary["val"][k], 4) for k in ("ade", "fde", "min_ade", "nll") if k in summary["val"]}
         print(

@@ -1,24 +1,23 @@
-"""The training loop, readable top to bottom: :func:`train_one_epoch`, :func:`evaluate`, :func:`main`.
+"""The training loop, readable top to bottom: :func:`train_one_epoch`, :func:`evaluate`, :func:`train_run`.
 
 A run folder::
 
     RUN/config.yaml              the resolved configuration
-    RUN/checkpoints/last.pt      end of the latest epoch, with optimizer/scheduler/RNG state (for --resume)
+    RUN/checkpoints/last.pt      end of the latest epoch, with optimizer/scheduler/RNG state (to resume)
     RUN/checkpoints/best.pt      lowest validation ADE so far
     RUN/history.json             per-epoch training terms and validation metrics
     RUN/loss_curves.png          the same as curves
     RUN/tensorboard/             event files (``tensorboard --logdir RUN/tensorboard``)
 
-The same command runs under ``torchrun --nproc_per_node=N`` (see :mod:`tridentnet.train.distributed`).
+``tridentnet train`` runs the same under ``torchrun --nproc_per_node=N`` (see :mod:`tridentnet.train.distributed`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import io
+import logging
 import math
 import random
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -27,18 +26,21 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
-from tqdm import tqdm
 
 from tridentnet.config import apply_overrides, dump_yaml, from_dict
 from tridentnet.data.store import DatasetReader
 from tridentnet.errors import TridentnetError
-from tridentnet.io import atomic_write_bytes, atomic_write_json
+from tridentnet.io import atomic_write_json
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
+from tridentnet.progress import progress
 from tridentnet.train.checkpoint import check_compatible, read_checkpoint, save_checkpoint, unwrap
 from tridentnet.train.config import OptimConfig, TrainConfig
 from tridentnet.train.distributed import DistContext, all_reduce_sum, barrier, init_distributed, shutdown
 from tridentnet.train.torch_data import dataset_spec, eval_loader, train_loader, train_val_datasets
+from tridentnet.viz.training_logs import write_loss_curves
+
+log = logging.getLogger(__name__)
 
 
 # ---------------------------------------------------------------------------------------------------- pieces
@@ -124,13 +126,13 @@ def train_one_epoch(
     n_batches = (
         len(loader) if cfg.train.max_steps_per_epoch is None else min(len(loader), cfg.train.max_steps_per_epoch)
     )
-    bar = tqdm(
+    bar = progress(
         total=n_batches,
         desc=f"epoch {epoch + 1}/{cfg.train.epochs}",
-        file=sys.stderr,
+        unit="batch",
         leave=False,
         disable=not (ctx.is_main and cfg.log.progress),
-        dynamic_ncols=True,
+        summary=False,  # off a terminal the epoch's own line below says it all
     )
     t0 = time.perf_counter()
     for i, batch in enumerate(loader):
@@ -226,35 +228,6 @@ def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, a
 
 
 # ---------------------------------------------------------------------------------------------------- outputs
-def plot_history(history: list[dict[str, Any]], path: Path) -> None:
-    """Loss terms and validation ADE/FDE per epoch → PNG (matplotlib Agg), written atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    epochs = [h["epoch"] for h in history]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    for key, style in (("loss", "-"), ("nll", "--"), ("mse", ":"), ("kl", "-.")):
-        ax1.plot(epochs, [h["train"][key] for h in history], style, label=f"train {key}")
-    ax1.plot(epochs, [h["val"]["loss"] for h in history], "o-", label="val loss")
-    ax1.set_xlabel("epoch")
-    ax1.set_ylabel("loss term")
-    ax1.legend(fontsize=8)
-    ax1.grid(alpha=0.3)
-    for key in ("ade", "fde", "min_ade"):
-        ax2.plot(epochs, [h["val"][key] for h in history], "o-", label=f"val {key}")
-    ax2.set_xlabel("epoch")
-    ax2.set_ylabel("metres")
-    ax2.legend(fontsize=8)
-    ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-
-
 #: Files of a run folder written through :func:`tridentnet.io.atomic_open`, relative to the run folder.
 RUN_FILES = ("config.yaml", "history.json", "loss_curves.png", "checkpoints/last.pt", "checkpoints/best.pt")
 
@@ -291,13 +264,80 @@ def _prepare_config(cfg: TrainConfig, spec: dict[str, Any], data_dir: Path) -> T
         if getattr(m, key) != spec[key]:
             raise TridentnetError(
                 f"{data_dir}: {key} is {spec[key]} but model.{key} is {getattr(m, key)} "
-                f"(use --set model.{key}={spec[key]} and a fitting input size)"
+                f"(set model.{key}={spec[key]} and a fitting input size)"
             )
     return replace(cfg, model=m)
 
 
-# ---------------------------------------------------------------------------------------------------- main
-def main(
+# ---------------------------------------------------------------------------------------------------- run
+def resume_from(
+    last_path: Path, overrides: tuple[str, ...], spec: dict[str, Any], data_dir: Path
+) -> tuple[TrainConfig, dict[str, Any]]:
+    """Read the checkpoint a resumed run continues from.
+
+    Args:
+        last_path: the run's ``checkpoints/last.pt``.
+        overrides: ``key=value`` settings applied on top of the stored configuration (e.g. more epochs).
+        spec: :func:`~tridentnet.train.torch_data.dataset_spec` of the dataset the run continues on.
+        data_dir: that dataset's folder (for error messages).
+
+    Returns:
+        (the stored configuration with ``overrides`` applied, the checkpoint as read by ``read_checkpoint``).
+
+    Raises:
+        TridentnetError: no checkpoint, or one trained on a dataset of another layout.
+    """
+    if not last_path.is_file():
+        raise TridentnetError(f"{last_path.parent.parent}: nothing to resume (no checkpoints/last.pt)")
+    stored = read_checkpoint(last_path)
+    cfg = apply_overrides(from_dict(TrainConfig, stored["config"]), overrides)
+    check_compatible({**stored["meta"], "path": str(last_path)}, spec, str(data_dir))
+    return cfg, stored
+
+
+def restore_training_state(
+    stored: dict[str, Any], model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, scaler
+) -> tuple[int, int, list[dict[str, Any]], float]:
+    """Load a checkpoint's weights, optimizer, scheduler, scaler and RNG states in place.
+
+    Returns:
+        (epochs done, optimizer steps done, history so far, best validation ADE so far in metres).
+    """
+    unwrap(model).load_state_dict(stored["model_state"])
+    tr = stored["training"]
+    optimizer.load_state_dict(tr["optimizer"])
+    scheduler.load_state_dict(tr["scheduler"])
+    if scaler is not None and tr.get("scaler"):
+        scaler.load_state_dict(tr["scaler"])
+    set_rng_state(tr["rng"])
+    return tr["epoch"], tr["step"], list(tr["history"]), tr["best_ade"]
+
+
+def prepare_run_folder(out_dir: Path, cfg: TrainConfig, resumed: bool, history: list[dict[str, Any]], step: int):
+    """Make the run folder ready for this invocation (rank 0 only).
+
+    Creates it, removes temporary files a kill left, rewrites ``history.json`` on resume (a kill between
+    ``last.pt`` and ``history.json`` leaves the latter one epoch behind), writes the resolved ``config.yaml`` and
+    opens the TensorBoard writer.
+
+    Returns:
+        The ``SummaryWriter``, or None when ``log.tensorboard`` is off.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    remove_stray_temp_files(out_dir)
+    if resumed:
+        atomic_write_json(out_dir / "history.json", history)
+    dump_yaml(cfg, out_dir / "config.yaml")
+    if not cfg.log.tensorboard:
+        return None
+    from torch.utils.tensorboard import SummaryWriter
+
+    # On resume, TensorBoard drops the killed run's events after the checkpoint: those of steps ≥ step + 1.
+    # (Not ≥ step: the last completed epoch logged its validation at exactly `step`.)
+    return SummaryWriter(str(out_dir / "tensorboard"), purge_step=step + 1 if resumed else None)
+
+
+def train_run(
     cfg: TrainConfig,
     data_dir: str | Path,
     out_dir: str | Path,
@@ -310,7 +350,7 @@ def main(
     With ``resume``, the run continues from ``out_dir/checkpoints/last.pt`` with the stored configuration
     (``overrides`` are applied on top, e.g. more epochs) and ends where an uninterrupted run would.
     ``epochs_this_run`` ends this invocation early after that many epochs (the schedule still spans
-    ``train.epochs``), as a time-limited job or a kill would; ``--resume`` continues it.
+    ``train.epochs``), as a time-limited job or a kill would; resuming continues it.
 
     Returns:
         The summary: final and best validation metrics, epochs run, paths.
@@ -322,13 +362,9 @@ def main(
     spec = dataset_spec(reader)
     stored = None
     if resume:
-        if not last_path.is_file():
-            raise TridentnetError(f"{out_dir}: nothing to resume (no checkpoints/last.pt)")
-        stored = read_checkpoint(last_path)
-        cfg = apply_overrides(from_dict(TrainConfig, stored["config"]), overrides)
-        check_compatible({**stored["meta"], "path": str(last_path)}, spec, str(data_dir))
+        cfg, stored = resume_from(last_path, overrides, spec, data_dir)
     elif last_path.exists():
-        raise TridentnetError(f"{out_dir}: already holds a run; pass --resume to continue it or choose another --out")
+        raise TridentnetError(f"{out_dir}: already holds a run; resume it or choose another run folder")
     cfg = _prepare_config(cfg, spec, data_dir)
 
     ctx = init_distributed(cfg.train.device)
@@ -354,14 +390,7 @@ def main(
 
     start_epoch, step, history, best_ade = 0, 0, [], math.inf
     if stored is not None:
-        unwrap(model).load_state_dict(stored["model_state"])
-        tr = stored["training"]
-        optimizer.load_state_dict(tr["optimizer"])
-        scheduler.load_state_dict(tr["scheduler"])
-        if scaler is not None and tr.get("scaler"):
-            scaler.load_state_dict(tr["scaler"])
-        set_rng_state(tr["rng"])
-        start_epoch, step, history, best_ade = tr["epoch"], tr["step"], list(tr["history"]), tr["best_ade"]
+        start_epoch, step, history, best_ade = restore_training_state(stored, model, optimizer, scheduler, scaler)
     if ctx.distributed:
         model = nn.parallel.DistributedDataParallel(
             model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None
@@ -369,27 +398,22 @@ def main(
 
     writer = None
     if ctx.is_main:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        remove_stray_temp_files(out_dir)
-        if stored is not None:  # a kill between last.pt and history.json leaves the latter one epoch behind
-            atomic_write_json(out_dir / "history.json", history)
-        dump_yaml(cfg, out_dir / "config.yaml")
-        if cfg.log.tensorboard:
-            from torch.utils.tensorboard import SummaryWriter
-
-            # On resume, TensorBoard drops the killed run's events after the checkpoint: those of steps ≥ step + 1.
-            # (Not ≥ step: the last completed epoch logged its validation at exactly `step`.)
-            writer = SummaryWriter(str(out_dir / "tensorboard"), purge_step=step + 1 if stored is not None else None)
+        writer = prepare_run_folder(out_dir, cfg, stored is not None, history, step)
         n_params = sum(p.numel() for p in unwrap(model).parameters())
         todo = (
             f"epochs {start_epoch + 1}..{cfg.train.epochs}"
             if start_epoch < cfg.train.epochs
             else f"already trained ({cfg.train.epochs} epochs; raise train.epochs to train more)"
         )
-        print(
-            f"tridentnet train: {len(train_ds)} train / {len(val_ds)} val samples, H={cfg.model.horizon}, "
-            f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), {todo}",
-            file=sys.stderr,
+        log.info(
+            "tridentnet train: %d train / %d val samples, H=%d, %.2f M parameters, device %s, %d process(es), %s",
+            len(train_ds),
+            len(val_ds),
+            cfg.model.horizon,
+            n_params / 1e6,
+            ctx.device,
+            ctx.world_size,
+            todo,
         )
     meta_base = {"data_spec": spec, "data_dir": str(data_dir)}
 
@@ -425,14 +449,13 @@ def main(
                 writer.add_scalar("train/samples_per_s", train_means["samples_per_s"], step)
                 writer.flush()
             if cfg.log.plot:
-                plot_history(history, out_dir / "loss_curves.png")
-            print(
+                write_loss_curves(history, out_dir / "loss_curves.png")
+            log.info(
                 f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
                 f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
                 f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
                 f"{val['ade']:.3f} m FDE {val['fde']:.3f} m minADE {val['min_ade']:.3f} m nll {val['nll']:.3f}"
-                f"{' *' if improved else ''}",
-                file=sys.stderr,
+                f"{' *' if improved else ''}"
             )
         barrier(ctx)
         if epochs_this_run is not None and epoch + 1 - start_epoch >= epochs_this_run:

@@ -24,6 +24,20 @@ def curves_from_history(path: str | Path) -> Curves:
         history = json.loads(p.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputFileError(p, f"unreadable training history ({exc})") from exc
+    return curves_from_records(history, p)
+
+
+def curves_from_records(history: object, path: str | Path = "history.json") -> Curves:
+    """Tag → (steps, values) from the epoch records of a run (the list ``history.json`` holds).
+
+    Args:
+        history: a list of ``{"epoch", "step", "train": {term: value}, "val": {metric: value}}``.
+        path: the file they came from, for error messages.
+
+    Raises:
+        InputFileError: ``history`` is not a list of objects.
+    """
+    p = Path(path)
     if not isinstance(history, list):
         raise InputFileError(p, "training history is not a list of epochs")
     acc: dict[str, tuple[list, list]] = {}
@@ -38,6 +52,21 @@ def curves_from_history(path: str | Path) -> Curves:
                     steps.append(float(x))
                     values.append(float(v))
     return {tag: (np.asarray(s), np.asarray(v)) for tag, (s, v) in acc.items()}
+
+
+def write_loss_curves(history: list[dict], path: str | Path) -> Path:
+    """The run's ``loss_curves.png`` from its epoch records (the training loop calls this after every epoch).
+
+    Args:
+        history: the run's epoch records (see :func:`curves_from_records`).
+        path: PNG to write (atomically).
+
+    Returns:
+        ``path``.
+    """
+    from tridentnet.viz.figures import plot_loss_curves
+
+    return plot_loss_curves(curves_from_records(history, Path(path).with_name("history.json")), path)
 
 
 def curves_from_tensorboard(run_dir: str | Path, prefix: str = "train/") -> Curves:

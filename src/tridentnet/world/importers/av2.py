@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,12 +29,12 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 from pyproj import Transformer
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.geometry.se2 import wrap_angle
 from tridentnet.io import atomic_write_bytes
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
@@ -603,7 +602,7 @@ def import_av2(
         progress: show a progress bar.
     """
     if tracks not in ("ego", "all"):
-        raise TridentnetError(f"--tracks must be 'ego' or 'all', got {tracks!r}")
+        raise TridentnetError(f"tracks must be 'ego' or 'all', got {tracks!r}")
     osm_path = Path(osm) if osm is not None else None
     if osm_path is not None and not osm_path.is_file():
         raise InputFileError(osm_path, "OSM file not found")
@@ -611,7 +610,7 @@ def import_av2(
     areas = group_areas(logs)
     out = Path(out)
     results = []
-    bar = tqdm(total=len(logs), desc="av2 import", unit="log", file=sys.stderr, disable=not progress)
+    bar = progress_bar(total=len(logs), desc="av2 import", unit="log", disable=not progress)
     for name, city, city_logs in areas:
         rng = np.random.default_rng([seed, *name.encode()])
         vmap = Av2Map()

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import sys
+import contextlib
+import logging
 import warnings
+from collections.abc import Iterator
+from pathlib import Path
 
-from tridentnet.world.cli import non_negative_int
+from tridentnet.cli_args import add_quiet, non_negative_float, non_negative_int, positive_int
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
@@ -21,9 +24,13 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
         description="One world per city (per area of a city when its logs lie far apart): a single "
         "world is written to --out, several to --out/<CITY> (or <CITY>-<k>).",
     )
-    a.add_argument("path", help="a sensor-log folder, a scenario folder, or a folder holding several")
-    a.add_argument("--out", required=True, help="output world folder")
-    a.add_argument("--osm", default=None, help="use this real OSM extract as roads.osm instead of the lane graph")
+    a.add_argument(
+        "path", type=Path, metavar="PATH", help="a sensor-log folder, a scenario folder, or a folder holding several"
+    )
+    a.add_argument("--out", required=True, type=Path, metavar="DIR", help="output world folder")
+    a.add_argument(
+        "--osm", type=Path, default=None, metavar="FILE", help="use this real OSM extract as roads.osm, not the lanes"
+    )
     a.add_argument(
         "--tracks",
         choices=("ego", "all"),
@@ -32,37 +39,51 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     )
     a.add_argument(
         "--min-track-m",
-        type=float,
+        type=non_negative_float,
         default=20.0,
         help="minimum path length of a non-ego track to become a drive, metres (default 20)",
     )
     a.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
+    add_quiet(a)
     a.set_defaults(func=_run_av2)
 
     ll = sub.add_parser("lanelet2", help="a Lanelet2 HD map (OSM XML); drives generated along lanelet sequences")
-    ll.add_argument("file", help="Lanelet2 .osm file")
-    ll.add_argument("--out", required=True, help="output world folder")
-    ll.add_argument("--drives", type=int, default=20, help="number of drives to generate (default 20)")
+    ll.add_argument("file", type=Path, metavar="FILE", help="Lanelet2 .osm file")
+    ll.add_argument("--out", required=True, type=Path, metavar="DIR", help="output world folder")
+    ll.add_argument("--drives", type=positive_int, default=20, help="number of drives to generate (default 20)")
     ll.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
+    add_quiet(ll)
     ll.set_defaults(func=_run_lanelet2)
 
 
-def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
-    for w in caught:
-        print(f"tridentnet: warning: {w.message}", file=sys.stderr)
+log = logging.getLogger(__name__)
+
+
+@contextlib.contextmanager
+def _warnings_to_log() -> Iterator[None]:
+    """The importers flag data problems with ``warnings.warn`` (ImportDataWarning); the CLI logs each one."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for w in caught:
+                log.warning("%s", w.message)
 
 
 def _run_av2(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.av2 import import_av2
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            results = import_av2(
-                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
-            )
-        finally:
-            _print_warnings(caught)
+    with _warnings_to_log():
+        results = import_av2(
+            args.path,
+            args.out,
+            osm=args.osm,
+            tracks=args.tracks,
+            seed=args.seed,
+            min_track_m=args.min_track_m,
+            progress=not args.quiet,
+        )
     for r in results:
         lengths = ", ".join(f"{x:.0f}" for x in r.drive_lengths_m)
         print(f"{r.path}: AV2 {r.city} world, {r.n_drives} drive(s), lengths {lengths} m")
@@ -72,12 +93,10 @@ def _run_av2(args: argparse.Namespace) -> int:
 def _run_lanelet2(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.lanelet2 import import_lanelet2
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            path, lengths = import_lanelet2(args.file, args.out, n_drives=args.drives, seed=args.seed)
-        finally:
-            _print_warnings(caught)
+    with _warnings_to_log():
+        path, lengths = import_lanelet2(
+            args.file, args.out, n_drives=args.drives, seed=args.seed, progress=not args.quiet
+        )
     print(
         f"{path}: Lanelet2 world, {len(lengths)} drive(s), {min(lengths):.0f}-{max(lengths):.0f} m "
         f"(total {sum(lengths) / 1000:.2f} km)"

@@ -24,17 +24,16 @@ branching junctions, and given GPS noise (``gps_noise``); destination = the last
 
 from __future__ import annotations
 
-import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
 from tridentnet.geometry.projection import LocalProjection
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import DriveLog, WorldManifest, write_world
@@ -342,7 +341,7 @@ def generate_drives(
 
     drives = []
     attempts = 0
-    bar = tqdm(total=n_drives, desc="lanelet2 drives", unit="drive", file=sys.stderr, disable=not progress)
+    bar = progress_bar(total=n_drives, desc="lanelet2 drives", unit="drive", disable=not progress)
     while len(drives) < n_drives:
         attempts += 1
         if attempts > 50 * n_drives:
@@ -387,7 +386,7 @@ def import_lanelet2(
 ) -> tuple[Path, list[float]]:
     """Import a Lanelet2 map as a world at ``out``; returns the folder and the drive lengths (m)."""
     if n_drives < 1:
-        raise TridentnetError(f"--drives must be at least 1, got {n_drives}")
+        raise TridentnetError(f"the number of drives must be at least 1, got {n_drives}")
     path = Path(path)
     m = load_lanelet2(path)
     rng = np.random.default_rng(seed)

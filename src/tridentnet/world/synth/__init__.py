@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.geometry.projection import LocalProjection
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene.classes import CLASS_NAMES, UNKNOWN
 from tridentnet.scene.semantic_map import SemanticMap
 from tridentnet.world.format import DriveLog, WorldManifest, write_world
@@ -61,11 +61,11 @@ def generate_world(
     """Build a synthetic world in memory; ``progress`` None shows a bar for the campus preset only."""
     p = get_preset(preset) if isinstance(preset, str) else preset
     show = (p.name == "campus") if progress is None else progress
-    with tqdm(total=3, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
+    with progress_bar(total=3, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
         return _generate(p, seed, origin_latlon, bar)
 
 
-def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar: tqdm) -> SynthWorld:
+def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar) -> SynthWorld:
     projection = LocalProjection(float(origin_latlon[0]), float(origin_latlon[1]))
     bar.set_postfix_str("roads")
     net = build_road_network(p, _rng(seed, 0))
@@ -127,7 +127,7 @@ def synthesize_world(
     """Generate a synthetic world and write it to ``out_dir`` (world format v1). Returns the folder."""
     p = get_preset(preset)
     show = (p.name == "campus") if progress is None else progress
-    with tqdm(total=4, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
+    with progress_bar(total=4, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
         world = _generate(p, seed, origin_latlon, bar)
         bar.set_postfix_str("writing")
         root = write_world(out_dir, world.manifest, world.semantic_map, world.drives, osm_xml=world.osm_xml)
