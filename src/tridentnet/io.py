@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import tempfile
@@ -60,6 +61,15 @@ def atomic_save_npy(path: str | Path, array: np.ndarray) -> None:
     """``np.save`` atomically (memory-mappable .npy, deterministic bytes)."""
     with atomic_open(path) as fh:
         np.save(fh, np.ascontiguousarray(array), allow_pickle=False)
+
+
+def sha256_file(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes as 64 hex digits, read in 1 MiB chunks (checksums in manifests)."""
+    h = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def read_format_json(path: str | Path, format_name: str, max_version: int, what: str) -> dict[str, Any]:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tridentnet.data.manoeuvre import CURVE, LEFT, MANOEUVRE_NAMES, RIGHT, STRAIGHT, U_TURN, label_manoeuvre
-from tridentnet.data.waypoints import cumulative_length_m
+from tridentnet.geometry.polyline import arc_length_m
 
 _spec = importlib.util.spec_from_file_location("mn_paths", Path(__file__).with_name("paths.py"))
 paths = importlib.util.module_from_spec(_spec)
@@ -18,7 +18,7 @@ _spec.loader.exec_module(paths)
 
 def label(segments, start_yaw=0.7):
     xy, yaw = paths.path_from_segments(segments, start=(1.0, 2.0, start_yaw), step_m=0.2)
-    return label_manoeuvre(cumulative_length_m(xy), yaw)
+    return label_manoeuvre(arc_length_m(xy), yaw)
 
 
 def test_names_and_ids():

@@ -20,7 +20,6 @@ timestamps so identical inputs give identical bytes.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import zipfile
@@ -32,6 +31,7 @@ import numpy as np
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.io import read_format_json
+from tridentnet.io import sha256_file as sha256_bytes_of  # noqa: F401 - the name build.py imports
 
 FORMAT_NAME = "tridentnet-dataset"
 FORMAT_VERSION = 1
@@ -53,14 +53,6 @@ def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
             np.save(arr_buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
             zf.writestr(info, arr_buf.getvalue())
     Path(path).write_bytes(buf.getvalue())
-
-
-def sha256_bytes_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with Path(path).open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def shard_complete(shard_dir: Path, fingerprint: dict) -> bool:

@@ -18,18 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.se2 import Pose2
 
 DENSIFY_STEP_M = 0.2
 LOOKAHEAD_M = 60.0
 #: float tolerance of the ≥ S test (metres): points 0.2 m apart on a line are S apart up to rounding.
 SPACING_TOLERANCE_M = 1e-9
-
-
-def cumulative_length_m(xy_m: np.ndarray) -> np.ndarray:
-    """Cumulative path length (N,) metres of positions (N, 2); 0 at the first."""
-    seg = np.hypot(*np.diff(xy_m, axis=0).T) if len(xy_m) > 1 else np.zeros(0)
-    return np.concatenate([[0.0], np.cumsum(seg)])
 
 
 class DriveFuture:
@@ -51,7 +46,7 @@ class DriveFuture:
     ) -> None:
         self.xy_local_m = np.asarray(xy_local_m, dtype=np.float64)
         self.yaw_unwrapped_rad = np.unwrap(np.asarray(yaw_rad, dtype=np.float64))
-        self.s_m = cumulative_length_m(self.xy_local_m)
+        self.s_m = arc_length_m(self.xy_local_m)
         self.step_m = float(step_m)
         self.lookahead_m = float(lookahead_m)
         self._k = np.arange(int(np.floor(self.lookahead_m / self.step_m + 1e-9)) + 1) * self.step_m

@@ -17,6 +17,7 @@ import numpy as np
 
 from tridentnet.data.waypoints import select_spaced
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.polyline import arc_length_m
 
 #: Half of a 3.5 m lane: the default right-hand offset of route following from the OSM centre line.
 DEFAULT_LANE_OFFSET_M = 1.75
@@ -36,14 +37,13 @@ def constant_heading(n_samples: int, horizon: int, spacing_m: float) -> np.ndarr
 def densify_polyline(path_xy: np.ndarray, step_m: float = DEFAULT_STEP_M) -> np.ndarray:
     """Points every ``step_m`` of arc length along a polyline (M, 2), its last vertex included; (P, 2)."""
     path = np.asarray(path_xy, dtype=np.float64)
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length_m(path)
     if s[-1] <= 0.0:
         return path[:1].copy()
     s_new = np.arange(0.0, s[-1], step_m)
     if s[-1] - s_new[-1] > 1e-9:
         s_new = np.append(s_new, s[-1])
-    keep = np.concatenate([[True], seg > 0.0])
+    keep = np.concatenate([[True], np.diff(s) > 0.0])
     s_u, path_u = s[keep], path[keep]
     return np.stack([np.interp(s_new, s_u, path_u[:, 0]), np.interp(s_new, s_u, path_u[:, 1])], axis=1)
 

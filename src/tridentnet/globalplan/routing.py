@@ -22,6 +22,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan.road_graph import RoadGraph
 
@@ -149,13 +150,6 @@ class Route:
             "start_snap_m": float(self.start_snap_m),
             "goal_snap_m": float(self.goal_snap_m),
         }
-
-
-def _cumulative(points: FloatArray) -> FloatArray:
-    out = np.zeros(len(points))
-    if len(points) > 1:
-        np.cumsum(np.hypot(*(points[1:] - points[:-1]).T), out=out[1:])
-    return out
 
 
 class Router:
@@ -462,7 +456,7 @@ class Router:
         merged = np.zeros(int(keep.sum()), dtype=np.uint8)
         np.bitwise_or.at(merged, np.cumsum(keep) - 1, flags)
         xy, flags = xy[keep], merged
-        cum = _cumulative(xy)
+        cum = arc_length_m(xy)
         return Route(
             length_m=float(length_m),
             osm_node_ids=ids.tolist(),

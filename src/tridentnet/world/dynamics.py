@@ -22,19 +22,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import lfilter
 
+from tridentnet.geometry.polyline import arc_length_m
+
 FloatArray = npt.NDArray[np.float64]
 
 #: Turns sharper than this (radians) are treated as this when filleting (a reversal has no tangent arc).
 _MAX_FILLET_TURN_RAD = np.deg2rad(170.0)
-
-
-def arc_length_m(path_xy_m: npt.ArrayLike) -> FloatArray:
-    """Cumulative arc length (M,) in metres along a polyline (M, 2); starts at 0."""
-    p = np.asarray(path_xy_m, dtype=np.float64)
-    if len(p) == 0:
-        return np.zeros(0)
-    seg = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
-    return np.concatenate([[0.0], np.cumsum(seg)])
 
 
 def resample_polyline(path_xy_m: npt.ArrayLike, spacing_m: float) -> FloatArray:

@@ -19,7 +19,6 @@ GPS/IMU-grade pose with metres of slowly drifting noise, from which the global p
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 from dataclasses import asdict, dataclass, field
@@ -29,7 +28,7 @@ import numpy as np
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
 from tridentnet.geometry.projection import LocalProjection
-from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json
+from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, sha256_file
 from tridentnet.scene.semantic_map import SemanticMap
 
 FORMAT_NAME = "tridentnet-world"
@@ -176,14 +175,6 @@ def refuse_foreign_folder(root: str | Path, format_name: str) -> None:
         raise TridentnetError(
             f"{root}: holds {what}, not a {format_name}; refusing to write over it (choose another folder)"
         )
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 class World:

@@ -31,6 +31,7 @@ import numpy.typing as npt
 from pyproj import Transformer
 
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.geometry.polyline import polyline_length_m
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.geometry.se2 import wrap_angle
 from tridentnet.io import atomic_write_bytes
@@ -262,7 +263,7 @@ def _read_scenario(folder: Path, parquet_path: Path, tracks: str, min_track_m: f
             continue
         o = np.argsort(step[sel], kind="stable")
         xy = np.column_stack([x[sel][o], y[sel][o]])
-        if tid != "AV" and float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) < min_track_m:
+        if tid != "AV" and polyline_length_m(xy) < min_track_m:
             continue
         out.append(Av2Track(str(tid), step[sel][o] * 0.1, xy, heading[sel][o]))
     scenario_id = parquet_path.stem.removeprefix("scenario_")
@@ -417,7 +418,7 @@ def make_drives(
             if sl.stop - sl.start < 2:
                 continue
             t, xy_c, yaw_c, speed = resample_track(tr.t_s[sl], tr.xy_city[sl], tr.yaw_city[sl])
-            length = float(np.sum(np.hypot(*np.diff(xy_c, axis=0).T)))
+            length = polyline_length_m(xy_c)
             if t[-1] < min_drive_s or length < min_drive_m:
                 if len(parts) > 1:
                     warnings.warn(
@@ -664,7 +665,7 @@ def import_av2(
         else:
             osm_xml = build_osm_xml(road_lines(vmap, frame), frame.projection, rng, source="tridentnet-av2")
         write_world(world_dir, manifest, canvas.to_semantic_map(), drives, osm_xml)
-        lengths = [float(np.sum(np.hypot(*np.diff(d.xy_m, axis=0).T))) for d in drives]
+        lengths = [polyline_length_m(d.xy_m) for d in drives]
         results.append(Av2ImportResult(city, world_dir, len(drives), lengths))
     bar.close()
     return results

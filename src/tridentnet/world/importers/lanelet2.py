@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
+from tridentnet.geometry.polyline import polyline_length_m
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.progress import progress as progress_bar
 from tridentnet.scene import classes
@@ -352,7 +353,7 @@ def generate_drives(
         target = rng.uniform(150.0, 400.0)
         d = starts[int(rng.integers(len(starts)))]
         seq, seen = [d], {d.id}
-        length = float(dynamics.arc_length_m(line(d))[-1])
+        length = polyline_length_m(line(d))
         stops: list[float] = []
         while length < target:
             nxt = [b for b in succ[seq[-1]] if b.id not in seen]
@@ -363,7 +364,7 @@ def generate_drives(
             b = nxt[int(rng.integers(len(nxt)))]
             seq.append(b)
             seen.add(b.id)
-            length += float(dynamics.arc_length_m(line(b))[-1])
+            length += polyline_length_m(line(b))
         if length < min_length_m:
             continue
         pts = np.concatenate([line(seq[0])] + [line(b)[1:] for b in seq[1:]])
@@ -405,4 +406,4 @@ def import_lanelet2(
         extra={"source_file": str(path), "seed": seed, "n_lanelets": len(m.lanelets), "skipped_elements": m.skipped},
     )
     write_world(out, manifest, canvas.to_semantic_map(), drives, osm_xml)
-    return Path(out), [float(dynamics.arc_length_m(d.xy_m)[-1]) for d in drives]
+    return Path(out), [polyline_length_m(d.xy_m) for d in drives]

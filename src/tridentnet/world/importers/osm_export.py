@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.projection import LocalProjection
 
 FloatArray = npt.NDArray[np.float64]
@@ -182,10 +183,7 @@ def centre_line(left_xy_m: FloatArray, right_xy_m: FloatArray, spacing_m: float 
     left = np.asarray(left_xy_m, dtype=np.float64)
     right = np.asarray(right_xy_m, dtype=np.float64)
 
-    def cum(p: FloatArray) -> FloatArray:
-        return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-
-    sl, sr = cum(left), cum(right)
+    sl, sr = arc_length_m(left), arc_length_m(right)
     n = max(int(np.ceil(max(sl[-1], sr[-1]) / spacing_m)), 1) + 1
     f = np.linspace(0.0, 1.0, n)
 
@@ -238,7 +236,7 @@ def lane_graph_lines(
         ow = oneway.get(lid, True)
         s_key, e_key = uf.find(f"s:{lid}"), uf.find(f"e:{lid}")
         if lid in split and len(xy) >= 2:
-            s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+            s = arc_length_m(xy)
             half = 0.5 * s[-1]
             mid = np.array([np.interp(half, s, xy[:, 0]), np.interp(half, s, xy[:, 1])])
             first = np.vstack([xy[s < half], mid])

@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.se2 import apply_transform
 from tridentnet.scene.semantic_map import SemanticMap
 
@@ -99,7 +100,7 @@ def dash_pieces(xy_m: FloatArray, dash_len_m: float, gap_len_m: float) -> list[F
     Returns a list of polylines (each (K, 2), K ≥ 2), with the dash ends interpolated exactly.
     """
     xy = np.asarray(xy_m, dtype=np.float64)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    s = arc_length_m(xy)
     total = float(s[-1])
     period = dash_len_m + gap_len_m
     out: list[FloatArray] = []

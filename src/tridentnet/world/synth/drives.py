@@ -18,8 +18,9 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.se2 import wrap_angle
-from tridentnet.world.dynamics import arc_length_m, drive_along_path, gps_noise, smooth_path
+from tridentnet.world.dynamics import drive_along_path, gps_noise, smooth_path
 from tridentnet.world.format import DriveLog
 from tridentnet.world.synth.presets import SynthPreset
 from tridentnet.world.synth.road_network import DirectedEdge, RoadNetwork

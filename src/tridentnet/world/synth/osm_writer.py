@@ -18,8 +18,8 @@ from xml.sax.saxutils import quoteattr
 import cv2
 import numpy as np
 
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.projection import LocalProjection
-from tridentnet.world.dynamics import arc_length_m
 from tridentnet.world.synth.road_network import RoadNetwork
 from tridentnet.world.synth.semantic_raster import CROSSWALK_DEPTH_M, CROSSWALK_FROM_STOP_M
 

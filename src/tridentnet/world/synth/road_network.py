@@ -21,7 +21,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from tridentnet.world.dynamics import arc_length_m, resample_polyline, smooth_path
+from tridentnet.geometry.polyline import arc_length_m
+from tridentnet.world.dynamics import resample_polyline, smooth_path
 from tridentnet.world.synth.presets import SynthPreset
 
 #: Centre-line sample spacing of the true geometry, metres.

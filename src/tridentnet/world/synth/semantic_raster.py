@@ -13,9 +13,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.scene.classes import CROSSWALK, LANE_MARKING, ROAD, SIDEWALK, UNKNOWN, VEGETATION
 from tridentnet.scene.semantic_map import SemanticMap
-from tridentnet.world.dynamics import arc_length_m
 from tridentnet.world.synth.drives import BULB_RADIUS_M, RING_APPROACH_TRIM_M, RING_ARC_TRIM_M, uturn_centre
 from tridentnet.world.synth.presets import SynthPreset
 from tridentnet.world.synth.road_network import RoadNetwork, offset_polyline
