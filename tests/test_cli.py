@@ -1,6 +1,17 @@
-"""The CLI dispatcher: one-line errors, coordinates with a leading minus sign."""
+"""The CLI: one convention for every command (one-line errors, --quiet, Path arguments, stdout for results and
+stderr for the rest), coordinates with a leading minus sign, progress that suits a terminal and a log file."""
 
-from tridentnet.cli import main
+from __future__ import annotations
+
+import argparse
+import ast
+import logging
+import re
+from pathlib import Path
+
+import pytest
+
+from tridentnet.cli import build_parser, main
 from tridentnet.cli_args import join_negative_coordinates
 
 
@@ -38,3 +49,155 @@ def test_os_errors_are_one_line(tmp_path, capsys):
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "is a folder" in err[0] and "Traceback" not in err[0]
+
+
+# ------------------------------------------------------------------------------------- one convention
+COMMANDS = {"osm-info", "route", "world", "dataset", "train", "evaluate", "visualize", "demo"}
+#: Arguments that name a file or folder: each must be parsed as a pathlib.Path.
+PATH_DESTS = {"file", "osm", "out", "world", "data", "run", "dataset", "source", "path", "predictions", "png"}
+
+
+def _leaf_parsers(parser: argparse.ArgumentParser, prog: str = "tridentnet"):
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prog, parser
+        return
+    for name, child in subs[0].choices.items():
+        yield from _leaf_parsers(child, f"{prog} {name}")
+
+
+def test_every_command_takes_quiet_and_paths():
+    parser = build_parser()
+    leaves = dict(_leaf_parsers(parser))
+    assert {p.split()[1] for p in leaves} == COMMANDS
+    assert len(leaves) == 13  # osm-info, route, world x3, dataset x4, train, evaluate, visualize, demo
+    for prog, p in leaves.items():
+        options = {s for a in p._actions for s in a.option_strings}
+        assert "--quiet" in options, prog
+        for a in p._actions:
+            if a.dest in PATH_DESTS and not isinstance(a, argparse._StoreTrueAction):
+                assert a.type is Path, f"{prog} {a.dest}"
+
+
+@pytest.mark.parametrize(
+    ("argv", "pattern"),
+    [
+        (["world", "synth", "--out", "X", "--seed", "x"], "argument --seed: expected a non-negative integer"),
+        (["dataset", "build", "--world", "W"], "the following arguments are required: --out"),
+        (["evaluate", "--run", "R", "--data", "D", "--batch-size", "0"], "argument --batch-size: must be at least 1"),
+        (["visualize", "--run", "R", "--data", "D", "--out", "X", "--n", "-2"], "argument --n: must be at least 1"),
+        (["route", "--osm", "F", "--start", "1,2", "--goal", "1,nan"], "argument --goal: '1,nan': values must be"),
+        (["world", "import", "lanelet2", "F", "--out", "X", "--drives", "0"], "argument --drives"),
+        (["dataset", "build", "--world", "W", "--out", "X", "--spacing", "inf"], "must be a finite number"),
+        (["train", "--data", "D", "--out", "X", "--bogus"], "unrecognized arguments: --bogus"),
+    ],
+)
+def test_usage_errors_are_one_line(argv, pattern, tmp_path, capsys):
+    argv = [str(tmp_path / a) if a in ("X", "W", "R", "D", "F") else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("tridentnet: error: "), err
+    assert pattern in err and "usage:" not in err, err
+    assert not (tmp_path / "X").exists()
+
+
+def test_results_on_stdout_wrote_lines_on_stderr_and_quiet(tmp_path, capsys):
+    from tridentnet.globalplan.sample import tiny_town_osm_path
+
+    argv = ["route", "--osm", str(tiny_town_osm_path()), "--start", "32.8801,-117.2335,90"]
+    argv += ["--goal", "32.8815,-117.2329", "--json", str(tmp_path / "r.json"), "--png", str(tmp_path / "p.png")]
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert out.strip().endswith(" m") and out.count("\n") == 1  # the result: the route's length
+    assert err.splitlines() == [f"wrote route: {tmp_path / 'r.json'}", f"wrote global plan: {tmp_path / 'p.png'}"]
+    assert main([*argv, "--quiet"]) == 0
+    out_q, err_q = capsys.readouterr()
+    assert out_q == out and err_q == ""
+
+
+def test_library_errors_do_not_name_cli_flags():
+    offenders = [f"{p}:{line}: {text!r}" for p, line, text in _library_strings() if FLAG.search(text)]
+    assert offenders == []
+
+
+@pytest.mark.xfail(
+    strict=False,
+    reason="evaluation/runner.py prints a warning to stderr (helper H1 owns it) and world/importers/av2.py "
+    "warns with warnings.warn (helpers H4/H6); the CLI logs both, but the library should log them itself",
+)
+def test_library_code_reports_through_logging_only():
+    offenders = []
+    for path, tree in _library_trees():
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Call):
+                continue
+            func = ast.unparse(node.func)
+            to_stderr = any(k.arg == "file" and "stderr" in ast.unparse(k.value) for k in node.keywords)
+            if (func == "print" and to_stderr) or func == "warnings.warn":
+                offenders.append(f"{path}:{node.lineno}: {func}")
+    assert offenders == []
+
+
+# ------------------------------------------------------------------------------------- progress
+def test_progress_off_a_terminal_is_one_line_per_stage(capsys):
+    from tridentnet import progress as pg
+    from tridentnet.cli import configure_logging
+
+    handler = configure_logging()
+    try:
+        assert sum(pg.progress(range(1000), desc="count", unit="item")) == 499500
+        with pg.progress(total=10, desc="build", unit="sample", initial=4) as bar:
+            bar.update(6)
+            bar.set_postfix_str("semantic map")
+        with pg.progress(total=3, desc="epoch 1/2", summary=False) as bar:
+            bar.update(3)
+        err = capsys.readouterr().err.splitlines()
+        assert len(err) == 2 and "\r" not in "".join(err)
+        assert re.fullmatch(r"count: 1000/1000 item in \d+\.\d s", err[0]), err[0]
+        assert re.fullmatch(r"build: 10/10 sample \(4 done before\) in \d+\.\d s \[semantic map\]", err[1]), err[1]
+        pg.silence(True)
+        with pg.progress(total=3, desc="quiet") as bar:
+            bar.update(3)
+        assert capsys.readouterr().err == ""
+    finally:
+        pg.silence(False)
+        logging.getLogger("tridentnet").removeHandler(handler)
+
+
+def test_progress_on_a_terminal_is_a_tqdm_bar(monkeypatch):
+    from tqdm import tqdm
+
+    from tridentnet import progress as pg
+
+    monkeypatch.setattr(pg, "stderr_is_terminal", lambda: True)
+    bar = pg.progress(total=5, desc="x")
+    assert isinstance(bar, tqdm)
+    bar.close()
+    assert not isinstance(pg.progress(total=5, desc="x", disable=True), tqdm)
+
+
+# ------------------------------------------------------------------------------------- helpers
+FLAG = re.compile(r"(?<![\w-])--[a-z][a-z_-]*")
+CLI_FILES = {"cli.py", "cli_args.py", "demo.py"}  # the command modules may name their own flags
+
+
+def _library_trees():
+    root = Path(__file__).resolve().parents[1] / "src" / "tridentnet"
+    for p in sorted(root.rglob("*.py")):
+        if p.name not in CLI_FILES:
+            yield p.relative_to(root), ast.parse(p.read_text(encoding="utf-8"))
+
+
+def _library_strings():
+    """(file, line, text) of every string literal outside docstrings in the library modules."""
+    for path, tree in _library_trees():
+        docs = set()
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body:
+                first = body[0]
+                if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                    docs.add(id(first.value))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
+                yield path, node.lineno, node.value

@@ -67,7 +67,7 @@ def configure_logging(quiet: bool = False) -> logging.Handler:
     """Send the ``tridentnet`` logger to the current stderr: INFO and up, or WARNING and up (and no progress bars)
     when ``quiet``.
 
-    Replaces the handler an earlier call installed (``main`` runs once per invocation; tests call it often).
+    Replaces the handler an earlier call installed. Returns the handler (``main`` removes it when done).
     """
     logger = logging.getLogger("tridentnet")
     for h in list(logger.handlers):
@@ -94,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    configure_logging(quiet=bool(getattr(args, "quiet", False)))
+    handler = configure_logging(quiet=bool(getattr(args, "quiet", False)))
     try:
         return int(args.func(args) or 0)
     except TridentnetError as exc:
@@ -107,6 +107,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("tridentnet: interrupted", file=sys.stderr)
         return 130
+    finally:  # leave the process as it was (main is also called in-process, by tests and scripts)
+        logger = logging.getLogger("tridentnet")
+        logger.removeHandler(handler)
+        logger.setLevel(logging.NOTSET)
+        logger.propagate = True
+        progress.silence(False)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
-"""Progress for long work: a tqdm bar on a terminal, one log line per stage elsewhere.
+r"""Progress for long work: a tqdm bar on a terminal, one log line per stage elsewhere.
 
 Every long loop in tridentnet reports through :func:`progress`. When stderr is a terminal it is a tqdm bar
 (redrawn in place). When stderr is a file or a pipe (``make demo > log 2>&1``, a batch job) a bar's thousands
-of ``\\r`` redraws would fill the log, so the bar instead logs one line when it closes, e.g.
+of ``\r`` redraws would fill the log, so the bar instead logs one line when it closes, e.g.
 ``dataset build: 4798/4798 samples in 52.3 s``, through the ``tridentnet`` logger at INFO (which the CLI
 prints on stderr unless ``--quiet``).
 """

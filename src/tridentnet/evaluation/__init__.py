@@ -1,1 +1,1 @@
-
+"""Evaluation: the paper's metrics, baselines, robustness and the report (``tridentnet evaluate``)."""

@@ -1,1 +1,1 @@
-
+"""The TridentNet CVAE: configuration, encoders, the model and its loss."""

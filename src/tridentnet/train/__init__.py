@@ -1,1 +1,1 @@
-
+"""Training: typed configuration, the loop, checkpoints, DistributedDataParallel, torch datasets."""

@@ -56,6 +56,7 @@ def lr_factor(step: int, total_steps: int, cfg: OptimConfig) -> float:
 
 
 def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    """The batch with every tensor moved to ``device`` (non-blocking)."""
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
 
@@ -69,7 +70,7 @@ def autocast_for(device: torch.device, amp: bool) -> contextlib.AbstractContextM
 
 def rng_state() -> dict[str, Any]:
     """Every RNG's state as tensors and primitives (loadable with weights_only)."""
-    np_state = np.random.get_state()  # noqa: NPY002 - the legacy global RNG is what others may use
+    np_state: Any = np.random.get_state()  # noqa: NPY002 - the legacy global RNG is what others may use
     py_state = random.getstate()
     return {
         "torch": torch.get_rng_state(),
@@ -85,6 +86,7 @@ def rng_state() -> dict[str, Any]:
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore every RNG from :func:`rng_state`'s output."""
     torch.set_rng_state(state["torch"])
     if state["cuda"] and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
@@ -96,6 +98,7 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 
 def seed_everything(seed: int) -> None:
+    """Seed Python's, NumPy's legacy global and torch's RNGs."""
     random.seed(seed)
     np.random.seed(seed)  # noqa: NPY002
     torch.manual_seed(seed)
@@ -382,13 +385,17 @@ def train_run(
     )
     total_steps = max(1, steps_per_epoch * cfg.train.epochs)
 
-    model: nn.Module = TridentNet(cfg.model).to(ctx.device, memory_format=torch.channels_last)
+    # torch's stubs leave memory_format out of Module.to, which accepts it
+    model: nn.Module = TridentNet(cfg.model).to(  # type: ignore[call-overload]
+        ctx.device, memory_format=torch.channels_last
+    )
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, total_steps, cfg.train))
     use_scaler = cfg.train.amp and ctx.device.type == "cuda" and not torch.cuda.is_bf16_supported()
     scaler = torch.amp.GradScaler("cuda") if use_scaler else None
 
-    start_epoch, step, history, best_ade = 0, 0, [], math.inf
+    history: list[dict[str, Any]] = []
+    start_epoch, step, best_ade = 0, 0, math.inf
     if stored is not None:
         start_epoch, step, history, best_ade = restore_training_state(stored, model, optimizer, scheduler, scaler)
     if ctx.distributed:

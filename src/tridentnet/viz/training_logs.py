@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -44,7 +45,7 @@ def curves_from_records(history: object, path: str | Path = "history.json") -> C
     for i, h in enumerate(history):
         if not isinstance(h, dict):
             raise InputFileError(p, f"epoch entry {i} is not an object")
-        x = h.get("step", h.get("epoch", i + 1))
+        x: Any = h.get("step", h.get("epoch", i + 1))
         for part in ("train", "val"):
             for k, v in (h.get(part) or {}).items():
                 if isinstance(v, (int, float)) and np.isfinite(v):

@@ -1,1 +1,1 @@
-
+"""Worlds: the world folder format, drive dynamics, the synthetic campus and the real-data importers."""
