@@ -17,7 +17,13 @@ from pyproj import Proj
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.scene import classes
 from tridentnet.world.format import World
-from tridentnet.world.importers.av2 import ImportDataWarning, import_av2, mark_patterns, yaw_from_quaternion
+from tridentnet.world.importers.av2 import (
+    ImportDataWarning,
+    city_code,
+    import_av2,
+    mark_patterns,
+    yaw_from_quaternion,
+)
 from tridentnet.world.importers.osm_export import OffsetField
 from tridentnet.world.importers.raster import dash_pieces
 
@@ -173,9 +179,10 @@ def test_bad_inputs(shared_data, tmp_path, capsys):
         import_av2(log, tmp_path / "o2", progress=False)
 
 
-def make_scenario(shared_data, root, scenario_id="0a1b2c3d-test"):
+def make_scenario(shared_data, root, scenario_id="0a1b2c3d-test", city="pittsburgh"):
     """A motion-forecasting scenario folder (110 steps at 10 Hz, documented columns) from a real sensor log:
-    the AV = the log's ego poses; a vehicle following 2 s behind it; a parked vehicle; a pedestrian."""
+    the AV = the log's ego poses; a vehicle following 2 s behind it; a parked vehicle; a pedestrian. The
+    ``city`` column holds the full lower-case name, as real forecasting parquets spell it."""
     src = shared_data(PIT_LONG_LOG)
     raw = raw_poses(src)
     t = (raw["timestamp_ns"] - raw["timestamp_ns"][0]) * 1e-9
@@ -223,7 +230,7 @@ def make_scenario(shared_data, root, scenario_id="0a1b2c3d-test"):
         end_timestamp=[0] * n,
         num_timestamps=[110] * n,
         focal_track_id=["AV"] * n,
-        city=["PIT"] * n,
+        city=[city] * n,
     )
     folder = root / scenario_id
     folder.mkdir(parents=True)
@@ -245,6 +252,31 @@ def test_forecasting_scenario_tracks(shared_data, tmp_path):
     assert len(d) == 110
     assert abs(np.sum(np.hypot(*np.diff(d.xy_m, axis=0).T)) - np.sum(np.hypot(np.diff(x), np.diff(y)))) < 0.1
     assert np.isin(world.semantic_map.lookup(d.xy_m), classes.DRIVABLE_CLASSES).mean() >= 0.95
+
+
+def test_forecasting_city_full_names():
+    """The six cities as the forecasting parquets' ``city`` column spells them (av2-api scenario data), and the
+    sensor logs' codes."""
+    names = {"austin": "ATX", "dearborn": "DTW", "miami": "MIA", "palo-alto": "PAO", "pittsburgh": "PIT"}
+    names["washington-dc"] = "WDC"
+    for name, code in names.items():
+        assert city_code(name) == code and city_code(code) == code and city_code(name.upper()) == code
+    assert city_code("gotham") is None and city_code("detroit") is None
+
+
+def test_forecasting_scenario_city_is_located(shared_data, tmp_path, capsys):
+    """A scenario whose city column says ``pittsburgh`` lands in Pittsburgh; an unknown city is one line, exit 2."""
+    folder, (x, y) = make_scenario(shared_data, tmp_path / "scen")
+    (res,) = import_av2(folder, tmp_path / "w", progress=False)
+    world = World(res.path)
+    utm = Proj(proj="utm", zone=17, ellps="WGS84", datum="WGS84", units="m")
+    e0, n0 = utm(PIT_ORIGIN[1], PIT_ORIGIN[0])
+    lon, lat = utm(x[0] + e0, y[0] + n0, inverse=True)
+    np.testing.assert_allclose(world.projection.to_latlon(world.drives()[0].xy_m[0]), [lat, lon], atol=2e-7)
+    bad, _ = make_scenario(shared_data, tmp_path / "bad", city="gotham")
+    assert run_cli(["world", "import", "av2", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "scenario_0a1b2c3d-test.parquet: unknown AV2 city 'gotham'" in err[0]
 
 
 def test_folder_of_logs_one_world_per_city_area(shared_data, tmp_path):

@@ -55,6 +55,26 @@ CITY_ORIGINS: dict[str, tuple[float, float, int]] = {
     "WDC": (38.889377, -77.0355047439081, 18),
 }
 
+#: The ``city`` column of a motion-forecasting parquet spells the city in full, in lower case (the sensor logs'
+#: map file names use the codes above). Dearborn is the Detroit-area city the ``DTW`` logs were recorded in.
+CITY_CODE_FROM_NAME: dict[str, str] = {
+    "austin": "ATX",
+    "dearborn": "DTW",
+    "miami": "MIA",
+    "palo-alto": "PAO",
+    "pittsburgh": "PIT",
+    "washington-dc": "WDC",
+}
+
+
+def city_code(name: str) -> str | None:
+    """The AV2 city code (``PIT``) of a city as the data names it: a code or a forecasting full name
+    (``pittsburgh``, any case); None when it is neither."""
+    if name.upper() in CITY_ORIGINS:
+        return name.upper()
+    return CITY_CODE_FROM_NAME.get(name.strip().lower())
+
+
 SENSOR_POSES = "city_SE3_egovehicle.feather"
 POSE_COLUMNS = ("timestamp_ns", "qw", "qx", "qy", "qz", "tx_m", "ty_m", "tz_m")
 SCENARIO_COLUMNS = (
@@ -249,7 +269,11 @@ def _read_scenario(folder: Path, parquet_path: Path, tracks: str, min_track_m: f
     cities = set(table.column("city").to_pylist())
     if len(cities) != 1:
         raise InputFileError(parquet_path, f"expected one city, found {sorted(map(str, cities))}")
-    city = str(cities.pop())
+    city_name = str(cities.pop())
+    city = city_code(city_name)
+    if city is None:
+        known = ", ".join([*CITY_CODE_FROM_NAME, *CITY_ORIGINS])
+        raise InputFileError(parquet_path, f"unknown AV2 city {city_name!r} in the 'city' column (known: {known})")
     track_id = np.asarray(table.column("track_id").to_pylist(), dtype=object)
     obj_type = np.asarray(table.column("object_type").to_pylist(), dtype=object)
     step = np.asarray(table.column("timestep").to_numpy(), dtype=np.int64)
