@@ -34,7 +34,6 @@ from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.projection import LocalProjection
-from tridentnet.geometry.se2 import wrap_angle
 from tridentnet.io import atomic_write_bytes
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
@@ -42,6 +41,7 @@ from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
 from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
+from tridentnet.world.importers.recording import ImportDataWarning, resample_track, safe_id, split_at_jumps
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -98,10 +98,6 @@ DASH_M = (3.0, 9.0)
 DOUBLE_OFFSET_M = 0.2
 
 CLASSES_MAPPED = ["road", "lane_marking", "crosswalk"]
-
-
-class ImportDataWarning(UserWarning):
-    """Something in the input that the importer worked around (e.g. a log split at a pose jump)."""
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -373,62 +369,6 @@ class CityFrame:
 # Drives
 
 
-def split_at_jumps(
-    t_s: FloatArray,
-    xy_m: FloatArray,
-    yaw_rad: FloatArray,
-    name: str,
-    max_gap_s: float = 0.5,
-    max_speed_mps: float = 45.0,
-    max_yaw_rate_rps: float = 3.0,
-) -> list[slice]:
-    """Split a track where its poses jump: a time gap over ``max_gap_s``, a step faster than
-    ``max_speed_mps`` (and over 0.5 m), or a turn faster than ``max_yaw_rate_rps`` (and over 0.5 rad).
-    Each split warns (:class:`ImportDataWarning`) naming the time. Returns slices of the kept parts."""
-    n = len(t_s)
-    if n < 2:
-        return [slice(0, n)]
-    dt = np.diff(t_s)
-    step = np.hypot(*np.diff(xy_m, axis=0).T)
-    dyaw = np.abs(wrap_angle(np.diff(yaw_rad)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fast = (step > 0.5) & (step > max_speed_mps * dt)
-        spin = (dyaw > 0.5) & (dyaw > max_yaw_rate_rps * dt)
-    jump = (dt > max_gap_s) | fast | spin | (dt <= 0) & (step > 0.5)
-    cuts = np.flatnonzero(jump)
-    for i in cuts:
-        warnings.warn(
-            f"{name}: pose jumps {step[i]:.1f} m / {np.degrees(dyaw[i]):.0f}° in {dt[i]:.3f} s between "
-            f"t={t_s[i]:.2f} s and t={t_s[i + 1]:.2f} s; the drive is split there",
-            ImportDataWarning,
-            stacklevel=2,
-        )
-    bounds = [0, *(cuts + 1).tolist(), n]
-    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
-
-
-def resample_track(
-    t_s: FloatArray, xy_m: FloatArray, yaw_rad: FloatArray, hz: float = 10.0
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Resample poses to ``hz``: linear in x, y and unwrapped yaw; duplicate timestamps dropped.
-
-    Returns ``t_s`` (K,) from 0, ``xy_m`` (K, 2), ``yaw_rad`` (K,), ``speed_mps`` (K,) (central differences of
-    the resampled positions).
-    """
-    keep = np.concatenate([[True], np.diff(t_s) > 1e-6])
-    t, xy, yaw = t_s[keep], xy_m[keep], np.unwrap(yaw_rad[keep])
-    n = int(np.floor((t[-1] - t[0]) * hz + 1e-9)) + 1
-    t_out = t[0] + np.arange(n) / hz
-    xy_out = np.column_stack([np.interp(t_out, t, xy[:, 0]), np.interp(t_out, t, xy[:, 1])])
-    yaw_out = np.interp(t_out, t, yaw)
-    speed = np.linalg.norm(np.gradient(xy_out, 1.0 / hz, axis=0), axis=1) if n >= 2 else np.zeros(n)
-    return t_out - t_out[0], xy_out, yaw_out, speed
-
-
-def _safe_id(s: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", s)
-
-
 def make_drives(
     log: Av2Log, frame: CityFrame, rng: np.random.Generator, min_drive_s: float = 3.0, min_drive_m: float = 5.0
 ) -> list[DriveLog]:
@@ -455,7 +395,7 @@ def make_drives(
             xy = frame.to_local(xy_c)
             yaw = frame.yaw_to_local(yaw_c)
             gps_xy, gps_yaw = dynamics.gps_noise(xy, yaw, rng)
-            did = _safe_id(f"{log.log_id}_{tr.name}" + (f"_p{k}" if len(parts) > 1 else ""))
+            did = safe_id(f"{log.log_id}_{tr.name}" + (f"_p{k}" if len(parts) > 1 else ""))
             drives.append(DriveLog(did, t, xy, yaw, speed, gps_xy, gps_yaw, xy[-1].copy()))
     return drives
 
