@@ -1,4 +1,5 @@
-"""``tridentnet world import av2|lanelet2``: registered by ``tridentnet.world.cli`` via :func:`register_import`."""
+"""``tridentnet world import av2|lanelet2|commonroad|interaction``: registered by ``tridentnet.world.cli`` via
+:func:`register_import`."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ from tridentnet.world.cli import non_negative_int
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
-    """Add ``import av2`` and ``import lanelet2`` under the ``world`` command group."""
-    p = world_subparsers.add_parser("import", help="import a real map and drives (Argoverse 2, Lanelet2) as a world")
+    """Add ``import av2|lanelet2|commonroad|interaction`` under the ``world`` command group."""
+    p = world_subparsers.add_parser(
+        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION) as a world"
+    )
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
 
@@ -46,6 +49,49 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     ll.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     ll.set_defaults(func=_run_lanelet2)
 
+    cr = sub.add_parser(
+        "commonroad",
+        help="CommonRoad 2020a XML recordings (MONA, SinD, ...): every recorded vehicle a drive",
+        description="One world per recording (files <recording>_<first>_T-<last>.xml are its windows, stitched): "
+        "a single world is written to --out, several to --out/<recording>.",
+    )
+    cr.add_argument("paths", nargs="+", metavar="PATH", help="CommonRoad .xml files or folders holding them")
+    cr.add_argument("--out", required=True, help="output world folder")
+    _recording_options(cr)
+    cr.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help="time step in seconds, overriding the declared one and the one measured from the data",
+    )
+    cr.set_defaults(func=_run_commonroad)
+
+
+def _recording_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by the recording importers (see importers/recording.py)."""
+    p.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: every moving car/truck/bus track (and the ego); ego: the recording vehicle only "
+        "(default vehicles)",
+    )
+    p.add_argument(
+        "--min-track-m",
+        type=float,
+        default=20.0,
+        help="minimum path length of a track to become a drive, metres (default 20)",
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
+
+
+def _print_recording_results(results: list, source: str) -> None:
+    for r in results:
+        print(
+            f"{r.path}: {source} world {r.name}, {r.n_drives} drive(s), {r.km:.1f} km, {r.hours:.2f} h; "
+            f"classes mapped: {', '.join(r.classes_mapped)}"
+        )
+
 
 def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
     for w in caught:
@@ -66,6 +112,21 @@ def _run_av2(args: argparse.Namespace) -> int:
     for r in results:
         lengths = ", ".join(f"{x:.0f}" for x in r.drive_lengths_m)
         print(f"{r.path}: AV2 {r.city} world, {r.n_drives} drive(s), lengths {lengths} m")
+    return 0
+
+
+def _run_commonroad(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.commonroad import import_commonroad
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            results = import_commonroad(
+                args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, dt_s=args.dt, seed=args.seed
+            )
+        finally:
+            _print_warnings(caught)
+    _print_recording_results(results, "CommonRoad")
     return 0
 
 

@@ -226,7 +226,7 @@ class Recording:
 def horizontal_crs(text: str) -> str:
     """A PROJ string without its vertical parts (``+geoidgrids``, ``+vunits``, ``+geoid_crs``): poses are 2-D,
     and the geoid grids they name are data files PROJ would have to download."""
-    return re.sub(r"\+(geoidgrids|vunits|geoid_crs)=\S+", "", text).strip()
+    return " ".join(re.sub(r"\+(geoidgrids|vunits|geoid_crs)=\S+", "", text).split())
 
 
 class SourceFrame:
