@@ -92,3 +92,210 @@ def read_format_json(path: str | Path, format_name: str, max_version: int, what:
     if version > max_version:
         raise InputFileError(p, f"{what} version {version} is newer than this tridentnet (reads up to {max_version})")
     return doc
+
+
+# ------------------------------------------------------------------------------------------ names from files
+#: The longest name we accept for one path component read from a file (most file systems allow 255 bytes).
+MAX_NAME_BYTES = 255
+
+
+def safe_name(name: object, source: str | Path, what: str = "name") -> str:
+    """Check that ``name``, read from the file ``source``, can be used as ONE path component.
+
+    A name from inside a file (a drive id, a sequence name) becomes a folder or a file name under an output folder;
+    ``../victim`` or ``/etc`` would escape it. Accepted: a non-empty string without ``/``, ``\\`` or NUL, not
+    ``.`` or ``..``, not starting with ``.`` (our temporary and hidden files), at most 255 bytes.
+
+    Args:
+        name: the value read.
+        source: the file it was read from (named in the error).
+        what: how to name the value in the error, e.g. ``"drive id"``.
+
+    Returns:
+        ``name``, unchanged.
+
+    Raises:
+        InputFileError: one line naming ``source``, the value and why it is refused.
+    """
+    if not isinstance(name, str) or not name:
+        raise InputFileError(source, f"{what} must be a non-empty string, got {name!r}")
+    problem = None
+    if any(c in name for c in "/\\\0"):
+        problem = "holds a path separator"
+    elif name in (".", "..") or name.startswith("."):
+        problem = "starts with '.'"
+    elif len(name.encode("utf-8", "surrogateescape")) > MAX_NAME_BYTES:
+        problem = f"is longer than {MAX_NAME_BYTES} bytes"
+    elif any(ord(c) < 32 for c in name):
+        problem = "holds a control character"
+    if problem:
+        raise InputFileError(source, f"{what} {name!r} {problem}; it must be a plain file or folder name")
+    return name
+
+
+def safe_relative_path(rel: object, source: str | Path, what: str = "file") -> str:
+    """Check that ``rel``, read from ``source``, is a relative path inside the folder of ``source``.
+
+    Each ``/``-separated component must pass :func:`safe_name` (so no ``..``, no absolute path, no hidden
+    component). Returns ``rel`` unchanged.
+
+    Raises:
+        InputFileError: one line naming ``source`` and the value.
+    """
+    if not isinstance(rel, str) or not rel:
+        raise InputFileError(source, f"{what} must be a non-empty relative path, got {rel!r}")
+    if rel.startswith("/") or "\\" in rel:
+        raise InputFileError(source, f"{what} {rel!r} must be a path relative to the folder of {Path(source).name}")
+    for part in rel.split("/"):
+        try:
+            safe_name(part, source, what)
+        except InputFileError:
+            raise InputFileError(
+                source, f"{what} {rel!r} must stay inside the folder of {Path(source).name} (no '..', '.', '//')"
+            ) from None
+    return rel
+
+
+# ------------------------------------------------------------------------------------------ output locks
+LOCK_NAME = ".tridentnet.lock"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def _read_lock(path: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+class OutputLock:
+    """An exclusive lock on an output folder: ``<folder>/.tridentnet.lock`` holding the owner's pid and host.
+
+    Taken with ``O_CREAT | O_EXCL`` (atomic on local and NFS v3+ file systems). A lock whose owner is a dead
+    process on this host (a ``kill -9``) is stale and taken over; a lock held by a live process, or by another
+    host, refuses the second writer with one line. The folder is created when missing and removed again on
+    release if the locked command left it empty (a failed first run leaves nothing behind).
+
+    Use as a context manager::
+
+        with OutputLock(out_dir, "dataset build"):
+            ...
+    """
+
+    #: folders this process holds (resolved path → nesting depth): taking a held lock again nests.
+    _held_here: dict[Path, int] = {}
+
+    def __init__(self, folder: str | Path, command: str) -> None:
+        self.folder = Path(folder)
+        self.command = command
+        self.path = self.folder / LOCK_NAME
+        self._created_folder = False
+        self._held = False
+        self._nested = False
+
+    def acquire(self) -> OutputLock:
+        """Take the lock or raise :class:`~tridentnet.errors.TridentnetError` naming its owner."""
+        import socket
+
+        key = self.folder.resolve()
+        mine = _read_lock(self.path) or {}
+        if OutputLock._held_here.get(key, 0) > 0 and {k: mine.get(k) for k in ("pid", "host")} == self._owner_doc():
+            OutputLock._held_here[key] += 1
+            self._nested = self._held = True
+            return self
+
+        if self.folder.exists() and not self.folder.is_dir():
+            raise InputFileError(self.folder, "exists and is not a folder; give a folder to write into")
+        for parent in self.folder.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise InputFileError(parent, f"is a file, so {self.folder} cannot be created under it")
+                break
+        if not self.folder.exists():
+            try:
+                self.folder.mkdir(parents=True)
+                self._created_folder = True
+            except FileExistsError:
+                pass
+            except OSError as exc:
+                raise InputFileError(self.folder, f"cannot create the output folder ({exc.strerror or exc})") from None
+        host = socket.gethostname()
+        body = json.dumps({**self._owner_doc(), "command": self.command}).encode()
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                owner = _read_lock(self.path)
+                if owner is None:  # unreadable or half-written: a writer may be between open and write
+                    import time
+
+                    time.sleep(0.05)
+                    owner = _read_lock(self.path)
+                stale = (
+                    owner is not None
+                    and owner.get("host") == host
+                    and isinstance(owner.get("pid"), int)
+                    and not _pid_alive(owner["pid"])
+                )
+                if stale or owner is None and not self.path.exists():
+                    with contextlib.suppress(FileNotFoundError):
+                        self.path.unlink()
+                    continue
+                who = (
+                    f"{owner.get('command', 'a tridentnet command')} (pid {owner.get('pid')} on {owner.get('host')})"
+                    if owner
+                    else "another tridentnet command"
+                )
+                raise InputFileError(
+                    self.folder,
+                    f"in use by {who}; wait for it to finish, or delete {LOCK_NAME} there if that process is gone",
+                ) from None
+            except OSError as exc:
+                problem = f"cannot write into the output folder ({exc.strerror or exc})"
+                raise InputFileError(self.folder, problem) from None
+            else:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(body)
+                self._held = True
+                OutputLock._held_here[key] = 1
+                return self
+        raise InputFileError(self.folder, f"could not take {LOCK_NAME} (another command keeps taking it)")
+
+    def release(self) -> None:
+        """Remove the lock file (if still ours) and the folder if we created it and it is empty."""
+        if not self._held:
+            return
+        self._held = False
+        key = self.folder.resolve()
+        OutputLock._held_here[key] = OutputLock._held_here.get(key, 1) - 1
+        if self._nested:
+            return
+        OutputLock._held_here.pop(key, None)
+        owner = _read_lock(self.path)
+        if owner is not None and owner.get("pid") == os.getpid():
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+        if self._created_folder:
+            with contextlib.suppress(OSError):
+                self.folder.rmdir()  # only when empty
+
+    def _owner_doc(self) -> dict[str, Any]:
+        import socket
+
+        return {"pid": os.getpid(), "host": socket.gethostname()}
+
+    def __enter__(self) -> OutputLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()

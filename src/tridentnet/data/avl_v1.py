@@ -34,11 +34,11 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from tridentnet.data.build import BuildConfig, DriveSamples, ShardWriter, plan_drive_samples, write_manifest
+from tridentnet.data.build import STAGING_DIR, BuildConfig, DriveSamples, plan_drive_samples, shard_drive, shard_frames
 from tridentnet.data.store import FORMAT_NAME as DATASET_FORMAT_NAME
-from tridentnet.data.store import FORMAT_VERSION, DatasetReader
+from tridentnet.data.store import FORMAT_VERSION, DatasetReader, ShardWriter, is_shard_folder, write_manifest
 from tridentnet.errors import InputFileError, TridentnetError
-from tridentnet.io import atomic_write_json
+from tridentnet.io import OutputLock, atomic_write_json, safe_name
 from tridentnet.scene.classes import PALETTE_RGB, UNKNOWN
 from tridentnet.world.format import DriveLog, refuse_foreign_folder
 
@@ -145,6 +145,11 @@ def export_avl_v1(dataset_dir: str | Path, out_dir: str | Path, progress: bool =
             f"{out}: holds a manifest.json (a tridentnet dataset or world), not an avl-v1 "
             "export; refusing to write over it (choose another folder)"
         )
+    with OutputLock(out, "dataset export"):
+        return _export_locked(reader, out, progress)
+
+
+def _export_locked(reader: DatasetReader, out: Path, progress: bool) -> Path:
     m = reader.manifest
     sequences = []
     total = int(m["n_train"]) + int(m["n_test"])
@@ -274,14 +279,27 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
             index = json.loads(index_path.read_text())
             names = [s["name"] for s in index["sequences"]]
             split_hint = {s["name"]: s.get("split") for s in index["sequences"]}
-        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as exc:
-            raise InputFileError(index_path, f"malformed sequence index ({exc})") from exc
+        except (json.JSONDecodeError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
+            raise InputFileError(index_path, f"malformed sequence index ({exc!r})") from exc
+        for name in names:
+            safe_name(name, index_path, "sequence name")
+        if len(set(names)) != len(names):
+            dup = next(n for n in names if names.count(n) > 1)
+            raise InputFileError(index_path, f"sequence {dup!r} is listed twice")
     else:
         names = sorted(p.name for p in src.iterdir() if (p / "poses.npy").is_file())
     if not names:
         raise InputFileError(src, "not an avl-v1 dataset (no <sequence>/poses.npy)")
     out = Path(out_dir)
     refuse_foreign_folder(out, DATASET_FORMAT_NAME)
+    with OutputLock(out, "dataset import"):
+        refuse_foreign_folder(out, DATASET_FORMAT_NAME)
+        return _import_locked(src, names, split_hint, out, cfg, progress)
+
+
+def _import_locked(
+    src: Path, names: list[str], split_hint: dict[str, str], out: Path, cfg: BuildConfig, progress: bool
+) -> dict:
     world_info = {"name": src.name, "source": FORMAT, "world_id": "", "file_sha256": {}, "n_drives": len(names)}
     fingerprint = {
         "format_version": FORMAT_VERSION,
@@ -315,24 +333,50 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
         for j in samples[drive.drive_id].frames:
             _check_png_header(seq / "semantic" / f"{int(j)}.png", s_hw)
             _check_png_header(seq / "routed" / f"{int(j)}.png", p_hw)
-    # The input is read: only now replace what an earlier import or build wrote here (our shards only).
-    shards_dir = out / "shards"
-    (out / "manifest.json").unlink(missing_ok=True)
-    shards_dir.mkdir(parents=True, exist_ok=True)
-    for old in sorted(shards_dir.iterdir()):
-        if old.is_dir() and (old.name.startswith(".tmp-") or (old / "shard.json").is_file()):
-            shutil.rmtree(old)
+    for _, drive in plans:
+        target = out / "shards" / drive.drive_id
+        if target.exists() and not is_shard_folder(target):
+            raise InputFileError(target, "is not a shard we wrote; refusing to replace it (move it away)")
+    # Shards go to the staging folder; the dataset already in ``out`` is replaced only once all are written.
+    staging = out / STAGING_DIR
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
     with tqdm(total=n_total, unit="sample", desc="import avl-v1", disable=not progress, dynamic_ncols=True) as bar:
         for seq, drive in plans:
             smp = samples[drive.drive_id]
             if len(smp.frames) == 0:
                 continue
-            writer = ShardWriter(shards_dir, drive.drive_id, len(smp.frames), cfg)
-            for k, j in enumerate(smp.frames):
-                writer.semantic[k] = bgr_to_semantic(_read_png(seq / "semantic" / f"{int(j)}.png", s_hw))
-                writer.plan[k] = bgr_to_plan(_read_png(seq / "routed" / f"{int(j)}.png", p_hw))
-                bar.update(1)
-            writer.finish(drive, smp, fingerprint)
+            writer = ShardWriter(
+                staging,
+                drive.drive_id,
+                smp.drive_index,
+                len(smp.frames),
+                cfg.horizon,
+                cfg.semantic_size_px,
+                cfg.plan_size_px,
+                cfg.route_points_each,
+            )
+            try:
+                for k, j in enumerate(smp.frames):
+                    writer.semantic[k] = bgr_to_semantic(_read_png(seq / "semantic" / f"{int(j)}.png", s_hw))
+                    writer.plan[k] = bgr_to_plan(_read_png(seq / "routed" / f"{int(j)}.png", p_hw))
+                    bar.update(1)
+            except TridentnetError:
+                shutil.rmtree(staging, ignore_errors=True)
+                raise
+            writer.waypoints[:] = smp.waypoints_ego_m
+            writer.finish(shard_frames(drive, smp), shard_drive(drive), fingerprint)
+    # All read and written: swap (the dataset is incomplete, never wrong, if interrupted here).
+    shards_dir = out / "shards"
+    (out / "manifest.json").unlink(missing_ok=True)
+    shards_dir.mkdir(exist_ok=True)
+    for old in sorted(shards_dir.iterdir()):
+        if (old.name.startswith(".tmp-") and old.is_dir() and not old.is_symlink()) or is_shard_folder(old):
+            shutil.rmtree(old)
+    for p in sorted(staging.iterdir()):
+        os.replace(p, shards_dir / p.name)
+    staging.rmdir()
     extra = {
         "imported_from": {
             "format": FORMAT,
@@ -345,4 +389,5 @@ def import_avl_v1(src_dir: str | Path, out_dir: str | Path, cfg: BuildConfig, pr
     hint = None
     if split_hint and all(split_hint.get(d) in ("train", "test") for d in drive_ids if len(samples[d].frames)):
         hint = {s: [d for d in drive_ids if len(samples[d].frames) and split_hint[d] == s] for s in ("train", "test")}
-    return write_manifest(out, cfg, world_info, drive_ids, samples, extra=extra, splits=hint)
+    drives = [(d, samples[d].drive_index) for d in drive_ids]
+    return write_manifest(out, cfg, world_info, drives, extra=extra, splits=hint)

@@ -16,46 +16,50 @@ than ``reroute_distance_m`` from the route, a new route is computed from there. 
 pose is farther than the snap radius from any road), that frame's plan shows the roads only and its route
 points are all invalid (zeros), and routing is retried 1 s (10 frames) later.
 
-Shards are written per drive to ``shards/.tmp-<id>-<pid>`` and renamed into place; the manifest is written
-last. A rerun skips shards that are complete and built with the same parameters and world (their
-fingerprint), deletes stale temporary folders, and produces the same bytes as an uninterrupted run.
+Shards are written (by :class:`tridentnet.data.store.ShardWriter`) into the staging folder ``.staging/`` of the
+dataset and moved into ``shards/`` only when the whole build has succeeded, so a failing rebuild leaves the
+dataset that was there whole. The manifest is written last. A rerun skips shards that are complete, still
+have their recorded hashes and were built with the same parameters, world files, drive log and destination
+(their fingerprint), deletes stale temporary folders, and produces the same bytes as an uninterrupted run.
+The output folder is locked (:class:`tridentnet.io.OutputLock`) while a build runs.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import multiprocessing
 import os
 import shutil
+import signal
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from tridentnet import __version__
 from tridentnet.data.frame_inputs import FrameInputs, InputSpec
-from tridentnet.data.manoeuvre import MANOEUVRE_NAMES, label_manoeuvre
+from tridentnet.data.manoeuvre import label_manoeuvre
 from tridentnet.data.store import (
     FORMAT_NAME,
     FORMAT_VERSION,
-    SHARD_FILES,
-    SPLITS,
-    sha256_bytes_of,
+    ROUTE_POINT_COLUMNS,
+    ShardWriter,
+    is_shard_folder,
     shard_complete,
-    write_npz_deterministic,
+    write_manifest,
 )
 from tridentnet.data.waypoints import DriveFuture
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
-from tridentnet.io import atomic_write_json, atomic_write_text
+from tridentnet.io import OutputLock
+
+__all__ = ["PRESETS", "ROUTE_POINT_COLUMNS", "BuildConfig", "build_dataset", "plan_drive_samples", "resolve_config"]
 
 #: name → (horizon H, spacing S in metres): the paper's two settings.
 PRESETS: dict[str, tuple[int, float]] = {"h10s3": (10, 3.0), "h15s2": (15, 2.0)}
-ROUTE_POINT_COLUMNS = ("x_m", "y_m", "valid", "crossing", "signal", "stop")
 ROUTE_RETRY_FRAMES = 10
+#: the staging folder inside a dataset: shards of a build that has not finished yet.
+STAGING_DIR = ".staging"
 
 
 @dataclass(frozen=True)
@@ -183,7 +187,7 @@ def _init_state(
     graph,
     router,
     cfg: BuildConfig,
-    out_dir: Path,
+    staging_dir: Path,
     fingerprints: dict[str, dict],
     samples: dict[str, DriveSamples],
 ) -> None:
@@ -196,10 +200,21 @@ def _init_state(
         router=router,
         renderer=GlobalPlanRenderer(graph, size_px=cfg.plan_size_px, resolution_m_per_px=cfg.plan_resolution_m_per_px),
         cfg=cfg,
-        out_dir=out_dir,
+        staging_dir=staging_dir,
         fingerprints=fingerprints,
         samples=samples,
     )
+
+
+def _worker_init() -> None:
+    """Pool workers: the parent handles Ctrl-C and a killed parent takes its workers along quietly."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:  # Linux: die with the parent instead of writing into a closed pipe (BrokenPipeError) as an orphan
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _build_shard(drive_id: str) -> tuple[str, int]:
@@ -209,7 +224,16 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
     smp: DriveSamples = st["samples"][drive_id]
     drive = st["world"].load_drive(drive_id)
     n = len(smp.frames)
-    writer = ShardWriter(st["out_dir"] / "shards", drive_id, n, cfg)
+    writer = ShardWriter(
+        st["staging_dir"],
+        drive_id,
+        smp.drive_index,
+        n,
+        cfg.horizon,
+        cfg.semantic_size_px,
+        cfg.plan_size_px,
+        cfg.route_points_each,
+    )
     inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec())
     for k, i in enumerate(smp.frames):
         i = int(i)
@@ -217,118 +241,35 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
         gps = Pose2(float(drive.gps_xy_m[i, 0]), float(drive.gps_xy_m[i, 1]), float(drive.gps_yaw_rad[i]))
         inputs.semantic(pose, out=writer.semantic[k])
         writer.plan[k], writer.route_points[k], _ = inputs.plan(gps, frame_index=i)
-    writer.finish(drive, smp, st["fingerprints"][drive_id])
+    writer.waypoints[:] = smp.waypoints_ego_m
+    writer.finish(shard_frames(drive, smp), shard_drive(drive), st["fingerprints"][drive_id])
     return drive_id, n
 
 
-class ShardWriter:
-    """Writes one drive's shard into ``shards/.tmp-<id>-<pid>``; :meth:`finish` renames it into place.
-
-    Fill ``semantic`` (n, S, S) u8 and ``plan`` (n, P, P) u8 (memory-mapped files) and ``route_points``
-    (n, 2·n_each, 6) f32, then call :meth:`finish`.
-    """
-
-    def __init__(self, shards_dir: Path, drive_id: str, n: int, cfg: BuildConfig) -> None:
-        from numpy.lib.format import open_memmap
-
-        self.shards_dir = Path(shards_dir)
-        self.drive_id = drive_id
-        self.tmp = self.shards_dir / f".tmp-{drive_id}-{os.getpid()}"
-        if self.tmp.exists():
-            shutil.rmtree(self.tmp)
-        self.tmp.mkdir(parents=True)
-        s_px, p_px = cfg.semantic_size_px, cfg.plan_size_px
-        self.semantic = open_memmap(self.tmp / "semantic.npy", mode="w+", dtype=np.uint8, shape=(n, s_px, s_px))
-        self.plan = open_memmap(self.tmp / "plan.npy", mode="w+", dtype=np.uint8, shape=(n, p_px, p_px))
-        self.route_points = np.zeros((n, 2 * cfg.route_points_each, len(ROUTE_POINT_COLUMNS)), dtype=np.float32)
-
-    def finish(self, drive, smp: DriveSamples, fingerprint: dict) -> None:
-        """Write the small arrays and ``shard.json`` and move the shard into ``shards/<drive_id>``."""
-        self.semantic.flush()
-        self.plan.flush()
-        self.semantic = self.plan = None
-        tmp, f = self.tmp, smp.frames
-        np.save(tmp / "route_points.npy", self.route_points, allow_pickle=False)
-        np.save(tmp / "waypoints.npy", smp.waypoints_ego_m.astype(np.float32), allow_pickle=False)
-        write_npz_deterministic(
-            tmp / "frames.npz",
-            {
-                "frame": f.astype(np.int32),
-                "t_s": drive.t_s[f].astype(np.float64),
-                "pose_xy_m": drive.xy_m[f].astype(np.float64),
-                "pose_yaw_rad": drive.yaw_rad[f].astype(np.float64),
-                "gps_xy_m": drive.gps_xy_m[f].astype(np.float64),
-                "gps_yaw_rad": drive.gps_yaw_rad[f].astype(np.float64),
-                "speed_mps": drive.speed_mps[f].astype(np.float32),
-                "manoeuvre": smp.manoeuvre.astype(np.uint8),
-            },
-        )
-        write_npz_deterministic(
-            tmp / "drive.npz",
-            {
-                "t_s": drive.t_s.astype(np.float64),
-                "xy_m": drive.xy_m.astype(np.float64),
-                "yaw_rad": drive.yaw_rad.astype(np.float64),
-                "speed_mps": drive.speed_mps.astype(np.float64),
-                "destination_xy_m": np.asarray(drive.destination_xy_m, dtype=np.float64),
-            },
-        )
-        _finish_shard(
-            tmp,
-            self.shards_dir / self.drive_id,
-            {
-                "drive_id": self.drive_id,
-                "drive_index": smp.drive_index,
-                "n": len(f),
-                "fingerprint": fingerprint,
-                "manoeuvre_counts": manoeuvre_counts(smp.manoeuvre),
-            },
-        )
+def shard_frames(drive, smp: DriveSamples) -> dict[str, np.ndarray]:
+    """The per-sample fields of ``frames.npz`` for the samples ``smp`` of ``drive`` (a DriveLog)."""
+    f = smp.frames
+    return {
+        "frame": f,
+        "t_s": drive.t_s[f],
+        "pose_xy_m": drive.xy_m[f],
+        "pose_yaw_rad": drive.yaw_rad[f],
+        "gps_xy_m": drive.gps_xy_m[f],
+        "gps_yaw_rad": drive.gps_yaw_rad[f],
+        "speed_mps": drive.speed_mps[f],
+        "manoeuvre": smp.manoeuvre,
+    }
 
 
-def _fsync_dir_files(folder: Path) -> None:
-    for p in sorted(folder.iterdir()):
-        fd = os.open(p, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-def _finish_shard(tmp: Path, final: Path, meta: dict) -> None:
-    """Hash the shard's files into ``shard.json``, fsync, and rename the temp folder into place."""
-    meta = dict(meta)
-    meta["sha256"] = {f: sha256_bytes_of(tmp / f) for f in SHARD_FILES if f != "shard.json"}
-    atomic_write_text(tmp / "shard.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    os.chmod(tmp / "shard.json", 0o644)  # readable like the arrays (mkstemp creates 0600)
-    _fsync_dir_files(tmp)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-
-
-def manoeuvre_counts(labels: np.ndarray) -> dict[str, int]:
-    """Count of each manoeuvre name in ``labels`` (n,) uint8."""
-    counts = np.bincount(np.asarray(labels, dtype=np.int64), minlength=len(MANOEUVRE_NAMES))
-    return {name: int(counts[i]) for i, name in enumerate(MANOEUVRE_NAMES)}
-
-
-def split_drives(drive_ids: list[str], n_samples: list[int], test_fraction: float, seed: int) -> dict[str, list[str]]:
-    """Train/test split by drive, deterministic in ``seed``, aiming at ``test_fraction`` of the samples.
-
-    Drives are visited in a seeded permutation; each goes to the split further below its target share of
-    the total sample count (ties → train). Drives keep the world's order inside each split.
-    """
-    order = np.random.default_rng(seed).permutation(len(drive_ids))
-    total = float(sum(n_samples))
-    target = {"train": (1.0 - test_fraction) * total, "test": test_fraction * total}
-    have = {"train": 0.0, "test": 0.0}
-    chosen: dict[str, str] = {}
-    for j in order:
-        name = max(SPLITS, key=lambda s: (target[s] - have[s]) / max(target[s], 1e-9))
-        chosen[drive_ids[j]] = name
-        have[name] += n_samples[j]
-    return {s: [d for d in drive_ids if chosen.get(d) == s] for s in SPLITS}
+def shard_drive(drive) -> dict[str, np.ndarray]:
+    """The whole-drive arrays of ``drive.npz`` (a DriveLog): t_s, xy_m, yaw_rad, speed_mps, destination_xy_m."""
+    return {
+        "t_s": drive.t_s,
+        "xy_m": drive.xy_m,
+        "yaw_rad": drive.yaw_rad,
+        "speed_mps": drive.speed_mps,
+        "destination_xy_m": drive.destination_xy_m,
+    }
 
 
 def build_dataset(
@@ -342,17 +283,25 @@ def build_dataset(
 
     Args:
         world_dir: a world folder (``tridentnet.world.format``).
-        out_dir: the dataset folder to create or resume.
+        out_dir: the dataset folder to create or resume (locked while the build runs).
         cfg: build parameters.
         workers: worker processes (a pool over drives); None → min(2, CPUs). 1 builds in this process.
         progress: show a tqdm bar (stderr).
     """
+    from tridentnet.world.format import refuse_foreign_folder
+
+    out_dir = Path(out_dir)
+    refuse_foreign_folder(out_dir, FORMAT_NAME)
+    with OutputLock(out_dir, "dataset build"):
+        return _build_locked(Path(world_dir), out_dir, cfg, workers, progress)
+
+
+def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int | None, progress: bool) -> dict:
     from tridentnet.globalplan import Router, load_road_graph
     from tridentnet.world.format import World, refuse_foreign_folder
 
     world = World(world_dir)
-    out_dir = Path(out_dir)
-    refuse_foreign_folder(out_dir, FORMAT_NAME)
+    refuse_foreign_folder(out_dir, FORMAT_NAME)  # again, now that no other writer can change it
     wm = world.manifest
     world_info = {
         "name": wm.name,
@@ -361,7 +310,7 @@ def build_dataset(
         "file_sha256": dict(sorted(wm.file_sha256.items())),
         "n_drives": len(wm.drives),
     }
-    # A shard depends on the world's OSM file and semantic map and on its own drive log (not the others').
+    # A shard depends on the world's OSM file and semantic map and on its own drive log and destination.
     drive_files = {e.file for e in wm.drives}
     base_world = dict(
         world_info, file_sha256={k: v for k, v in world_info["file_sha256"].items() if k not in drive_files}
@@ -393,24 +342,30 @@ def build_dataset(
     router = Router(graph)
     check_world_extents(world, graph, router.snap_radius_m, np.concatenate(pose_xy))
 
-    fingerprints = {d: dict(base_fingerprint, drive_sha256=world.drive_sha256(d)) for d in drive_ids}
-    out_dir.mkdir(parents=True, exist_ok=True)
+    destinations = {e.id: [float(v) for v in e.destination_local_m] for e in wm.drives}
+    fingerprints = {
+        d: dict(base_fingerprint, drive_sha256=world.drive_sha256(d), destination_local_m=destinations[d])
+        for d in drive_ids
+    }
     shards_dir = out_dir / "shards"
-    shards_dir.mkdir(exist_ok=True)
-    for stale in shards_dir.glob(".tmp-*"):  # our own temporary folders of an interrupted build
-        if stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
+    staging_dir = out_dir / STAGING_DIR
     with_samples = [d for d in drive_ids if len(samples[d].frames) > 0]
-    todo = [d for d in with_samples if not shard_complete(shards_dir / d, fingerprints[d])]
+    for d in with_samples:
+        if (shards_dir / d).exists() and not is_shard_folder(shards_dir / d):
+            raise InputFileError(shards_dir / d, "is not a shard we wrote; refusing to replace it (move it away)")
+    shards_dir.mkdir(parents=True, exist_ok=True)
+    staging_dir.mkdir(exist_ok=True)
+    for folder in (shards_dir, staging_dir):  # our own temporary folders of an interrupted build (we hold the lock)
+        for stale in folder.glob(".tmp-*"):
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+    live = {d for d in with_samples if shard_complete(shards_dir / d, fingerprints[d])}
+    staged = {d for d in with_samples if d not in live and shard_complete(staging_dir / d, fingerprints[d])}
+    todo = [d for d in with_samples if d not in live and d not in staged]
     done_n = n_total - sum(len(samples[d].frames) for d in todo)
 
-    for p in sorted(shards_dir.iterdir()):
-        # A shard of an earlier build with other drives; only folders that are shards (shard.json) are ours.
-        if p.is_dir() and p.name not in with_samples and (p / "shard.json").is_file():
-            shutil.rmtree(p)
     if todo:
-        (out_dir / "manifest.json").unlink(missing_ok=True)  # not a dataset again until the manifest is rewritten
-        _init_state(world, graph, router, cfg, out_dir, fingerprints, samples)
+        _init_state(world, graph, router, cfg, staging_dir, fingerprints, samples)
         n_workers = min(workers or min(2, os.cpu_count() or 1), len(todo))
         bar = tqdm(
             total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress, dynamic_ncols=True
@@ -422,15 +377,35 @@ def build_dataset(
                     bar.update(n)
             else:
                 ctx = multiprocessing.get_context("fork")
-                with ctx.Pool(n_workers) as pool:
+                with ctx.Pool(n_workers, initializer=_worker_init) as pool:
                     for _, n in pool.imap_unordered(_build_shard, todo):
                         bar.update(n)
         finally:
             bar.close()
             _STATE.clear()
+        staged.update(todo)
 
-    check_routes_found(world, shards_dir, with_samples, n_total)
-    return write_manifest(out_dir, cfg, world_info, drive_ids, samples)
+    where = {d: (staging_dir if d in staged else shards_dir) / d for d in with_samples}
+    try:
+        check_routes_found(world, where, n_total)
+    except TridentnetError:
+        shutil.rmtree(staging_dir, ignore_errors=True)  # a build that cannot succeed; the old dataset stays whole
+        raise
+    if staged or not (out_dir / "manifest.json").is_file():
+        # The swap: from here the folder is not a dataset until the manifest is rewritten; an interruption
+        # resumes (the shards moved are complete and match their fingerprints).
+        (out_dir / "manifest.json").unlink(missing_ok=True)
+        for d in sorted(staged):
+            if (shards_dir / d).exists():
+                shutil.rmtree(shards_dir / d)
+            os.replace(staging_dir / d, shards_dir / d)
+    for p in sorted(shards_dir.iterdir()):
+        # A shard of an earlier build with other drives; only folders that are shards (shard.json) are ours.
+        if p.name not in with_samples and not p.name.startswith(".") and is_shard_folder(p):
+            shutil.rmtree(p)
+    manifest = write_manifest(out_dir, cfg, world_info, [(d, samples[d].drive_index) for d in drive_ids])
+    shutil.rmtree(staging_dir, ignore_errors=True)
+    return manifest
 
 
 #: a world whose drives lie this much (fraction of poses) outside its road graph or semantic map is refused.
@@ -449,7 +424,8 @@ def _fraction_inside(xy_m: np.ndarray, box: tuple[float, float, float, float]) -
 
 
 def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarray) -> None:
-    """Refuse a world whose OSM file or semantic map is not of the place its drives are in.
+    """Refuse a world whose OSM file or semantic map is not of the place its drives are in, or a drive whose
+    destination lies off the roads' extent (it could never be routed to).
 
     Args:
         world: the :class:`~tridentnet.world.format.World`.
@@ -496,100 +472,27 @@ def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarra
         )
 
 
-def check_routes_found(world, shards_dir: Path, drive_ids: list[str], n_total: int) -> None:
-    """Fail when fewer than :data:`MIN_ROUTED_FRACTION` of the built samples have a route (any valid point)."""
+def check_routes_found(world, shard_dirs: dict[str, Path], n_total: int) -> None:
+    """Fail when fewer than :data:`MIN_ROUTED_FRACTION` of the built samples have a route (any valid point).
+
+    Args:
+        world: the :class:`~tridentnet.world.format.World`.
+        shard_dirs: drive id → its shard folder (in ``shards/`` or the staging folder).
+        n_total: the number of samples built.
+
+    Raises:
+        InputFileError: naming ``manifest.json`` when most drives' destinations lie off the roads (the routes
+            fail at the goal), else naming the OSM file.
+    """
     routed = 0
-    for d in drive_ids:
-        rp = np.load(shards_dir / d / "route_points.npy", mmap_mode="r", allow_pickle=False)
-        valid = ROUTE_POINT_COLUMNS.index("valid")
+    valid = ROUTE_POINT_COLUMNS.index("valid")
+    for sdir in shard_dirs.values():
+        rp = np.load(sdir / "route_points.npy", mmap_mode="r", allow_pickle=False)
         routed += int(np.count_nonzero(np.asarray(rp[:, :, valid]).max(axis=1, initial=0.0) > 0))
     if n_total and routed < MIN_ROUTED_FRACTION * n_total:
         raise InputFileError(
             world.osm_path,
             f"only {routed} of {n_total} samples got a route to their destination (the rest have roads-only "
             f"plans and no route points); the drives do not follow the roads of {world.manifest.osm_file} "
-            "(another place, or destinations off the roads?); no manifest written",
+            "(another place?); no manifest written",
         )
-
-
-def write_manifest(
-    out_dir: Path,
-    cfg: BuildConfig,
-    world_info: dict,
-    drive_ids: list[str],
-    samples: dict[str, DriveSamples],
-    extra: dict | None = None,
-    splits: dict[str, list[str]] | None = None,
-) -> dict:
-    """Split the drives (unless ``splits`` is given), gather the shards' hashes and write ``manifest.json``
-    (the last file of a build)."""
-    shards_dir = out_dir / "shards"
-    with_samples = [d for d in drive_ids if len(samples[d].frames) > 0]
-    counts = [len(samples[d].frames) for d in with_samples]
-    if splits is None:
-        splits = split_drives(with_samples, counts, cfg.test_fraction, cfg.split_seed)
-    split_of = {d: s for s, ds in splits.items() for d in ds}
-    shard_sha = {}
-    for d in with_samples:
-        meta = json.loads((shards_dir / d / "shard.json").read_text())
-        shard_sha[d] = meta["sha256"]
-    content = json.dumps(shard_sha, sort_keys=True).encode()
-    manoeuvres = {}
-    for s in SPLITS:
-        labels = np.concatenate([samples[d].manoeuvre for d in splits[s]] or [np.zeros(0, np.uint8)])
-        manoeuvres[s] = manoeuvre_counts(labels)
-    manifest = {
-        "format": FORMAT_NAME,
-        "version": FORMAT_VERSION,
-        "created_by": f"tridentnet {__version__}",
-        "horizon": cfg.horizon,
-        "spacing_m": cfg.spacing_m,
-        "world": world_info,
-        "build": asdict(cfg),
-        "images": {
-            "semantic": {
-                "shape_hw": [cfg.semantic_size_px] * 2,
-                "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2,
-                "pose": "precise",
-                "dtype": "uint8",
-                "values": "class ids (tridentnet.scene.classes)",
-            },
-            "plan": {
-                "shape_hw": [cfg.plan_size_px] * 2,
-                "resolution_m_per_px": cfg.plan_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.plan_size_px // 2] * 2,
-                "pose": "gps",
-                "dtype": "uint8",
-                "values": {"0": "background", "1": "road", "2": "route"},
-            },
-        },
-        "route_points": {
-            "n_each": cfg.route_points_each,
-            "spacing_m": cfg.route_points_spacing_m,
-            "columns": list(ROUTE_POINT_COLUMNS),
-            "pose": "gps",
-        },
-        "waypoints": {
-            "frame": "ego (x forward, y left, rear axle)",
-            "unit": "m",
-            "pose": "precise",
-            "rule": "reference.md §2: densify 0.2 m up to 60 m, keep each point >= S m from the last",
-        },
-        "manoeuvre_names": list(MANOEUVRE_NAMES),
-        "sample_id": "drive index * 1000000 + frame",
-        "drives": [
-            {"id": d, "index": samples[d].drive_index, "n_samples": len(samples[d].frames), "split": split_of.get(d)}
-            for d in drive_ids
-        ],
-        "split_rule": {"by": "drive", "test_fraction": cfg.test_fraction, "seed": cfg.split_seed},
-        "splits": splits,
-        "n_train": int(sum(len(samples[d].frames) for d in splits["train"])),
-        "n_test": int(sum(len(samples[d].frames) for d in splits["test"])),
-        "manoeuvres": manoeuvres,
-        "content_sha256": hashlib.sha256(content).hexdigest(),
-    }
-    if extra:
-        manifest.update(extra)
-    atomic_write_json(out_dir / "manifest.json", manifest)
-    return manifest

@@ -16,6 +16,11 @@ Layout::
 
 Every ``.npy`` is plain ``np.save`` output (memory-mappable); ``.npz`` files are written with fixed zip
 timestamps so identical inputs give identical bytes.
+
+Writing: :class:`ShardWriter` writes one shard (to a temporary folder, renamed into place whole, its files'
+SHA-256 recorded in ``shard.json``); :func:`write_manifest` splits the drives and writes ``manifest.json`` from
+the shards written. The build pipeline (``tridentnet.data.build``), the avl-v1 importer and the test fixtures
+all write datasets through these two.
 """
 
 from __future__ import annotations
@@ -23,15 +28,22 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
+import shutil
 import zipfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tridentnet import __version__
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
 from tridentnet.errors import InputFileError, TridentnetError
-from tridentnet.io import read_format_json
+from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name
+
+if TYPE_CHECKING:
+    from tridentnet.data.build import BuildConfig
 
 FORMAT_NAME = "tridentnet-dataset"
 FORMAT_VERSION = 1
@@ -40,6 +52,7 @@ SHARD_ARRAYS = ("semantic", "plan", "route_points", "waypoints")
 SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz", "shard.json")
 FRAME_FIELDS = ("frame", "t_s", "pose_xy_m", "pose_yaw_rad", "gps_xy_m", "gps_yaw_rad", "speed_mps", "manoeuvre")
 SPLITS = ("train", "test")
+ROUTE_POINT_COLUMNS = ("x_m", "y_m", "valid", "crossing", "signal", "stop")
 
 
 def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -63,15 +76,27 @@ def sha256_bytes_of(path: Path) -> str:
     return h.hexdigest()
 
 
-def shard_complete(shard_dir: Path, fingerprint: dict) -> bool:
-    """True if ``shard_dir`` holds every file and was built with the parameters in ``fingerprint``."""
+def shard_complete(shard_dir: Path, fingerprint: dict, verify: bool = True) -> bool:
+    """True if ``shard_dir`` holds every file, was built with the parameters in ``fingerprint`` and (``verify``)
+    every file still has the SHA-256 recorded in its ``shard.json`` (a truncated or edited shard is not
+    complete: the build writes it again)."""
     if not all((shard_dir / f).is_file() for f in SHARD_FILES):
         return False
     try:
         meta = json.loads((shard_dir / "shard.json").read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError):
         return False
-    return meta.get("fingerprint") == fingerprint
+    if not isinstance(meta, dict) or meta.get("fingerprint") != fingerprint:
+        return False
+    if not verify:
+        return True
+    recorded = meta.get("sha256")
+    if not isinstance(recorded, dict) or set(recorded) != {f for f in SHARD_FILES if f != "shard.json"}:
+        return False
+    try:
+        return all(sha256_bytes_of(shard_dir / f) == h for f, h in recorded.items())
+    except OSError:
+        return False
 
 
 def sample_ids_for(drive_index: int, frames: np.ndarray) -> np.ndarray:
@@ -155,6 +180,48 @@ class SplitView:
         return out
 
 
+def _is_int(v: object, low: int = 0) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= low
+
+
+def check_manifest(manifest: dict[str, Any], mpath: Path) -> None:
+    """Check the values a reader uses: types, ranges, drive ids (one path component each), splits that name
+    listed drives. Raises :class:`InputFileError` naming ``mpath`` and the key."""
+    for key in ("horizon", "spacing_m", "splits", "drives", "n_train", "n_test"):
+        if key not in manifest:
+            raise InputFileError(mpath, f"manifest lacks {key!r}")
+    if not _is_int(manifest["horizon"], 1) or manifest["horizon"] > 1000:
+        raise InputFileError(mpath, f'"horizon" must be an integer in 1..1000, got {manifest["horizon"]!r}')
+    s = manifest["spacing_m"]
+    if isinstance(s, bool) or not isinstance(s, int | float) or not (0 < s < 1000):
+        raise InputFileError(mpath, f'"spacing_m" must be a positive number of metres (< 1000), got {s!r}')
+    for key in ("n_train", "n_test"):
+        if not _is_int(manifest[key]):
+            raise InputFileError(mpath, f'"{key}" must be a non-negative integer, got {manifest[key]!r}')
+    drives = manifest["drives"]
+    if not isinstance(drives, list) or not all(isinstance(d, dict) for d in drives):
+        raise InputFileError(mpath, '"drives" must be a list of objects')
+    ids = set()
+    for k, d in enumerate(drives):
+        drive_id = safe_name(d.get("id"), mpath, f"drives[{k}] id")
+        if drive_id in ids:
+            raise InputFileError(mpath, f"drive id {drive_id!r} appears twice in drives")
+        ids.add(drive_id)
+        if not _is_int(d.get("index")) or d["index"] >= 2**40:
+            raise InputFileError(mpath, f"drives[{k}] index must be a non-negative integer, got {d.get('index')!r}")
+    splits = manifest["splits"]
+    if (
+        not isinstance(splits, dict)
+        or not all(isinstance(v, list) for v in splits.values())
+        or not set(SPLITS) <= set(splits)
+    ):
+        raise InputFileError(mpath, '"splits" must map "train" and "test" to lists of drive ids')
+    for name, members in splits.items():
+        for d in members:
+            if not isinstance(d, str) or d not in ids:
+                raise InputFileError(mpath, f"split {name!r} names drive {d!r}, which is not in drives")
+
+
 class DatasetReader:
     """A dataset folder opened for reading; validates the manifest and the shards it lists.
 
@@ -170,9 +237,7 @@ class DatasetReader:
         if not mpath.is_file():
             raise InputFileError(self.root, "not a tridentnet dataset (no manifest.json; was the build interrupted?)")
         manifest = read_format_json(mpath, FORMAT_NAME, FORMAT_VERSION, "dataset manifest")
-        for key in ("horizon", "spacing_m", "splits", "drives"):
-            if key not in manifest:
-                raise InputFileError(mpath, f"manifest lacks {key!r}")
+        check_manifest(manifest, mpath)
         self.manifest = manifest
         self.horizon = int(manifest["horizon"])
         self.spacing_m = float(manifest["spacing_m"])
@@ -230,3 +295,220 @@ class DatasetReader:
             "test_drives": list(m["splits"]["test"]),
             "manoeuvres": m["manoeuvres"],
         }
+
+
+# ------------------------------------------------------------------------------------------------- writing
+class ShardWriter:
+    """Writes one drive's shard into ``<shards_dir>/.tmp-<id>-<pid>``; :meth:`finish` renames it into place.
+
+    Fill ``semantic`` (n, S, S) u8 and ``plan`` (n, P, P) u8 (memory-mapped files), ``route_points``
+    (n, 2·n_each, 6) f32 (ego frame, GPS pose) and ``waypoints`` (n, H, 2) f32 (ego frame metres), then call
+    :meth:`finish` with the per-sample frame fields and the whole drive.
+
+    Args:
+        shards_dir: the folder the shard goes into (``<dataset>/shards`` or a staging folder).
+        drive_id: the drive (one path component; checked).
+        drive_index: its index in the world (sample ids are ``drive_index * 1_000_000 + frame``).
+        n: number of samples.
+        horizon: H, waypoints per sample.
+        semantic_size_px, plan_size_px: image sizes S and P.
+        route_points_each: route points before and after the ego.
+    """
+
+    def __init__(
+        self,
+        shards_dir: Path,
+        drive_id: str,
+        drive_index: int,
+        n: int,
+        horizon: int,
+        semantic_size_px: int,
+        plan_size_px: int,
+        route_points_each: int,
+    ) -> None:
+        from numpy.lib.format import open_memmap
+
+        self.shards_dir = Path(shards_dir)
+        self.drive_id = safe_name(drive_id, self.shards_dir, "drive id")
+        self.drive_index = int(drive_index)
+        self.tmp = self.shards_dir / f".tmp-{drive_id}-{os.getpid()}"
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp)
+        self.tmp.mkdir(parents=True)
+        s_px, p_px = semantic_size_px, plan_size_px
+        self.semantic = open_memmap(self.tmp / "semantic.npy", mode="w+", dtype=np.uint8, shape=(n, s_px, s_px))
+        self.plan = open_memmap(self.tmp / "plan.npy", mode="w+", dtype=np.uint8, shape=(n, p_px, p_px))
+        self.route_points = np.zeros((n, 2 * route_points_each, len(ROUTE_POINT_COLUMNS)), dtype=np.float32)
+        self.waypoints = np.zeros((n, horizon, 2), dtype=np.float32)
+        self.n = n
+
+    def finish(self, frames: dict[str, np.ndarray], drive: dict[str, np.ndarray], fingerprint: dict) -> Path:
+        """Write the small arrays, ``frames.npz``, ``drive.npz`` and ``shard.json`` and move the shard into
+        ``<shards_dir>/<drive_id>`` (replacing an older shard of that drive). Returns the shard folder.
+
+        Args:
+            frames: per-sample fields :data:`FRAME_FIELDS`, each (n, ...) (cast to the format's dtypes).
+            drive: the whole drive: ``t_s``, ``xy_m`` (N, 2), ``yaw_rad``, ``speed_mps`` (and optionally
+                ``destination_xy_m`` (2,)), local metres.
+            fingerprint: what the shard was built from (compared by :func:`shard_complete` on a rerun).
+        """
+        missing = [k for k in FRAME_FIELDS if k not in frames]
+        if missing:
+            raise ValueError(f"ShardWriter.finish: frames lacks {', '.join(missing)}")
+        self.semantic.flush()
+        self.plan.flush()
+        self.semantic = self.plan = None
+        tmp = self.tmp
+        np.save(tmp / "route_points.npy", self.route_points, allow_pickle=False)
+        np.save(tmp / "waypoints.npy", self.waypoints.astype(np.float32), allow_pickle=False)
+        dtypes = {"frame": np.int32, "speed_mps": np.float32, "manoeuvre": np.uint8}
+        write_npz_deterministic(
+            tmp / "frames.npz", {k: np.asarray(frames[k], dtype=dtypes.get(k, np.float64)) for k in FRAME_FIELDS}
+        )
+        write_npz_deterministic(tmp / "drive.npz", {k: np.asarray(v, dtype=np.float64) for k, v in drive.items()})
+        meta = {
+            "drive_id": self.drive_id,
+            "drive_index": self.drive_index,
+            "n": self.n,
+            "fingerprint": fingerprint,
+            "manoeuvre_counts": manoeuvre_counts(frames["manoeuvre"]),
+            "sha256": {f: sha256_bytes_of(tmp / f) for f in SHARD_FILES if f != "shard.json"},
+        }
+        atomic_write_text(tmp / "shard.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
+        os.chmod(tmp / "shard.json", 0o644)  # readable like the arrays (mkstemp creates 0600)
+        _fsync_dir_files(tmp)
+        final = self.shards_dir / self.drive_id
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+        return final
+
+
+def _fsync_dir_files(folder: Path) -> None:
+    for p in sorted(folder.iterdir()):
+        fd = os.open(p, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def is_shard_folder(path: Path) -> bool:
+    """True for a folder we wrote as a shard (it holds ``shard.json``): the only folders a build may delete."""
+    return path.is_dir() and not path.is_symlink() and (path / "shard.json").is_file()
+
+
+def manoeuvre_counts(labels: np.ndarray) -> dict[str, int]:
+    """Count of each manoeuvre name in ``labels`` (n,) uint8."""
+    counts = np.bincount(np.asarray(labels, dtype=np.int64), minlength=len(MANOEUVRE_NAMES))
+    return {name: int(counts[i]) for i, name in enumerate(MANOEUVRE_NAMES)}
+
+
+def split_drives(drive_ids: list[str], n_samples: list[int], test_fraction: float, seed: int) -> dict[str, list[str]]:
+    """Train/test split by drive, deterministic in ``seed``, aiming at ``test_fraction`` of the samples.
+
+    Drives are visited in a seeded permutation; each goes to the split further below its target share of
+    the total sample count (ties → train). Drives keep the world's order inside each split.
+    """
+    order = np.random.default_rng(seed).permutation(len(drive_ids))
+    total = float(sum(n_samples))
+    target = {"train": (1.0 - test_fraction) * total, "test": test_fraction * total}
+    have = {"train": 0.0, "test": 0.0}
+    chosen: dict[str, str] = {}
+    for j in order:
+        name = max(SPLITS, key=lambda s: (target[s] - have[s]) / max(target[s], 1e-9))
+        chosen[drive_ids[j]] = name
+        have[name] += n_samples[j]
+    return {s: [d for d in drive_ids if chosen.get(d) == s] for s in SPLITS}
+
+
+def write_manifest(
+    out_dir: Path,
+    cfg: BuildConfig,
+    world_info: dict[str, Any],
+    drives: list[tuple[str, int]],
+    extra: dict[str, Any] | None = None,
+    splits: dict[str, list[str]] | None = None,
+) -> dict[str, Any]:
+    """Split the drives (unless ``splits`` is given) and write ``manifest.json`` (the last file of a build).
+
+    Sample counts, manoeuvre counts and the content hash come from the ``shard.json`` of each drive's shard
+    under ``out_dir/shards`` (a drive without a shard has no samples).
+
+    Args:
+        out_dir: the dataset folder.
+        cfg: the build parameters (a :class:`~tridentnet.data.build.BuildConfig`; recorded whole).
+        world_info: what the dataset was built from (name, source, world_id, file hashes, n_drives).
+        drives: (drive id, drive index) of every drive of the world, in the world's order.
+        extra: more top-level keys (e.g. ``imported_from``).
+        splits: ``{"train": [ids], "test": [ids]}`` to use instead of :func:`split_drives`.
+    """
+    shards_dir = Path(out_dir) / "shards"
+    metas: dict[str, dict[str, Any]] = {}
+    for d, _ in drives:
+        p = shards_dir / d / "shard.json"
+        if p.is_file():
+            metas[d] = json.loads(p.read_text())
+    with_samples = [d for d, _ in drives if d in metas and int(metas[d]["n"]) > 0]
+    n_of = {d: int(metas[d]["n"]) if d in metas else 0 for d, _ in drives}
+    if splits is None:
+        splits = split_drives(with_samples, [n_of[d] for d in with_samples], cfg.test_fraction, cfg.split_seed)
+    split_of = {d: s for s, ds in splits.items() for d in ds}
+    content = json.dumps({d: metas[d]["sha256"] for d in with_samples}, sort_keys=True).encode()
+    manoeuvres = {}
+    for s in SPLITS:
+        manoeuvres[s] = {
+            name: int(sum(metas[d]["manoeuvre_counts"].get(name, 0) for d in splits[s])) for name in MANOEUVRE_NAMES
+        }
+    manifest = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "created_by": f"tridentnet {__version__}",
+        "horizon": cfg.horizon,
+        "spacing_m": cfg.spacing_m,
+        "world": world_info,
+        "build": asdict(cfg),
+        "images": {
+            "semantic": {
+                "shape_hw": [cfg.semantic_size_px] * 2,
+                "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
+                "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2,
+                "pose": "precise",
+                "dtype": "uint8",
+                "values": "class ids (tridentnet.scene.classes)",
+            },
+            "plan": {
+                "shape_hw": [cfg.plan_size_px] * 2,
+                "resolution_m_per_px": cfg.plan_resolution_m_per_px,
+                "ego_pixel_uv": [cfg.plan_size_px // 2] * 2,
+                "pose": "gps",
+                "dtype": "uint8",
+                "values": {"0": "background", "1": "road", "2": "route"},
+            },
+        },
+        "route_points": {
+            "n_each": cfg.route_points_each,
+            "spacing_m": cfg.route_points_spacing_m,
+            "columns": list(ROUTE_POINT_COLUMNS),
+            "pose": "gps",
+        },
+        "waypoints": {
+            "frame": "ego (x forward, y left, rear axle)",
+            "unit": "m",
+            "pose": "precise",
+            "rule": "reference.md §2: densify 0.2 m up to 60 m, keep each point >= S m from the last",
+        },
+        "manoeuvre_names": list(MANOEUVRE_NAMES),
+        "sample_id": "drive index * 1000000 + frame",
+        "drives": [{"id": d, "index": i, "n_samples": n_of[d], "split": split_of.get(d)} for d, i in drives],
+        "split_rule": {"by": "drive", "test_fraction": cfg.test_fraction, "seed": cfg.split_seed},
+        "splits": splits,
+        "n_train": int(sum(n_of[d] for d in splits["train"])),
+        "n_test": int(sum(n_of[d] for d in splits["test"])),
+        "manoeuvres": manoeuvres,
+        "content_sha256": hashlib.sha256(content).hexdigest(),
+    }
+    if extra:
+        manifest.update(extra)
+    atomic_write_json(Path(out_dir) / "manifest.json", manifest)
+    return manifest

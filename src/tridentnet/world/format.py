@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -29,12 +30,54 @@ import numpy as np
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
 from tridentnet.geometry.projection import LocalProjection
-from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json
+from tridentnet.geometry.se2 import wrap_angle
+from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name, safe_relative_path
 from tridentnet.scene.semantic_map import SemanticMap
 
 FORMAT_NAME = "tridentnet-world"
 FORMAT_VERSION = 1
 DRIVE_COLUMNS = ("t_s", "x_m", "y_m", "yaw_rad", "speed_mps", "gps_x_m", "gps_y_m", "gps_yaw_rad")
+#: the largest |x| or |y| of a local-frame position (poses, destinations), metres: a local tangent frame is
+#: meaningless beyond a few hundred km, and a value like 1e308 is a corrupt file, not a place.
+MAX_LOCAL_M = 1_000_000.0
+#: the largest |speed| of a drive log, m/s (360 km/h).
+MAX_SPEED_MPS = 100.0
+#: pose-jump thresholds shared by the world reader and the importers (see :func:`find_pose_jumps`).
+JUMP_MAX_SPEED_MPS = 45.0
+JUMP_MAX_YAW_RATE_RPS = 3.0
+
+
+def find_pose_jumps(
+    t_s: np.ndarray,
+    xy_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    max_speed_mps: float = JUMP_MAX_SPEED_MPS,
+    max_yaw_rate_rps: float = JUMP_MAX_YAW_RATE_RPS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where consecutive poses jump: a step faster than ``max_speed_mps`` (and over 0.5 m), a turn faster than
+    ``max_yaw_rate_rps`` (and over 0.5 rad), or a step over 0.5 m with no time passing.
+
+    Args:
+        t_s: (N,) timestamps, seconds.
+        xy_m: (N, 2) positions, metres (any planar frame).
+        yaw_rad: (N,) yaw, radians (wrapped or not).
+        max_speed_mps: fastest plausible step.
+        max_yaw_rate_rps: fastest plausible turn.
+
+    Returns:
+        ``(jumps, dt_s, step_m, dyaw_rad)``: the indices i (k,) int64 of the jumps (between pose i and i + 1), and
+        the time (s), distance (m) and absolute yaw change (rad) of every step, each (N - 1,).
+    """
+    if len(t_s) < 2:
+        z = np.zeros(0)
+        return np.zeros(0, dtype=np.int64), z, z, z
+    dt = np.diff(t_s)
+    step = np.hypot(*np.diff(xy_m, axis=0).T)
+    dyaw = np.abs(wrap_angle(np.diff(yaw_rad)))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        fast = (step > 0.5) & (step > max_speed_mps * dt)
+        spin = (dyaw > 0.5) & (dyaw > max_yaw_rate_rps * dt)
+    return np.flatnonzero(fast | spin | ((dt <= 0) & (step > 0.5))), dt, step, dyaw
 
 
 @dataclass
@@ -92,9 +135,11 @@ class DriveLog:
         if table.shape[1] != len(DRIVE_COLUMNS):
             raise InputFileError(path, f"expected {len(DRIVE_COLUMNS)} columns, got {table.shape[1]}")
         if not np.all(np.isfinite(table)):
-            raise InputFileError(path, "drive log holds NaN or infinite values")
-        if len(table) > 1 and np.any(np.diff(table[:, 0]) <= 0):
-            raise InputFileError(path, "timestamps t_s are not strictly increasing")
+            bad = np.argwhere(~np.isfinite(table))[0]
+            raise InputFileError(
+                path, f"drive log holds NaN or infinite values (row {bad[0] + 1}, column {DRIVE_COLUMNS[bad[1]]})"
+            )
+        check_drive_table(path, table)
         return cls(
             drive_id,
             table[:, 0],
@@ -104,6 +149,43 @@ class DriveLog:
             table[:, 5:7],
             table[:, 7],
             np.asarray(destination_xy_m, dtype=np.float64),
+        )
+
+
+def check_drive_table(path: Path, table: np.ndarray) -> None:
+    """Refuse a drive log (N, 8) whose values no drive can have; messages name the row (1 = first data row).
+
+    Checked: timestamps strictly increasing; positions (precise and GPS) within :data:`MAX_LOCAL_M` of the
+    origin; |speed| at most :data:`MAX_SPEED_MPS`; no pose jump of the precise pose (:func:`find_pose_jumps`:
+    a teleport or an instant turn would make the waypoints after it point anywhere).
+    """
+    t = table[:, 0]
+    if len(table) > 1 and np.any(np.diff(t) <= 0):
+        i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        what = "repeated" if t[i + 1] == t[i] else "going backwards"
+        raise InputFileError(
+            path, f"timestamps t_s are not strictly increasing ({what} at rows {i + 1}-{i + 2}: {t[i]:g}, {t[i + 1]:g})"
+        )
+    far = np.abs(table[:, [1, 2, 5, 6]]) > MAX_LOCAL_M
+    if far.any():
+        i = int(np.argwhere(far)[0][0])
+        raise InputFileError(
+            path,
+            f"row {i + 1}: position ({table[i, 1]:.6g}, {table[i, 2]:.6g}) m (GPS ({table[i, 5]:.6g}, "
+            f"{table[i, 6]:.6g})) is more than {MAX_LOCAL_M / 1000:.0f} km from the world's origin",
+        )
+    fast = np.abs(table[:, 4]) > MAX_SPEED_MPS
+    if fast.any():
+        i = int(np.flatnonzero(fast)[0])
+        raise InputFileError(path, f"row {i + 1}: speed {table[i, 4]:g} m/s is over {MAX_SPEED_MPS:g} m/s")
+    jumps, dt, step, dyaw = find_pose_jumps(t, table[:, 1:3], table[:, 3])
+    if len(jumps):
+        i = int(jumps[0])
+        raise InputFileError(
+            path,
+            f"the pose jumps {step[i]:.1f} m / {np.degrees(dyaw[i]):.0f}° in {dt[i]:.3f} s between rows {i + 1} and "
+            f"{i + 2} (t={t[i]:g} s, {t[i + 1]:g} s): not a drive (over {JUMP_MAX_SPEED_MPS:g} m/s or "
+            f"{JUMP_MAX_YAW_RATE_RPS:g} rad/s); split the log there into two drives",
         )
 
 
@@ -145,12 +227,76 @@ class WorldManifest:
 
     @classmethod
     def from_json(cls, d: dict, path: Path) -> WorldManifest:
-        """``d`` is the manifest's JSON object, whose header :func:`tridentnet.io.read_format_json` checked."""
+        """``d`` is the manifest's JSON object, whose header :func:`tridentnet.io.read_format_json` checked.
+
+        Every value is checked for its type and range before use (one line naming ``path`` and the key): names
+        that become paths (drive ids and files, the OSM and semantic-map files) must stay inside the world
+        folder, drive ids are unique, the origin is a latitude/longitude, destinations are finite local metres.
+        """
         if not isinstance(d.get("drives", []), list) or not isinstance(d.get("file_sha256", {}), dict):
             raise InputFileError(path, 'malformed manifest ("drives" must be a list, "file_sha256" an object)')
         d = dict(d)
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputFileError(path, f"malformed manifest (unknown key {unknown[0]!r})")
+        for key in ("name", "source", "origin_lat_deg", "origin_lon_deg"):
+            if key not in d:
+                raise InputFileError(path, f"malformed manifest (no {key!r})")
+        for key in ("name", "source", "world_id", "notes"):
+            if key in d and not isinstance(d[key], str):
+                raise InputFileError(path, f'"{key}" must be a string, got {d[key]!r}')
+        for key, limit in (("origin_lat_deg", 90.0), ("origin_lon_deg", 180.0)):
+            v = d[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or abs(v) > limit:
+                raise InputFileError(path, f'"{key}" must be a number of degrees in [-{limit:g}, {limit:g}], got {v!r}')
+        for key in ("osm_file", "semantic_map_file"):
+            if key in d:
+                safe_relative_path(d[key], path, f'"{key}"')
+        if not isinstance(d.get("classes_mapped", []), list) or not all(
+            isinstance(c, str) for c in d.get("classes_mapped", [])
+        ):
+            raise InputFileError(path, '"classes_mapped" must be a list of class names')
+        if not isinstance(d.get("extra", {}), dict):
+            raise InputFileError(path, '"extra" must be an object')
+        for rel, digest in d.get("file_sha256", {}).items():
+            safe_relative_path(rel, path, '"file_sha256" key')
+            if not isinstance(digest, str):
+                raise InputFileError(path, f'"file_sha256" of {rel!r} must be a hex string, got {digest!r}')
+        entries, seen_ids, seen_files = [], set(), set()
+        for k, e in enumerate(d.get("drives", [])):
+            where = f"drives[{k}]"
+            if not isinstance(e, dict):
+                raise InputFileError(path, f"{where} must be an object, got {e!r}")
+            extra_keys = sorted(set(e) - {"id", "file", "destination_local_m", "n_frames"})
+            if extra_keys or "id" not in e or "file" not in e or "destination_local_m" not in e:
+                raise InputFileError(path, f"{where} must have id, file, destination_local_m (and n_frames) only")
+            drive_id = safe_name(e["id"], path, f"{where} id")
+            rel = safe_relative_path(e["file"], path, f"{where} file")
+            if drive_id in seen_ids:
+                raise InputFileError(path, f"drive id {drive_id!r} appears twice in drives")
+            if rel in seen_files:
+                raise InputFileError(path, f"drive file {rel!r} is listed for two drives")
+            seen_ids.add(drive_id)
+            seen_files.add(rel)
+            dest = e["destination_local_m"]
+            if (
+                not isinstance(dest, list)
+                or len(dest) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in dest)
+                or not all(math.isfinite(v) and abs(v) <= MAX_LOCAL_M for v in dest)
+            ):
+                raise InputFileError(
+                    path,
+                    f"drive {drive_id!r}: destination_local_m must be two finite numbers of metres within "
+                    f"{MAX_LOCAL_M / 1000:.0f} km of the origin, got {dest!r}",
+                )
+            n_frames = e.get("n_frames", 0)
+            if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 0:
+                raise InputFileError(path, f"drive {drive_id!r}: n_frames must be a non-negative integer")
+            entries.append(DriveEntry(drive_id, rel, [float(v) for v in dest], n_frames))
+        d["drives"] = entries
         try:
-            d["drives"] = [DriveEntry(**e) for e in d.get("drives", [])]
             return cls(**d)
         except TypeError as exc:
             raise InputFileError(path, f"malformed manifest ({exc})") from exc
@@ -285,7 +431,7 @@ def write_world(
     semantic_map.save(root / manifest.semantic_map_file)
     entries = []
     for d in drives:
-        rel = f"drives/{d.drive_id}.csv"
+        rel = f"drives/{safe_name(d.drive_id, root / 'manifest.json', 'drive id')}.csv"
         atomic_write_text(root / rel, d.to_csv())
         entries.append(DriveEntry(d.drive_id, rel, [float(v) for v in d.destination_xy_m], len(d)))
     manifest.drives = entries

@@ -34,12 +34,11 @@ from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.projection import LocalProjection
-from tridentnet.geometry.se2 import wrap_angle
 from tridentnet.io import atomic_write_bytes
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
-from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
+from tridentnet.world.format import DriveLog, WorldManifest, find_pose_jumps, refuse_foreign_folder, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
 
@@ -364,14 +363,8 @@ def split_at_jumps(
     n = len(t_s)
     if n < 2:
         return [slice(0, n)]
-    dt = np.diff(t_s)
-    step = np.hypot(*np.diff(xy_m, axis=0).T)
-    dyaw = np.abs(wrap_angle(np.diff(yaw_rad)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fast = (step > 0.5) & (step > max_speed_mps * dt)
-        spin = (dyaw > 0.5) & (dyaw > max_yaw_rate_rps * dt)
-    jump = (dt > max_gap_s) | fast | spin | (dt <= 0) & (step > 0.5)
-    cuts = np.flatnonzero(jump)
+    jumps, dt, step, dyaw = find_pose_jumps(t_s, xy_m, yaw_rad, max_speed_mps, max_yaw_rate_rps)
+    cuts = np.union1d(jumps, np.flatnonzero(dt > max_gap_s)).astype(np.int64)
     for i in cuts:
         warnings.warn(
             f"{name}: pose jumps {step[i]:.1f} m / {np.degrees(dyaw[i]):.0f}° in {dt[i]:.3f} s between "
