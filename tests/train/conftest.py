@@ -1,4 +1,4 @@
-"""A tiny, learnable dataset in the documented format (docs/architecture.md "Dataset format").
+"""A tiny, learnable dataset written through the dataset format's writer (``tridentnet.data.store``).
 
 Each sample drives an arc of curvature κ; the plan raster draws the route along that arc and the semantic crop
 the road, so the waypoints are a function of the images (a model can learn them, a constant cannot).
@@ -6,14 +6,13 @@ the road, so the waypoints are a function of the images (a model can learn them,
 
 from __future__ import annotations
 
-import hashlib
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tridentnet.data.store import write_npz_deterministic
+from tridentnet.data.build import BuildConfig
+from tridentnet.data.store import ShardWriter, write_manifest
 
 
 def arc_xy_m(kappa: float, s_m: np.ndarray) -> np.ndarray:
@@ -45,67 +44,44 @@ def write_fake_dataset(
     semantic_px: int = 400,
     plan_px: int = 200,
 ) -> Path:
+    """Write the dataset through the format's own writer (ShardWriter, write_manifest); the last drive is the
+    test split."""
     rng = np.random.default_rng(seed)
-    root.mkdir(parents=True, exist_ok=True)
-    drives = []
+    cfg = BuildConfig(horizon, spacing_m, semantic_size_px=semantic_px, plan_size_px=plan_px)
     dense_s = np.arange(0.0, 60.0, 0.1)
+    drives = []
     for d in range(n_drives):
         did = f"drive{d:02d}"
         n = n_per_drive
         kappas = rng.uniform(-0.05, 0.05, n)
-        semantic = np.full((n, semantic_px, semantic_px), 5, np.uint8)
-        plan = np.zeros((n, plan_px, plan_px), np.uint8)
-        wps = np.zeros((n, horizon, 2), np.float32)
-        rps = np.zeros((n, 50, 6), np.float32)
+        w = ShardWriter(root / "shards", did, d, n, horizon, semantic_px, plan_px, cfg.route_points_each)
+        w.semantic[:] = 5
         for i, k in enumerate(kappas):
             dense = arc_xy_m(k, dense_s)
-            _draw(semantic[i], dense, 0.2, 12, 1)
-            _draw(semantic[i], dense, 0.2, 1, 2)
-            _draw(plan[i], dense + [0.0, 1.0], 0.5, 6, 1)
-            _draw(plan[i], dense, 0.5, 3, 2)
+            _draw(w.semantic[i], dense, 0.2, 12, 1)
+            _draw(w.semantic[i], dense, 0.2, 1, 2)
+            _draw(w.plan[i], dense + [0.0, 1.0], 0.5, 6, 1)
+            _draw(w.plan[i], dense, 0.5, 3, 2)
             # chord spacing ≈ arc spacing for these gentle curvatures
-            wps[i] = arc_xy_m(k, spacing_m * np.arange(1, horizon + 1))
-            rps[i, 25:, :2] = arc_xy_m(k, 2.0 * np.arange(25))
-            rps[i, :25, :2] = -arc_xy_m(-k, 2.0 * np.arange(25, 0, -1))
-            rps[i, :, 2] = 1.0
-        sdir = root / "shards" / did
-        sdir.mkdir(parents=True, exist_ok=True)
-        for name, arr in (("semantic", semantic), ("plan", plan), ("route_points", rps), ("waypoints", wps)):
-            np.save(sdir / f"{name}.npy", arr)
+            w.waypoints[i] = arc_xy_m(k, spacing_m * np.arange(1, horizon + 1))
+            w.route_points[i, 25:, :2] = arc_xy_m(k, 2.0 * np.arange(25))
+            w.route_points[i, :25, :2] = -arc_xy_m(-k, 2.0 * np.arange(25, 0, -1))
+            w.route_points[i, :, 2] = 1.0
         frames = {
-            "frame": np.arange(n, dtype=np.int32) * 5,
+            "frame": np.arange(n) * 5,
             "t_s": np.arange(n) * 0.5,
             "pose_xy_m": np.zeros((n, 2)),
             "pose_yaw_rad": np.zeros(n),
             "gps_xy_m": np.zeros((n, 2)),
             "gps_yaw_rad": np.zeros(n),
-            "speed_mps": np.full(n, 5.0, np.float32),
-            "manoeuvre": np.where(kappas > 0.02, 1, np.where(kappas < -0.02, 2, 0)).astype(np.uint8),
+            "speed_mps": np.full(n, 5.0),
+            "manoeuvre": np.where(kappas > 0.02, 1, np.where(kappas < -0.02, 2, 0)),
         }
-        write_npz_deterministic(sdir / "frames.npz", frames)
-        write_npz_deterministic(sdir / "drive.npz", {"t_s": np.arange(n) * 0.5})
-        (sdir / "shard.json").write_text(json.dumps({"drive_id": did, "drive_index": d, "n": n}))
-        drives.append({"id": did, "index": d, "n_samples": n})
-    test_ids = [drives[-1]["id"]]
-    train_ids = [d["id"] for d in drives[:-1]]
-    manifest = {
-        "format": "tridentnet-dataset",
-        "version": 1,
-        "horizon": horizon,
-        "spacing_m": spacing_m,
-        "images": {
-            "semantic": {"shape_hw": [semantic_px] * 2, "resolution_m_per_px": 0.2},
-            "plan": {"shape_hw": [plan_px] * 2, "resolution_m_per_px": 0.5},
-        },
-        "route_points": {"n_each": 25, "spacing_m": 2.0},
-        "drives": drives,
-        "splits": {"train": train_ids, "test": test_ids},
-        "n_train": n_per_drive * len(train_ids),
-        "n_test": n_per_drive,
-        "manoeuvres": {},
-        "content_sha256": hashlib.sha256(f"fake-{seed}-{n_drives}-{n_per_drive}-{horizon}".encode()).hexdigest(),
-    }
-    (root / "manifest.json").write_text(json.dumps(manifest))
+        w.finish(frames, {"t_s": np.arange(n) * 0.5}, {"fake": seed})
+        drives.append((did, d))
+    ids = [did for did, _ in drives]
+    world = {"name": f"fake-{seed}", "source": "test", "world_id": "", "file_sha256": {}, "n_drives": n_drives}
+    write_manifest(root, cfg, world, drives, splits={"train": ids[:-1], "test": ids[-1:]})
     return root
 
 
