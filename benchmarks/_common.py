@@ -36,12 +36,31 @@ def summary_ms(samples_ms: np.ndarray) -> dict[str, float]:
     }
 
 
+def _commit() -> str:
+    """The checkout's commit (with ``+dirty`` when it has uncommitted changes), or "unknown"."""
+    import subprocess
+
+    try:
+        root = Path(__file__).resolve().parents[1]
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True).stdout
+        return rev.stdout.strip() + ("+dirty" if dirty.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
 def write_result(name: str, figures: dict) -> Path:
     """Write ``benchmarks/results/<name>.json`` with the figures and the machine they came from."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     doc = {
         "benchmark": name,
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "load_average_1_5_15": list(os.getloadavg()),
+        },
+        "commit": _commit(),
         "figures": figures,
     }
     path = RESULTS / f"{name}.json"

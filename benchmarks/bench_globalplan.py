@@ -1,108 +1,141 @@
-"""Global plan on the Monaco PBF: load + graph build, 1,000 random route queries (vs networkx Dijkstra on the same
-graph, same run), and global-plan rendering. Writes benchmarks/results/globalplan.json."""
+"""Global plan on the shared real extracts (Monaco PBF, West Oakland XML): load + graph build, the cached graph's
+load, 1,000 seeded route queries against networkx on the same graph and pairs in the same run, where the route
+length's excess over the plain shortest path comes from, and global-plan rendering.
+Writes benchmarks/results/globalplan.json."""
 
 from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
-from scipy.sparse.csgraph import dijkstra
 
 from _common import SHARED_DATA, summary_ms, time_calls, write_result
+from tridentnet.errors import TridentnetError
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.globalplan import GlobalPlanRenderer, Router, load_road_graph
 
 N_QUERIES = 1000
+EXTRACTS = {"monaco": "osm/monaco.osm.pbf", "west_oakland": "osm/West-Oakland.osm.bz2"}
 
 
-def main() -> int:
-    path = SHARED_DATA / "osm" / "monaco.osm.pbf"
-    if not path.exists():
-        print(f"skipped: {path} is absent", file=sys.stderr)
-        return 0
-    load_s = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        graph = load_road_graph(path)
-        load_s.append(time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    router = Router(graph)
-    router_build_s = time.perf_counter() - t0
-
-    # random start/goal pairs at points on edges (start heading along its edge), all snapped in advance
-    rng = np.random.default_rng(0)
+def _pairs(graph, router, n: int, seed: int) -> list:
+    """Seeded start/goal pairs at the middle of random edges' first segments (start heading along it), reachable."""
+    rng = np.random.default_rng(seed)
     pairs = []
-    while len(pairs) < N_QUERIES:
+    while len(pairs) < n:
         e_s, e_g = (int(x) for x in rng.integers(0, graph.n_edges, size=2))
         a, b = graph.edge_points_xy_m(e_s)[:2]
         c, d = graph.edge_points_xy_m(e_g)[:2]
+        yaw = math.atan2(b[1] - a[1], b[0] - a[0])
         try:
-            route = router.route((a + b) / 2, (c + d) / 2, math.atan2(b[1] - a[1], b[0] - a[0]))
-        except Exception:  # unreachable pairs (one-way dead ends, islands) are not timed
+            route = router.route((a + b) / 2, (c + d) / 2, yaw)
+        except TridentnetError:  # unreachable pairs (one-way dead ends, islands) are not timed
             continue
-        pairs.append(((a + b) / 2, (c + d) / 2, math.atan2(b[1] - a[1], b[0] - a[0]), route))
+        pairs.append(((a + b) / 2, (c + d) / 2, yaw, route))
+    return pairs
 
-    ours = np.empty(N_QUERIES)
+
+def _extract(name: str, path: Path, render: bool) -> dict:
+    load_s = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        graph = load_road_graph(path, cache=False)
+        load_s.append(time.perf_counter() - t0)
+    with tempfile.TemporaryDirectory() as cache:
+        load_road_graph(path, cache=Path(cache))  # writes the cache
+        cached_s = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            load_road_graph(path, cache=Path(cache))
+            cached_s.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    router = Router(graph)
+    router_build_s = time.perf_counter() - t0
+    pairs = _pairs(graph, router, N_QUERIES, seed=0)
+
+    ours = np.empty(len(pairs))
     for i, (s, g, yaw, _) in enumerate(pairs):
         t0 = time.perf_counter()
         router.route(s, g, yaw)
         ours[i] = (time.perf_counter() - t0) * 1e3
 
-    # networkx on the same edges: node-to-node single-target Dijkstra between the same edges' end nodes
+    # networkx on the same edges: node-to-node single-target Dijkstra between the same routes' end nodes
     G = nx.DiGraph()
     for u, v, w in zip(graph.edge_from.tolist(), graph.edge_to.tolist(), graph.edge_length_m.tolist(), strict=True):
         if u != v and (not G.has_edge(u, v) or G[u][v]["weight"] > w):
             G.add_edge(u, v, weight=w)
-    theirs_plain = []
-    for _, _, _, route in pairs:
+    theirs, node_to_node_m, idx = [], [], []
+    for k, (_, _, _, route) in enumerate(pairs):
         src, dst = int(graph.edge_to[route.edges[0]]), int(graph.edge_from[route.edges[-1]])
-        if src == dst:
+        if src == dst or len(route.edges) < 2:
             continue
         t0 = time.perf_counter()
-        nx.dijkstra_path(G, src, dst, weight="weight")
-        theirs_plain.append((time.perf_counter() - t0) * 1e3)
-    theirs_plain = np.asarray(theirs_plain)
+        length = nx.dijkstra_path_length(G, src, dst, weight="weight")
+        theirs.append((time.perf_counter() - t0) * 1e3)
+        node_to_node_m.append(length)
+        idx.append(k)
+    theirs = np.asarray(theirs)
 
-    # our search stage alone (what networkx's dijkstra_path does): compiled Dijkstra on the precomputed CSR
-    # from the start edge's head node, with predecessors, plus the predecessor walk to the goal edge's tail
-    mat = graph.csr()[0]
-    search = np.empty(N_QUERIES)
-    for i, (_, _, _, route) in enumerate(pairs):
-        src, dst = int(graph.edge_to[route.edges[0]]), int(graph.edge_from[route.edges[-1]])
-        t0 = time.perf_counter()
-        _, pred = dijkstra(mat, directed=True, indices=src, return_predecessors=True)
-        node = dst
-        while node != src and node >= 0:
-            node = pred[node]
-        search[i] = (time.perf_counter() - t0) * 1e3
-
-    renderer = GlobalPlanRenderer(graph)
-    s, g, yaw, route = max(pairs, key=lambda p: p[3].length_m)
-    poses = [Pose2(*route.points_at(t), yaw) for t in np.linspace(0, route.length_m, 50)]
-    it = iter(range(10**9))
-
-    def render_one() -> None:
-        k = next(it) % len(poses)
-        renderer.render_codes(poses[k], route)
-
-    render_ms = time_calls(render_one, 1000)
-    render_roads_ms = time_calls(lambda: renderer.render_codes(poses[7], None), 500)
-
-    figures = {
+    # where the excess over the plain shortest path comes from: the same queries without the U-turn rule, and
+    # the plain node-to-node length (what networkx computes) plus the partial start and goal edges
+    plain_router = Router(graph, no_uturn_at_ends=False)
+    with_rules = np.array([pairs[k][3].length_m for k in idx])
+    no_rules = np.array([plain_router.route(*pairs[k][:3]).length_m for k in idx])
+    excess_total = with_rules / np.maximum(np.asarray(node_to_node_m), 1.0) - 1.0
+    excess_uturn = with_rules / np.maximum(no_rules, 1.0) - 1.0
+    out = {
         "graph": graph.stats(),
         "load_build_s": {"median": float(np.median(load_s)), "min": float(np.min(load_s)), "target": 3.0},
+        "cached_graph_load_s": {"median": float(np.median(cached_s)), "target": 1.0},
         "router_build_s": router_build_s,
-        "route_query": {**summary_ms(ours), "target_median_ms": 5.0},
-        "networkx_dijkstra_path": summary_ms(theirs_plain),
-        "route_search_only": summary_ms(search),
-        "speedup_median_full_query_vs_networkx": float(np.median(theirs_plain) / np.median(ours)),
-        "speedup_median_search_vs_networkx": float(np.median(theirs_plain) / np.median(search)),
-        "render_route_frame": {**summary_ms(render_ms), "target_median_ms": 1.0},
-        "render_roads_only_frame": summary_ms(render_roads_ms),
+        "route_query_full": {**summary_ms(ours), "target_p99_ms": 3.0},
+        "networkx_dijkstra_path_length": summary_ms(theirs),
+        "speedup_median_full_query_vs_networkx": float(np.median(theirs) / np.median(ours[idx])),
+        "route_excess_over_node_to_node": {
+            "median": float(np.median(excess_total)),
+            "p99": float(np.percentile(excess_total, 99)),
+            "note": "our route includes the partial start and goal edges that a node-to-node path leaves out",
+        },
+        "route_excess_from_uturn_rule": {
+            "median": float(np.median(excess_uturn)),
+            "p99": float(np.percentile(excess_uturn, 99)),
+            "share_of_routes_lengthened": float(np.mean(excess_uturn > 1e-9)),
+        },
     }
+    if render:
+        renderer = GlobalPlanRenderer(graph)
+        s, g, yaw, route = max(pairs, key=lambda p: p[3].length_m)
+        poses = [Pose2(*route.points_at(t), yaw) for t in np.linspace(0, route.length_m, 50)]
+        it = iter(range(10**9))
+
+        def render_one() -> None:
+            renderer.render_codes(poses[next(it) % len(poses)], route)
+
+        out["render_route_frame"] = {**summary_ms(time_calls(render_one, 1000)), "target_median_ms": 1.0}
+        out["render_roads_only_frame"] = summary_ms(time_calls(lambda: renderer.render_codes(poses[7], None), 500))
+    print(
+        f"{name}: full query p50 {np.median(ours):.3f} ms p99 {np.percentile(ours, 99):.3f} ms; networkx p50 "
+        f"{np.median(theirs):.3f} ms",
+        file=sys.stderr,
+    )
+    return out
+
+
+def main() -> int:
+    figures = {}
+    for name, rel in EXTRACTS.items():
+        path = SHARED_DATA / rel
+        if not path.exists():
+            print(f"skipped {name}: {path} is absent", file=sys.stderr)
+            continue
+        figures[name] = _extract(name, path, render=name == "monaco")
+    if not figures:
+        return 0
     write_result("globalplan", figures)
     return 0
 

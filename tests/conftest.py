@@ -4,11 +4,14 @@ absent, except under CI (CI=true), where its absence is a failure."""
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# Road graphs built by the tests are cached in a folder of the test session, never in the user's cache.
+os.environ.setdefault("TRIDENTNET_CACHE_DIR", tempfile.mkdtemp(prefix="tridentnet-test-cache-"))
 SHARED_DATA = Path(os.environ.get("TRIDENTNET_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
 
 

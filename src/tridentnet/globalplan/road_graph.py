@@ -141,17 +141,41 @@ def _split_points(all_ids: npt.NDArray[np.int64], way_ids_list: list[npt.NDArray
     return split
 
 
-def load_road_graph(path: str | Path, projection: LocalProjection | None = None) -> RoadGraph:
+def load_road_graph(
+    path: str | Path, projection: LocalProjection | None = None, cache: bool | str | Path = True
+) -> RoadGraph:
     """Read an OSM file (``.osm``, ``.osm.bz2``, ``.osm.gz``, ``.osm.pbf``) into a :class:`RoadGraph`.
 
     Args:
         path: the OSM file.
         projection: local frame to use; None puts the origin at the centre of the bounding box of the file's
             drivable nodes.
+        cache: True: read and write the graph cache in the default folder
+            (:func:`tridentnet.globalplan.graph_cache.default_cache_dir`), keyed by the file's SHA-256 and the
+            projection; a folder: use that one; False: always parse the file.
 
     Raises:
         InputFileError: missing/unreadable file, not OSM, or no drivable roads in it.
     """
+    from tridentnet.globalplan import graph_cache
+
+    path = Path(path)
+    if cache is False:
+        return _build_road_graph(path, projection)
+    cache_dir = graph_cache.default_cache_dir() if cache is True else Path(cache)
+    try:
+        digest = graph_cache.file_sha256(path)
+    except OSError:
+        return _build_road_graph(path, projection)  # the reader gives the one-line error
+    graph = graph_cache.read_cached(cache_dir, path, digest, projection)
+    if graph is None:
+        graph = _build_road_graph(path, projection)
+        graph_cache.write_cached(cache_dir, graph, digest, projection)
+    return graph
+
+
+def _build_road_graph(path: Path, projection: LocalProjection | None) -> RoadGraph:
+    """Parse ``path`` and build its graph (see :func:`load_road_graph`)."""
     data = read_drivable_ways(path)
     ways = data.ways
     if not ways:

@@ -3,12 +3,18 @@
 A query point is snapped to the nearest drivable road segment by perpendicular projection (a KD-tree over
 ≤ 10 m pieces of every segment finds the candidates). The route runs from the start projection to the goal
 projection: the partial edge after the start, whole edges found by a compiled Dijkstra
-(``scipy.sparse.csgraph.dijkstra``) from the start edge's head node, and the partial edge before the goal.
+(``scipy.sparse.csgraph.dijkstra``, first bounded to 1.5 × the straight-line distance + 300 m, so it stops
+expanding well before the whole graph on most queries) from the start edge's head node, and the partial edge
+before the goal. (Measured against rustworkx's and igraph's goal-stopping searches in ``docs/global-plan.md``: the
+bounded compiled search is faster on all but sub-300 m routes.) A projection within :data:`NODE_SNAP_M` of a
+graph node may also leave (start) or be reached (goal) through that node's other edges, at the cost of the
+distance to the node.
 
 No U-turn right after the start: from a start on edge u→v the route may not turn straight back along the twin
 v→u of that road piece at v (and, symmetrically, may not reach a goal on u'→v' by arriving at u' through the
 twin v'→u'), unless that node is a dead end, or the goal cannot be reached otherwise. Each query blocks those
-one or two CSR entries by overriding their cost (restored afterwards); the matrix is never rebuilt.
+one or two entries by overriding their cost (restored afterwards); the graph is never rebuilt. If the goal is
+unreachable under these rules the search is repeated without them, so a reachable goal is always routed.
 """
 
 from __future__ import annotations
@@ -32,6 +38,12 @@ _INDEX_PIECE_M = 10.0
 #: With a heading, a road whose allowed direction agrees with it is preferred over a nearer one that does
 #: not, if it is at most this much farther (metres) and inside the snap radius (e.g. dual carriageways).
 _HEADING_PREFERENCE_M = 20.0
+#: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
+#: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
+NODE_SNAP_M = 1.0
+#: The first search is bounded to this many times the straight-line distance plus this many metres (a compiled
+#: Dijkstra that stops expanding there); only if the goal lies beyond, an unbounded search follows.
+_FIRST_LIMIT_FACTOR, _FIRST_LIMIT_M = 1.5, 300.0
 
 
 @dataclass(frozen=True)
@@ -51,12 +63,14 @@ class Snap:
         xy_m: (2,) its perpendicular projection onto the nearest drivable segment, local metres.
         distance_m: distance between the two, metres.
         options: the directed edges (and arc positions) on which the projection may be driven from / to.
+        yaw_rad: the heading the snap was made with (radians, CCW from east), or None.
     """
 
     query_xy_m: FloatArray
     xy_m: FloatArray
     distance_m: float
     options: tuple[SnapOption, ...]
+    yaw_rad: float | None = None
 
 
 @dataclass
@@ -164,13 +178,16 @@ class Router:
     Args:
         graph: the road graph (its CSR matrix and a KD-tree over its segments are built once, here).
         snap_radius_m: a start or goal farther than this from every drivable road is refused.
+        no_uturn_at_ends: block the U-turn right after the start and right before the goal (see the module
+            docstring); False gives the plain shortest route between the snapped points.
     """
 
-    def __init__(self, graph: RoadGraph, snap_radius_m: float = 50.0) -> None:
+    def __init__(self, graph: RoadGraph, snap_radius_m: float = 50.0, no_uturn_at_ends: bool = True) -> None:
         if snap_radius_m <= 0:
             raise TridentnetError(f"snap radius must be positive, got {snap_radius_m}")
         self.graph = graph
         self.snap_radius_m = float(snap_radius_m)
+        self.no_uturn_at_ends = bool(no_uturn_at_ends)
         csr, self._csr_edge = graph.csr()
         self._csr = csr.copy()  # our own: per-query cost overrides never touch the graph's cached matrix
         n = graph.n_nodes
@@ -181,6 +198,11 @@ class Router:
         keys = rows * n + indices  # CSR entries are sorted by (row, column): keys are sorted
         self._csr_key_sorted, self._csr_edge_sorted = keys, self._csr_edge
         self._out_degree = np.diff(indptr)
+        # every directed edge (parallel ones and self-loops included) by tail and by head node
+        self._out_edges = np.argsort(graph.edge_from, kind="stable")
+        self._out_ptr = np.searchsorted(graph.edge_from[self._out_edges], np.arange(n + 1))
+        self._in_edges = np.argsort(graph.edge_to, kind="stable")
+        self._in_ptr = np.searchsorted(graph.edge_to[self._in_edges], np.arange(n + 1))
         self._in_degree = np.bincount(indices, minlength=n)
         self._build_uturn_tables(keys)
         self._build_segment_index()
@@ -292,7 +314,7 @@ class Router:
         if twin[k] >= 0 and (yaw_rad is None or not fwd_ok):
             tw = int(twin[k])
             options.append(SnapOption(tw, float(self.graph.edge_length_m[tw] - s_fwd)))
-        return Snap(p, foot, float(d[k]), tuple(options))
+        return Snap(p, foot, float(d[k]), tuple(options), yaw_rad)
 
     # ------------------------------------------------------------------------------------------------ routing
     def route(self, start_xy_m: npt.ArrayLike, goal_xy_m: npt.ArrayLike, start_yaw_rad: float | None = None) -> Route:
@@ -321,26 +343,66 @@ class Router:
         yaw = None if start_heading_deg is None else math.pi / 2.0 - math.radians(start_heading_deg)
         return self.route(proj.to_local(*start_latlon), proj.to_local(*goal_latlon), yaw)
 
+    def _with_node_options(self, snap: Snap, role: str, respect_heading: bool = True) -> Snap:
+        """``snap`` with the edges of any graph node within :data:`NODE_SNAP_M` of its projection added as options.
+
+        A start option on edge e at arc position s (possibly < 0: that far before e's tail) costs
+        ``length(e) − s`` to leave e's head; a goal option costs ``s`` (possibly > length(e)) from e's tail. So a
+        start 0.4 m before node v may leave by any way out of v at 0.4 m more, and a goal 0.4 m after node u' may
+        be reached through any way into u' at 0.4 m more. With a start heading (and ``respect_heading``), ways out
+        of the node behind the start must agree with it (within 90°); the start edge's own twin is never added.
+        """
+        g = self.graph
+        opts = list(snap.options)
+        have = {o.edge for o in opts}
+        heading = None if snap.yaw_rad is None else np.array([math.cos(snap.yaw_rad), math.sin(snap.yaw_rad)])
+        for o in snap.options:
+            length = float(g.edge_length_m[o.edge])
+            near = []  # (node, distance to it along the edge, node is behind the start)
+            if length - o.s_m <= NODE_SNAP_M:
+                near.append((int(g.edge_to[o.edge]), length - o.s_m, False))
+            if o.s_m <= NODE_SNAP_M:
+                near.append((int(g.edge_from[o.edge]), o.s_m, True))
+            for node, gap_m, behind in near:
+                if role == "start":
+                    for e in self._out_edges[self._out_ptr[node] : self._out_ptr[node + 1]].tolist():
+                        if e in have or e == int(g.edge_twin[o.edge]):
+                            continue
+                        if behind and heading is not None and respect_heading:
+                            a, b = g.point_xy_m[g.edge_point_offsets[e] : g.edge_point_offsets[e] + 2]
+                            if float((b - a) @ heading) < 0.0:
+                                continue
+                        opts.append(SnapOption(e, -gap_m))
+                        have.add(e)
+                else:
+                    for e in self._in_edges[self._in_ptr[node] : self._in_ptr[node + 1]].tolist():
+                        if e in have:
+                            continue
+                        opts.append(SnapOption(e, float(g.edge_length_m[e]) + gap_m))
+                        have.add(e)
+        if len(opts) == len(snap.options):
+            return snap
+        return Snap(snap.query_xy_m, snap.xy_m, snap.distance_m, tuple(opts), snap.yaw_rad)
+
     def route_between(self, start: Snap, goal: Snap) -> Route:
         """Shortest route between two snapped points (see :meth:`snap`), without a U-turn right after the start.
 
         Dijkstra runs on the precomputed CSR matrix from the head node v of each start option u→v (one, or two on
-        a two-way road without a heading), first bounded by a distance limit (3 × the straight-line distance + 1 km)
-        (a compiled search that stops early), then unbounded if the goal was not reached. For the
-        search the twin v→u of each start edge is blocked (unless v has no other way out), and so is the twin
-        v'→u' of each goal edge u'→v' (unless u' has no other way in); if the goal is then unreachable, the
-        search is repeated with U-turns allowed.
+        a two-way road without a heading, more at a junction: see :meth:`_with_node_options`), first bounded by a
+        distance limit (1.5 × the straight-line distance + 300 m), then unbounded if the goal was not reached. For
+        the search the twin v→u of each start edge is blocked (unless v has no other way out), and so is the twin
+        v'→u' of each goal edge u'→v' (unless u' has no other way in). If the goal is then unreachable, the search
+        is repeated with U-turns allowed and every way out of a node near the start, so a goal reachable in the
+        graph is never reported unreachable.
         """
-        g = self.graph
-        heads = np.array([g.edge_to[o.edge] for o in start.options], dtype=np.int64)
-        offsets = np.array([g.edge_length_m[o.edge] - o.s_m for o in start.options])
-        tails = np.array([g.edge_from[o.edge] for o in goal.options], dtype=np.int64)
-        s_goal = np.array([o.s_m for o in goal.options])
-        straight_m = float(np.hypot(*(goal.xy_m - start.xy_m)))
-        blocked_start, blocked_goal = self._uturn_blocks(start, goal)
-        found = self._search(start, goal, heads, offsets, tails, s_goal, straight_m, blocked_start, blocked_goal)
-        if found is None and (blocked_start or blocked_goal):
-            found = self._search(start, goal, heads, offsets, tails, s_goal, straight_m, [], [])
+        goal = self._with_node_options(goal, "goal")
+        ruled = self._with_node_options(start, "start")
+        blocked_start, blocked_goal = self._uturn_blocks(ruled, goal) if self.no_uturn_at_ends else ([], [])
+        found = self._search(ruled, goal, blocked_start, blocked_goal)
+        if found is None:
+            start = self._with_node_options(start, "start", respect_heading=False)
+            if blocked_start or blocked_goal or len(start.options) > len(ruled.options):
+                found = self._search(start, goal, [], [])
         if found is None:
             raise TridentnetError(
                 f"{self._point_name('goal', goal.query_xy_m)} unreachable from "
@@ -365,19 +427,15 @@ class Router:
         return blocked_start, blocked_goal
 
     def _search(
-        self,
-        start: Snap,
-        goal: Snap,
-        heads: npt.NDArray[np.int64],
-        offsets: FloatArray,
-        tails: npt.NDArray[np.int64],
-        s_goal: FloatArray,
-        straight_m: float,
-        blocked_start: list[int],
-        blocked_goal: list[int],
+        self, start: Snap, goal: Snap, blocked_start: list[int], blocked_goal: list[int]
     ) -> tuple[list[int], float, float, float] | None:
         """The best (edges, s_first_m, s_last_m, length_m) with ``blocked_*`` edges unusable; None: unreachable."""
         g = self.graph
+        heads = np.array([g.edge_to[o.edge] for o in start.options], dtype=np.int64)
+        offsets = np.array([g.edge_length_m[o.edge] - o.s_m for o in start.options])
+        tails = np.array([g.edge_from[o.edge] for o in goal.options], dtype=np.int64)
+        s_goal = np.array([o.s_m for o in goal.options])
+        straight_m = float(np.hypot(*(goal.xy_m - start.xy_m)))
         # The start twin can be only a path's first hop (it leaves a source) and the goal twin only its last (it
         # enters a goal tail), so blocking their CSR entries for the whole search blocks exactly those U-turns.
         # A parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
@@ -393,7 +451,7 @@ class Router:
         best_cost, best = math.inf, None
         pred = None
         try:
-            for limit in (3.0 * straight_m + 1000.0, math.inf):
+            for limit in (_FIRST_LIMIT_FACTOR * straight_m + _FIRST_LIMIT_M, math.inf):
                 dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
                 # total[i, j]: start option i → goal option j through the graph
                 total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
