@@ -13,6 +13,7 @@ is trained once.
 from __future__ import annotations
 
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +23,8 @@ from tridentnet.cli import main
 from tridentnet.world.synth import synthesize_world
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# Road graphs built by the tests are cached in a folder of the test session, never in the user's cache.
+os.environ.setdefault("TRIDENTNET_CACHE_DIR", tempfile.mkdtemp(prefix="tridentnet-test-cache-"))
 SHARED_DATA = Path(os.environ.get("TRIDENTNET_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
 
 

@@ -70,7 +70,7 @@ def test_every_command_takes_quiet_and_paths():
     parser = build_parser()
     leaves = dict(_leaf_parsers(parser))
     assert {p.split()[1] for p in leaves} == COMMANDS
-    assert len(leaves) == 13  # osm-info, route, world x3, dataset x4, train, evaluate, visualize, demo
+    assert len(leaves) == 14  # osm-info, route, world synth + import x3, dataset x4, train, evaluate, visualize, demo
     for prog, p in leaves.items():
         options = {s for a in p._actions for s in a.option_strings}
         assert "--quiet" in options, prog
@@ -122,8 +122,8 @@ def test_library_errors_do_not_name_cli_flags():
 
 @pytest.mark.xfail(
     strict=False,
-    reason="evaluation/runner.py prints a warning to stderr (helper H1 owns it) and world/importers/av2.py "
-    "warns with warnings.warn (helpers H4/H6); the CLI logs both, but the library should log them itself",
+    reason="evaluation/runner.py prints a warning to stderr (helper H1 owns it) and world/importers/{av2,commonroad,"
+    "recording}.py warn with warnings.warn (helpers H4/H6); the CLI logs both, but the library should log them itself",
 )
 def test_library_code_reports_through_logging_only():
     offenders = []

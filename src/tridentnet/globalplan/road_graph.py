@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import connected_components
 from tridentnet.errors import InputFileError
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan.osm_reader import CROSSING, GIVE_WAY, SIGNAL, STOP, read_drivable_ways
+from tridentnet.io import sha256_file
 
 __all__ = ["CROSSING", "GIVE_WAY", "SIGNAL", "STOP", "RoadGraph", "load_road_graph"]
 
@@ -141,17 +142,42 @@ def _split_points(all_ids: npt.NDArray[np.int64], way_ids_list: list[npt.NDArray
     return split
 
 
-def load_road_graph(path: str | Path, projection: LocalProjection | None = None) -> RoadGraph:
+def load_road_graph(
+    path: str | Path, projection: LocalProjection | None = None, cache: bool | str | Path = True
+) -> RoadGraph:
     """Read an OSM file (``.osm``, ``.osm.bz2``, ``.osm.gz``, ``.osm.pbf``) into a :class:`RoadGraph`.
 
     Args:
         path: the OSM file.
         projection: local frame to use; None puts the origin at the centre of the bounding box of the file's
             drivable nodes.
+        cache: True: read and write the graph cache in the default folder
+            (:func:`tridentnet.globalplan.graph_cache.default_cache_dir`), keyed by the file's SHA-256 and the
+            projection; a folder: use that one; False: always parse the file.
 
     Raises:
         InputFileError: missing/unreadable file, not OSM, or no drivable roads in it.
     """
+    from tridentnet.globalplan import graph_cache
+
+    path = Path(path)
+    if cache is False:
+        return _build_road_graph(path, projection)
+    cache_dir = graph_cache.default_cache_dir() if cache is True else Path(cache)
+    try:
+        digest = sha256_file(path)
+    except OSError:
+        return _build_road_graph(path, projection)  # the reader gives the one-line error
+    fields = graph_cache.read_cached(cache_dir, path, digest, projection)
+    graph = RoadGraph(**fields) if fields is not None else None
+    if graph is None:
+        graph = _build_road_graph(path, projection)
+        graph_cache.write_cached(cache_dir, graph, digest, projection)
+    return graph
+
+
+def _build_road_graph(path: Path, projection: LocalProjection | None) -> RoadGraph:
+    """Parse ``path`` and build its graph (see :func:`load_road_graph`)."""
     data = read_drivable_ways(path)
     ways = data.ways
     if not ways:

@@ -1,4 +1,5 @@
-"""``tridentnet world import av2|lanelet2``: registered by ``tridentnet.world.cli`` via :func:`register_import`."""
+"""``tridentnet world import av2|lanelet2|commonroad|interaction``: registered by ``tridentnet.world.cli`` via
+:func:`register_import`."""
 
 from __future__ import annotations
 
@@ -9,12 +10,14 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
-from tridentnet.cli_args import add_quiet, non_negative_float, non_negative_int, positive_int
+from tridentnet.cli_args import add_quiet, non_negative_float, non_negative_int, positive_float, positive_int
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
-    """Add ``import av2`` and ``import lanelet2`` under the ``world`` command group."""
-    p = world_subparsers.add_parser("import", help="import a real map and drives (Argoverse 2, Lanelet2) as a world")
+    """Add ``import av2|lanelet2|commonroad|interaction`` under the ``world`` command group."""
+    p = world_subparsers.add_parser(
+        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION) as a world"
+    )
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
 
@@ -55,6 +58,50 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     add_quiet(ll)
     ll.set_defaults(func=_run_lanelet2)
 
+    cr = sub.add_parser(
+        "commonroad",
+        help="CommonRoad 2020a XML recordings (MONA, SinD, ...): every recorded vehicle a drive",
+        description="One world per recording (files <recording>_<first>_T-<last>.xml are its windows, stitched): "
+        "a single world is written to --out, several to --out/<recording>.",
+    )
+    cr.add_argument("paths", nargs="+", type=Path, metavar="PATH", help="CommonRoad .xml files or folders holding them")
+    cr.add_argument("--out", required=True, type=Path, metavar="DIR", help="output world folder")
+    _recording_options(cr)
+    cr.add_argument(
+        "--dt",
+        type=positive_float,
+        default=None,
+        help="time step in seconds, overriding the declared one and the one measured from the data",
+    )
+    add_quiet(cr)
+    cr.set_defaults(func=_run_commonroad)
+
+
+def _recording_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by the recording importers (see importers/recording.py)."""
+    p.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: every moving car/truck/bus track (and the ego); ego: the recording vehicle only "
+        "(default vehicles)",
+    )
+    p.add_argument(
+        "--min-track-m",
+        type=non_negative_float,
+        default=20.0,
+        help="minimum path length of a track to become a drive, metres (default 20)",
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
+
+
+def _print_recording_results(results: list, source: str) -> None:
+    for r in results:
+        print(
+            f"{r.path}: {source} world {r.name}, {r.n_drives} drive(s), {r.km:.1f} km, {r.hours:.2f} h; "
+            f"classes mapped: {', '.join(r.classes_mapped)}"
+        )
+
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +134,23 @@ def _run_av2(args: argparse.Namespace) -> int:
     for r in results:
         lengths = ", ".join(f"{x:.0f}" for x in r.drive_lengths_m)
         print(f"{r.path}: AV2 {r.city} world, {r.n_drives} drive(s), lengths {lengths} m")
+    return 0
+
+
+def _run_commonroad(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.commonroad import import_commonroad
+
+    with _warnings_to_log():
+        results = import_commonroad(
+            args.paths,
+            args.out,
+            agents=args.agents,
+            min_track_m=args.min_track_m,
+            dt_s=args.dt,
+            seed=args.seed,
+            progress=not args.quiet,
+        )
+    _print_recording_results(results, "CommonRoad")
     return 0
 
 
