@@ -54,7 +54,7 @@ def test_os_errors_are_one_line(tmp_path, capsys):
 # ------------------------------------------------------------------------------------- one convention
 COMMANDS = {"osm-info", "route", "world", "dataset", "train", "evaluate", "visualize", "demo"}
 #: Arguments that name a file or folder: each must be parsed as a pathlib.Path.
-PATH_DESTS = {"file", "osm", "out", "world", "data", "run", "dataset", "source", "path", "predictions", "png"}
+PATH_DESTS = {"file", "osm", "out", "world", "data", "run", "dataset", "source", "path", "paths", "predictions", "png"}
 
 
 def _leaf_parsers(parser: argparse.ArgumentParser, prog: str = "tridentnet"):
