@@ -109,18 +109,16 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
 
 
 def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
-    from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS
+    from tridentnet.evaluation.config import EvalConfig
     from tridentnet.evaluation.runner import evaluate_run
 
     return evaluate_run(
         out / "run",
         data_dir,
-        split="test",
+        EvalConfig(split="test", robustness_samples=plan.robustness_samples),
         out_path=out / "metrics.json",
         predictions_path=out / "predictions.npz",
         markdown_path=out / "metrics.md",
-        perturbations=DEFAULT_PERTURBATIONS,
-        robustness_max_samples=plan.robustness_samples,
     )
 
 
@@ -130,12 +128,13 @@ def _visualize(out: Path, data_dir: Path, plan: DemoPlan, evaluation) -> dict:
     from tridentnet.viz.visualize import visualize_model
 
     reader = DatasetReader(data_dir)
-    model, _, _ = load_run_model(out / "run", reader=reader)
+    loaded = load_run_model(out / "run", reader=reader)
     return visualize_model(
-        model,
+        loaded.model,
         reader.split("test"),
         reader.horizon,
         reader.spacing_m,
+        reader.input_spec,
         out / "figures",
         n=plan.figures_n,
         run_dir=out / "run",

@@ -1,27 +1,47 @@
 """The deployable API: load a trained TridentNet once, generate trajectories frame by frame.
 
 >>> gen = TrajectoryGenerator.from_checkpoint("runs/h10s3")          # a run folder or a .pt file
->>> result = gen.generate(semantic_crop_ids, plan_codes)              # (400, 400) u8, (200, 200) u8
+>>> result = gen.generate(semantic_crop_ids, plan_codes)              # (S, S) u8, (P, P) u8 (gen.input_spec)
 >>> result.best_xy_m          # (H, 2) ego metres, the most likely mode z* = argmax p(z|m)
 >>> result.samples_xy_m       # (n_samples, H, 2) drawn from the full mixture p(y|m)
 
 :class:`OnlinePlanner` goes one step further: a world's maps (semantic map + OSM roads) and a destination;
 poses in, trajectories out, with the same per-frame inputs as the dataset builder.
 
-Frames and units: ego frame (x forward, y left, rear axle), metres; images heading-up with the ego at pixel
-(size // 2, size // 2), as in the dataset.
+Frames and units: ego frame (x forward, y left, rear axle), metres; images heading-up with sizes, resolutions and
+ego pixels of the checkpoint's :class:`~tridentnet.input_spec.InputSpec` (the data it was trained on). Names of
+the outputs follow :mod:`tridentnet.batch`. Nothing here imports training code.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
+from tridentnet.batch import (
+    BEST_COV_M2,
+    BEST_MODE,
+    BEST_XY_M,
+    MODE_PROBS,
+    MODES_COV_M2,
+    MODES_XY_M,
+    ROUTE_POINT_COLUMNS,
+    ModelBatch,
+)
+from tridentnet.device import pick_device
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.se2 import Pose2
+from tridentnet.input_spec import InputSpec
 from tridentnet.model.cvae import TridentNet
+
+if TYPE_CHECKING:
+    from tridentnet.data.frame_inputs import Frame, FrameInputs
+    from tridentnet.geometry.projection import LocalProjection
+    from tridentnet.scene.semantic_map import SemanticMap
 
 
 @dataclass(frozen=True)
@@ -54,33 +74,42 @@ class TrajectoryGenerator:
 
     Args:
         model: a TridentNet.
+        input_spec: the inputs it reads (the spec of the data it was trained on).
         device: "auto" (CUDA when present), "cpu", "cuda", ...
         threads: torch CPU threads (0 = leave as is).
+        meta: the checkpoint's meta, kept for reference.
     """
 
-    def __init__(self, model: TridentNet, device: str = "auto", threads: int = 0, meta: dict | None = None) -> None:
-        from tridentnet.train.distributed import pick_device
-
+    def __init__(
+        self,
+        model: TridentNet,
+        input_spec: InputSpec,
+        device: str = "auto",
+        threads: int = 0,
+        meta: dict[str, Any] | None = None,
+    ) -> None:
         self.device = pick_device(device)
         if threads:
             torch.set_num_threads(threads)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
         self.cfg = model.cfg
+        self.input_spec = input_spec
         self.meta = meta or {}
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "auto", threads: int = 0) -> TrajectoryGenerator:
-        """Load a checkpoint file or a run folder (its best.pt); see ``tridentnet.train.checkpoint.load_checkpoint``."""
-        from tridentnet.train.checkpoint import load_checkpoint
+        """Load a checkpoint file or a run folder (its best.pt); see :func:`tridentnet.model.checkpoint.load_model`."""
+        from tridentnet.model.checkpoint import load_model
 
-        model, _, meta = load_checkpoint(path)
-        return cls(model, device=device, threads=threads, meta=meta)
+        loaded = load_model(path)
+        return cls(loaded.model, loaded.input_spec, device=device, threads=threads, meta=loaded.meta)
 
     @property
     def horizon(self) -> int:
+        """H, the number of waypoints generated."""
         return self.cfg.horizon
 
-    def _check(self, name: str, arr: np.ndarray | None, shape: tuple[int, ...], dtype) -> np.ndarray:
+    def _check(self, name: str, arr: np.ndarray | None, shape: tuple[int, ...], dtype: type) -> np.ndarray:
         if arr is None:
             raise TridentnetError(f"{name}: required by this model ({self.cfg.plan_encoder} plan encoder)")
         a = np.asarray(arr)
@@ -100,38 +129,39 @@ class TrajectoryGenerator:
         """Trajectories for one frame.
 
         Args:
-            semantic_crop_ids: (400, 400) uint8 class ids, heading-up, 0.2 m/px.
-            plan_codes: (200, 200) uint8 codes 0/1/2 (needed by the raster plan encoder).
-            route_points: (50, 6) float32 (needed by the route-points encoder).
+            semantic_crop_ids: (S, S) uint8 class ids, heading-up, at ``input_spec``'s size, resolution, ego pixel.
+            plan_codes: (P, P) uint8 codes 0/1/2 (needed by the raster plan encoder).
+            route_points: (R, 6) float32 (needed by the route-points encoder).
             n_samples: samples drawn from the mixture (0 for none).
             seed: seeds the sampling (None: torch's global RNG).
         """
-        c = self.cfg
-        sem = self._check("semantic_crop_ids", semantic_crop_ids, (c.semantic_size_px,) * 2, np.uint8)
-        batch = {"semantic": torch.from_numpy(sem)[None].to(self.device)}
+        c, spec = self.cfg, self.input_spec
+        sem = self._check("semantic_crop_ids", semantic_crop_ids, (spec.semantic_size_px,) * 2, np.uint8)
+        batch: ModelBatch = {"semantic": torch.from_numpy(sem)[None].to(self.device)}
         if c.plan_encoder == "raster":
-            plan = self._check("plan_codes", plan_codes, (c.plan_size_px,) * 2, np.uint8)
+            plan = self._check("plan_codes", plan_codes, (spec.plan_size_px,) * 2, np.uint8)
             batch["plan"] = torch.from_numpy(plan)[None].to(self.device)
         elif c.plan_encoder == "route_points":
-            rp = self._check("route_points", route_points, (c.route_points_rows, 6), np.float32)
+            rp_shape = (spec.route_points_rows, len(ROUTE_POINT_COLUMNS))
+            rp = self._check("route_points", route_points, rp_shape, np.float32)
             batch["route_points"] = torch.from_numpy(rp)[None].to(self.device)
         out = self.model.predict(batch)
-        probs = out["mode_probs"][0]
+        probs = out[MODE_PROBS][0]
         gen = torch.Generator(device=self.device).manual_seed(seed) if seed is not None else None
         samples = torch.zeros(0, c.horizon, 2, device=self.device)
         modes = torch.zeros(0, dtype=torch.int64, device=self.device)
         if n_samples > 0:
             modes = torch.multinomial(probs, n_samples, replacement=True, generator=gen)
-            mu, cov = out["modes_xy"][0, modes], out["modes_cov"][0, modes]  # (n, H, 2), (n, H, 2, 2)
+            mu, cov = out[MODES_XY_M][0, modes], out[MODES_COV_M2][0, modes]  # (n, H, 2), (n, H, 2, 2)
             noise = torch.randn(mu.shape, generator=gen, device=self.device, dtype=mu.dtype)
             samples = mu + (torch.linalg.cholesky(cov) @ noise.unsqueeze(-1)).squeeze(-1)
         np_ = lambda t: t.detach().float().cpu().numpy()  # noqa: E731
         return GenerationResult(
-            best_xy_m=np_(out["best_xy"][0]),
-            best_cov_m2=np_(out["best_cov"][0]),
-            best_mode=int(out["best_mode"][0]),
-            modes_xy_m=np_(out["modes_xy"][0]),
-            modes_cov_m2=np_(out["modes_cov"][0]),
+            best_xy_m=np_(out[BEST_XY_M][0]),
+            best_cov_m2=np_(out[BEST_COV_M2][0]),
+            best_mode=int(out[BEST_MODE][0]),
+            modes_xy_m=np_(out[MODES_XY_M][0]),
+            modes_cov_m2=np_(out[MODES_COV_M2][0]),
             mode_probs=np_(probs),
             samples_xy_m=np_(samples),
             samples_mode=modes.cpu().numpy(),
@@ -150,7 +180,7 @@ class PlannedFrame:
 
     result: GenerationResult
     best_xy_local_m: np.ndarray
-    inputs: object
+    inputs: Frame
 
 
 class OnlinePlanner:
@@ -158,7 +188,8 @@ class OnlinePlanner:
 
     Each :meth:`step` crops the semantic map at the precise pose, keeps the OSM route to the destination up to
     date from the GPS pose, renders the global plan and runs the model — the same per-frame inputs as the dataset
-    builder (:class:`tridentnet.data.frame_inputs.FrameInputs`), at the sizes the checkpoint was trained with.
+    builder (:class:`tridentnet.data.frame_inputs.FrameInputs`), made to the checkpoint's input spec (sizes,
+    resolutions, ego pixels, route-point layout and the replanning rule of the data it was trained on).
 
     >>> planner = OnlinePlanner.from_world("demo/run", "demo/world")
     >>> planner.set_destination(goal_xy_local_m)
@@ -166,26 +197,23 @@ class OnlinePlanner:
     >>> frame.best_xy_local_m        # (H, 2) where to drive, local metres
     """
 
-    def __init__(self, generator: TrajectoryGenerator, semantic_map, osm_path: str | Path, projection) -> None:
-        from tridentnet.data.frame_inputs import InputSpec
-        from tridentnet.globalplan import GlobalPlanRenderer, Router, load_road_graph
+    def __init__(
+        self,
+        generator: TrajectoryGenerator,
+        semantic_map: SemanticMap,
+        osm_path: str | Path,
+        projection: LocalProjection,
+    ) -> None:
+        from tridentnet.data.frame_inputs import plan_renderer
+        from tridentnet.globalplan import Router, load_road_graph
 
-        spec = generator.meta.get("data_spec", {})
-        self.spec = InputSpec(
-            semantic_size_px=int(spec.get("semantic_size_px", 400)),
-            semantic_resolution_m_per_px=float(spec.get("semantic_resolution_m_per_px", 0.2)),
-            plan_size_px=int(spec.get("plan_size_px", 200)),
-            plan_resolution_m_per_px=float(spec.get("plan_resolution_m_per_px", 0.5)),
-            route_points_each=int(spec.get("route_points_rows", 50)) // 2,
-        )
+        self.spec = generator.input_spec
         self.generator = generator
         self.semantic_map = semantic_map
         self.graph = load_road_graph(osm_path, projection=projection)
         self.router = Router(self.graph)
-        self.renderer = GlobalPlanRenderer(
-            self.graph, size_px=self.spec.plan_size_px, resolution_m_per_px=self.spec.plan_resolution_m_per_px
-        )
-        self._inputs = None
+        self.renderer = plan_renderer(self.graph, self.spec)
+        self._inputs: FrameInputs | None = None
 
     @classmethod
     def from_world(cls, checkpoint: str | Path, world_dir: str | Path, device: str = "auto") -> OnlinePlanner:
@@ -208,7 +236,9 @@ class OnlinePlanner:
             self.spec,
         )
 
-    def step(self, pose, gps_pose=None, n_samples: int = 0, seed: int | None = None) -> PlannedFrame:
+    def step(
+        self, pose: Pose2, gps_pose: Pose2 | None = None, n_samples: int = 0, seed: int | None = None
+    ) -> PlannedFrame:
         """One frame: ``pose`` is the precise (map-localised) Pose2 in the local frame, ``gps_pose`` the GPS/IMU
         pose the route is followed from (None: the precise pose)."""
         if self._inputs is None:

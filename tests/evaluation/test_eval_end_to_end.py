@@ -78,10 +78,10 @@ def test_predictions_reproduce_the_metrics(evaluated, tiny_run):
     m = json.loads((evaluated / "metrics.json").read_text())
     z = load_predictions(evaluated / "preds.npz")
     split = DatasetReader(tiny_run.dataset).split("test")
-    np.testing.assert_array_equal(z["sample_ids"], split.sample_ids)
-    np.testing.assert_allclose(z["gt_xy_ego"], split.get(np.arange(len(split)))["waypoints"], atol=1e-6)
+    np.testing.assert_array_equal(z["sample_id"], split.sample_ids)
+    np.testing.assert_allclose(z["gt_xy_m"], split.get(np.arange(len(split)))["waypoints"], atol=1e-6)
     agg = mt.aggregate(
-        mt.per_sample_metrics(z["gt_xy_ego"], z["pred_xy_ego"], z["modes_xy_ego"], z["modes_cov_ego"], z["mode_probs"])
+        mt.per_sample_metrics(z["gt_xy_m"], z["best_xy_m"], z["modes_xy_m"], z["modes_cov_m2"], z["mode_probs"])
     )
     for key in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll"):
         assert agg[key] == pytest.approx(m[key], rel=1e-9)

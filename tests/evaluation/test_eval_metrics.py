@@ -142,8 +142,8 @@ def test_compliance_on_hand_made_crop():
             ]
         ]
     )
-    assert mt.per_sample_compliance(pts, sem)[0] == pytest.approx(5 / 8)
-    ok = [mt.per_sample_compliance(pts[:, i : i + 1], sem)[0] for i in range(8)]
+    assert mt.per_sample_compliance(pts, sem, 0.2)[0] == pytest.approx(5 / 8)
+    ok = [mt.per_sample_compliance(pts[:, i : i + 1], sem, 0.2)[0] for i in range(8)]
     assert ok == [1.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0]
 
 

@@ -9,9 +9,11 @@ import pytest
 import torch
 
 from tridentnet.evaluation import metrics as mt
+from tridentnet.evaluation.config import EvalConfig
 from tridentnet.evaluation.report import load_predictions, table1_markdown, write_predictions
 from tridentnet.evaluation.robustness import Perturbation
 from tridentnet.evaluation.runner import evaluate_model
+from tridentnet.input_spec import InputSpec
 from tridentnet.scene.classes import ROAD, SIDEWALK
 
 H, S, K = 10, 3.0, 2
@@ -63,7 +65,7 @@ class StubModel:
         modes = torch.stack([straight, straight + torch.tensor([0.0, 4.0])], dim=1)
         cov = torch.eye(2).expand(b, K, H, 2, 2)
         probs = torch.tensor([[0.7, 0.3]]).expand(b, K)
-        return {"best_xy": modes[:, 0], "best_cov": cov[:, 0], "modes_xy": modes, "modes_cov": cov, "mode_probs": probs}
+        return {"best_xy_m": modes[:, 0], "best_cov_m2": cov[:, 0], "modes_xy_m": modes, "modes_cov_m2": cov, "mode_probs": probs}
 
 
 @pytest.fixture(scope="module")
@@ -73,14 +75,17 @@ def result():
         FakeSplit(9),
         H,
         S,
-        batch_size=4,
-        lane_offset_m=0.0,
-        timing_frames=3,
-        perturbations=(
-            Perturbation("fwd", "reference", dx_m=1.0),
-            Perturbation("cal", "calibration", dy_m=0.5, dyaw_deg=2.0),
+        InputSpec(),
+        EvalConfig(
+            batch_size=4,
+            lane_offset_m=0.0,
+            timing_frames=3,
+            perturbations=(
+                Perturbation("fwd", "reference", dx_m=1.0),
+                Perturbation("cal", "calibration", dy_m=0.5, dyaw_deg=2.0),
+            ),
+            progress=False,
         ),
-        progress=False,
     )
 
 
@@ -152,9 +157,9 @@ def test_predictions_file_recomputes_the_metrics(result, tmp_path):
     path = tmp_path / "preds.npz"
     write_predictions(path, result.prediction_arrays())
     z = load_predictions(path)
-    assert z["gt_xy_ego"].shape == (9, H, 2) and z["modes_xy_ego"].shape == (9, K, H, 2)
-    assert z["mode_probs"].shape == (9, K) and z["sample_ids"].tolist() == list(range(1000, 1009))
-    ps = mt.per_sample_metrics(z["gt_xy_ego"], z["pred_xy_ego"], z["modes_xy_ego"], z["modes_cov_ego"], z["mode_probs"])
+    assert z["gt_xy_m"].shape == (9, H, 2) and z["modes_xy_m"].shape == (9, K, H, 2)
+    assert z["mode_probs"].shape == (9, K) and z["sample_id"].tolist() == list(range(1000, 1009))
+    ps = mt.per_sample_metrics(z["gt_xy_m"], z["best_xy_m"], z["modes_xy_m"], z["modes_cov_m2"], z["mode_probs"])
     agg = mt.aggregate(ps)
     for key in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll"):
         assert agg[key] == pytest.approx(result.metrics[key])
@@ -173,8 +178,8 @@ def test_bad_predictions_file_is_one_clear_error(tmp_path):
     from tridentnet.errors import InputFileError
 
     p = tmp_path / "bad.npz"
-    np.savez(p, gt_xy_ego=np.zeros((2, 10, 2)))
-    with pytest.raises(InputFileError, match="lacks array 'pred_xy_ego'"):
+    np.savez(p, gt_xy_m=np.zeros((2, 10, 2)))
+    with pytest.raises(InputFileError, match="lacks array 'best_xy_m'"):
         load_predictions(p)
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(InputFileError, match="not a readable"):
@@ -185,4 +190,5 @@ def test_horizon_mismatch_is_refused():
     from tridentnet.errors import TridentnetError
 
     with pytest.raises(TridentnetError, match="horizon"):
-        evaluate_model(StubModel(), FakeSplit(2), 15, 2.0, perturbations=(), timing_frames=0, progress=False)
+        cfg = EvalConfig(robustness_samples=0, timing_frames=0, progress=False)
+        evaluate_model(StubModel(), FakeSplit(2), 15, 2.0, InputSpec(), cfg)

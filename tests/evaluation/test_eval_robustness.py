@@ -13,6 +13,7 @@ from tridentnet.evaluation.robustness import (
     warp_ego_images,
 )
 from tridentnet.geometry.se2 import Pose2
+from tridentnet.input_spec import InputSpec
 
 
 def marked(v: int, u: int, size: int = 400) -> np.ndarray:
@@ -53,7 +54,7 @@ def test_reference_forward_re_centres_images_and_route_points():
     rp[0, 25:, 2] = 1.0
     rp[0, :25, 0] = 99.0  # invalid rows stay as they are
     batch = {"semantic": marked(190, 200), "plan": marked(96, 100, 200), "route_points": rp}
-    out = perturb_batch(batch, p)
+    out = perturb_batch(batch, p, InputSpec())
     assert where(out["semantic"]) == (195, 200)  # ego (2,0) is ref (1,0): 5 px nearer the centre
     assert where(out["plan"]) == (98, 100)  # ego (2,0) at 0.5 m/px is v=96; ref (1,0) is v=98
     np.testing.assert_allclose(out["route_points"][0, 25:, 0], np.arange(25) * 2.0 - 1.0)
@@ -64,7 +65,7 @@ def test_reference_forward_re_centres_images_and_route_points():
 def test_calibration_changes_only_the_semantic_crop():
     p = Perturbation("cal", "calibration", dy_m=0.5, dyaw_deg=2.0)
     plan = marked(96, 100, 200)
-    out = perturb_batch({"semantic": marked(190, 200), "plan": plan}, p)
+    out = perturb_batch({"semantic": marked(190, 200), "plan": plan}, p, InputSpec())
     assert out["plan"] is plan
     v, u = where(out["semantic"])
     q = Pose2(0.0, 0.5, np.deg2rad(2.0)).to_parent(np.array([2.0, 0.0]))
@@ -78,13 +79,13 @@ def test_restore_predictions_inverts_the_reference_move():
     ref_from_ego = p.pose.inverse_matrix()
     rot = ref_from_ego[:2, :2]
     pred_ref = {
-        "modes_xy": ego_xy @ rot.T + ref_from_ego[:2, 2],
-        "modes_cov": rot @ cov_ego @ rot.T,
+        "modes_xy_m": ego_xy @ rot.T + ref_from_ego[:2, 2],
+        "modes_cov_m2": rot @ cov_ego @ rot.T,
         "mode_probs": np.full((2, 3), 1 / 3),
     }
     back = restore_predictions(pred_ref, p)
-    np.testing.assert_allclose(back["modes_xy"], ego_xy, atol=1e-12)
-    np.testing.assert_allclose(back["modes_cov"], cov_ego, atol=1e-12)
+    np.testing.assert_allclose(back["modes_xy_m"], ego_xy, atol=1e-12)
+    np.testing.assert_allclose(back["modes_cov_m2"], cov_ego, atol=1e-12)
     assert back["mode_probs"] is pred_ref["mode_probs"]
 
 
@@ -100,12 +101,17 @@ def test_unknown_kind_is_refused():
         Perturbation("x", "lidar")
 
 
-def test_datasets_at_other_resolutions_are_refused():
-    from tridentnet.errors import TridentnetError
-    from tridentnet.evaluation.robustness import check_image_resolutions
-
-    ok = {"images": {"semantic": {"resolution_m_per_px": 0.2}, "plan": {"resolution_m_per_px": 0.5}}}
-    check_image_resolutions(ok, "d")
-    bad = {"images": {"semantic": {"resolution_m_per_px": 0.1}, "plan": {"resolution_m_per_px": 0.5}}}
-    with pytest.raises(TridentnetError, match="semantic images are 0.1 m/px"):
-        check_image_resolutions(bad, "d")
+def test_reference_forward_at_another_resolution_and_ego_pixel():
+    # a 0.25 m/px crop with the ego at (u 100, v 150) of 200 × 200; a 0.6 m/px plan with the ego at its centre
+    spec = InputSpec(
+        semantic_size_px=200,
+        semantic_resolution_m_per_px=0.25,
+        semantic_ego_pixel_uv=(100, 150),
+        plan_size_px=100,
+        plan_resolution_m_per_px=0.6,
+    )
+    p = Perturbation("fwd", "reference", dx_m=3.0)
+    # ego (6, 0) m: v = 150 - 6 / 0.25 = 126 in the crop; v = 50 - 6 / 0.6 = 40 in the plan
+    out = perturb_batch({"semantic": marked(126, 100, 200), "plan": marked(40, 50, 100)}, p, spec)
+    assert where(out["semantic"]) == (138, 100)  # ref (3, 0): v = 150 - 12
+    assert where(out["plan"]) == (45, 50)  # ref (3, 0): v = 50 - 5

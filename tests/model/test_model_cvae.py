@@ -45,18 +45,20 @@ def test_output_shapes(plan_encoder):
     assert out["modes_xy"].shape == (3, 5, 7, 2) and out["modes_sigma"].shape == (3, 5, 7, 2)
     assert out["modes_rho"].shape == (3, 5, 7)
     pred = model.predict(batch)
-    assert pred["best_xy"].shape == (3, 7, 2) and pred["best_cov"].shape == (3, 7, 2, 2)
-    assert pred["modes_cov"].shape == (3, 5, 7, 2, 2) and pred["mode_probs"].shape == (3, 5)
+    assert pred["best_xy_m"].shape == (3, 7, 2) and pred["best_cov_m2"].shape == (3, 7, 2, 2)
+    assert pred["modes_cov_m2"].shape == (3, 5, 7, 2, 2) and pred["mode_probs"].shape == (3, 5)
     torch.testing.assert_close(pred["mode_probs"].sum(-1), torch.ones(3))
     # the best mode is argmax p(z|m), its trajectory is that mode's
     b = pred["mode_probs"].argmax(-1)
-    torch.testing.assert_close(pred["best_xy"], pred["modes_xy"][torch.arange(3), b])
-    # the recognition model's mode probabilities for analysis: q(z|m,y), same trajectories
-    post = model.predict(batch, use_posterior=True)
-    torch.testing.assert_close(post["mode_probs"], torch.softmax(out["posterior_logits"], -1).detach())
-    torch.testing.assert_close(post["modes_xy"], pred["modes_xy"])
+    torch.testing.assert_close(pred["best_xy_m"], pred["modes_xy_m"][torch.arange(3), b])
+    assert "posterior_probs" not in pred
+    # the recognition model's mode probabilities for analysis: q(z|m,y) from the same pass, prior outputs unchanged
+    post = model.predict(batch, with_posterior=True)
+    torch.testing.assert_close(post["posterior_probs"], torch.softmax(out["posterior_logits"], -1).detach())
+    for key in ("modes_xy_m", "modes_cov_m2", "mode_probs", "best_xy_m"):
+        torch.testing.assert_close(post[key], pred[key])
     # covariances are symmetric positive definite
-    eig = torch.linalg.eigvalsh(pred["modes_cov"])
+    eig = torch.linalg.eigvalsh(pred["modes_cov_m2"])
     assert (eig > 0).all()
     assert (out["modes_sigma"] >= cfg.sigma_min_m).all() and (out["modes_rho"].abs() < cfg.rho_max).all()
 
@@ -77,7 +79,7 @@ def test_batched_decoding_equals_per_sample():
     whole = model.predict(batch)
     for i in range(4):
         one = model.predict({k: v[i : i + 1] for k, v in batch.items()})
-        torch.testing.assert_close(one["modes_xy"][0], whole["modes_xy"][i], rtol=1e-4, atol=1e-4)
+        torch.testing.assert_close(one["modes_xy_m"][0], whole["modes_xy_m"][i], rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.parametrize("plan_encoder", ["raster", "route_points"])
@@ -125,7 +127,7 @@ def _overfit_ade_run(steps: int, rho_max: float) -> tuple[float, float]:
     model = TridentNet(cfg)
     batch = random_batch(8, 4, seed=1)
     batch["semantic"] = batch["semantic"][:, ::4, ::4].contiguous()
-    ade0 = (model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean()
+    ade0 = (model.predict(batch)["best_xy_m"] - batch["waypoints"]).norm(dim=-1).mean()
     opt = torch.optim.Adam(model.parameters(), lr=5e-3)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     lcfg = LossConfig(kl_anneal_steps=0)  # NLL + β·KL (free bits) + MSE of z* − MI, the defaults
@@ -135,7 +137,7 @@ def _overfit_ade_run(steps: int, rho_max: float) -> tuple[float, float]:
         loss.backward()
         opt.step()
         sched.step()
-    return float(ade0), float((model.predict(batch)["best_xy"] - batch["waypoints"]).norm(dim=-1).mean())
+    return float(ade0), float((model.predict(batch)["best_xy_m"] - batch["waypoints"]).norm(dim=-1).mean())
 
 
 @pytest.mark.slow

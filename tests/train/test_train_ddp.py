@@ -57,8 +57,8 @@ def test_two_process_gloo_run(fake_dataset, tmp_path):
     single = evaluate(
         model, eval_loader(val_ds, cfg.train.batch_size), cfg.loss, DistContext(0, 1, 0, torch.device("cpu"))
     )
-    assert history[-1]["val"]["ade"] == pytest.approx(single["ade"], rel=1e-5)
-    assert history[-1]["val"]["fde"] == pytest.approx(single["fde"], rel=1e-5)
+    assert history[-1]["val"]["ade_full_m"] == pytest.approx(single["ade_full_m"], rel=1e-5)
+    assert history[-1]["val"]["fde_m"] == pytest.approx(single["fde_m"], rel=1e-5)
 
 
 @pytest.mark.slow
@@ -68,4 +68,4 @@ def test_two_process_run_with_fewer_validation_batches_than_ranks(fake_dataset, 
     proc = _torchrun_train(fake_dataset, out, [*TINY[:-1], "train.epochs=1", "data.max_val_samples=1"])
     assert proc.stdout.count('"run"') == 1  # only rank 0 prints the summary
     history = json.loads((out / "history.json").read_text())
-    assert history[-1]["val"]["ade"] > 0
+    assert history[-1]["val"]["ade_full_m"] > 0

@@ -91,12 +91,12 @@ def test_sigkill_mid_epoch_then_resume_equals_uninterrupted(fake_dataset, tmp_pa
         torch.testing.assert_close(b["model_state"][k], v, rtol=1e-5, atol=1e-6, msg=k)
     history = json.loads((run / "history.json").read_text())
     assert [h["epoch"] for h in history] == [1, 2, 3, 4]  # no epoch twice, none missing
-    for key in ("ade", "fde", "min_ade", "nll", "loss"):
+    for key in ("ade_full_m", "fde_m", "min_ade_k_m", "nll", "loss"):
         assert history[-1]["val"][key] == pytest.approx(full["history"][-1]["val"][key], rel=1e-5, abs=1e-6), key
         assert history[-1]["val"][key] == pytest.approx(b["meta"]["val"][key], rel=1e-9)
     assert history[-1]["train"]["loss"] == pytest.approx(full["history"][-1]["train"]["loss"], rel=1e-5)
     # TensorBoard: the killed run's partial epoch is purged, the completed epoch 1 is kept, nothing twice
-    assert _scalar_steps(run / "tensorboard", "val/ade") == [6, 12, 18, 24]
+    assert _scalar_steps(run / "tensorboard", "val/ade_full_m") == [6, 12, 18, 24]
     assert _scalar_steps(run / "tensorboard", "train/loss") == list(range(2, 25, 2))
 
 

@@ -15,7 +15,6 @@ from tridentnet.inference import TrajectoryGenerator
 from tridentnet.train.checkpoint import check_compatible, load_checkpoint, read_checkpoint, save_checkpoint
 from tridentnet.train.config import resolve_config
 from tridentnet.train.loop import main
-from tridentnet.train.torch_data import dataset_spec
 
 TINY = [
     "model.conv_channels=[8,8,8,8]",
@@ -41,7 +40,7 @@ def trained_run(fake_dataset, tmp_path_factory):
     return out, summary
 
 
-def test_run_writes_everything(trained_run):
+def test_run_writes_everything(trained_run, fake_dataset):
     out, summary = trained_run
     for rel in ("config.yaml", "checkpoints/last.pt", "checkpoints/best.pt", "history.json", "loss_curves.png"):
         assert (out / rel).is_file(), rel
@@ -51,11 +50,17 @@ def test_run_writes_everything(trained_run):
     assert [h["epoch"] for h in history] == [1, 2]
     for key in ("loss", "nll", "kl", "mse", "mi", "kl_weight"):
         assert np.isfinite(history[-1]["train"][key])
-    assert summary["val"]["ade"] > 0 and summary["val"]["fde"] >= 0
+    assert summary["val"]["ade_full_m"] > 0 and summary["val"]["fde_m"] >= 0
+    # validation reports evaluation's metric names, consistent with each other
+    val = history[-1]["val"]
+    assert val["min_ade_k_m"] <= val["ade_full_m"] <= val["mde_m"] and val["min_fde_k_m"] <= val["fde_m"] <= val["mde_m"]
+    assert np.isfinite(val["nll"]) and np.isfinite(val["loss_nll"]) and "ade" not in val
     # the dataset's horizon and spacing were adopted and stored
     _, cfg, meta = load_checkpoint(out)
     assert cfg.model.horizon == 10 and cfg.model.step_scale_m == 3.0
-    assert meta["data_spec"]["horizon"] == 10 and meta["data_spec"]["content_sha256"]
+    assert meta["dataset"]["horizon"] == 10 and meta["dataset"]["content_sha256"]
+    assert meta["input_spec"] == DatasetReader(fake_dataset).input_spec.to_dict()
+    assert meta["model_inputs"]["plan_encoder"] == "raster"
 
 
 def test_checkpoint_round_trip_predictions_identical(trained_run, fake_dataset, tmp_path):
@@ -63,7 +68,8 @@ def test_checkpoint_round_trip_predictions_identical(trained_run, fake_dataset, 
     model, cfg, _ = load_checkpoint(out / "checkpoints" / "last.pt")
     batch = {k: torch.from_numpy(v) for k, v in DatasetReader(fake_dataset).split("test").get([0, 1, 2]).items()}
     before = model.predict(batch)
-    save_checkpoint(tmp_path / "again.pt", model, cfg, {"data_spec": {}})
+    _, _, meta = load_checkpoint(out / "checkpoints" / "last.pt")
+    save_checkpoint(tmp_path / "again.pt", model, cfg, {"dataset": meta["dataset"], "input_spec": meta["input_spec"]})
     raw = torch.load(tmp_path / "again.pt", weights_only=True)  # only tensors and primitives inside
     assert raw["format"] == "tridentnet-checkpoint"
     model2, cfg2, _ = load_checkpoint(tmp_path / "again.pt")
@@ -74,7 +80,7 @@ def test_checkpoint_round_trip_predictions_identical(trained_run, fake_dataset, 
     # the deployable API gives the same best trajectory
     gen = TrajectoryGenerator.from_checkpoint(out / "checkpoints" / "last.pt", device="cpu")
     res = gen.generate(batch["semantic"][0].numpy(), batch["plan"][0].numpy(), n_samples=50, seed=1)
-    np.testing.assert_allclose(res.best_xy_m, before["best_xy"][0].numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(res.best_xy_m, before["best_xy_m"][0].numpy(), rtol=1e-5, atol=1e-5)
     assert res.modes_xy_m.shape == (4, 10, 2) and res.samples_xy_m.shape == (50, 10, 2)
     assert res.mode_probs.sum() == pytest.approx(1.0, abs=1e-5)
     assert res.best_mode == int(np.argmax(res.mode_probs))
@@ -95,16 +101,16 @@ def test_resume_equals_uninterrupted(fake_dataset, tmp_path, trained_run):
     assert b["training"]["epoch"] == 2 and b["training"]["step"] == a["training"]["step"]
     for k, v in a["model_state"].items():
         torch.testing.assert_close(b["model_state"][k], v, rtol=1e-5, atol=1e-6)
-    assert b["meta"]["val"]["ade"] == pytest.approx(a["meta"]["val"]["ade"], rel=1e-5)
+    assert b["meta"]["val"]["ade_full_m"] == pytest.approx(a["meta"]["val"]["ade_full_m"], rel=1e-5)
 
 
 def test_mismatched_checkpoint_refused(trained_run, fake_dataset_h15):
     out, _ = trained_run
     _, _, meta = load_checkpoint(out)
-    spec = dataset_spec(DatasetReader(fake_dataset_h15))
+    other = DatasetReader(fake_dataset_h15)
     expected = r"horizon 10 \(checkpoint\) vs 15 .*spacing_m 3\.0 \(checkpoint\) vs 2\.0"
     with pytest.raises(TridentnetError, match=expected):
-        check_compatible(meta, spec, "h15s2")
+        check_compatible(meta, other.horizon, other.spacing_m, other.input_spec, "h15s2")
     with pytest.raises(TridentnetError, match="does not match"):
         main(tiny_cfg(), fake_dataset_h15, out, resume=True)
 

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
+from tridentnet.input_spec import InputSpec
 from tridentnet.scene.classes import PALETTE_RGB, ROAD, SIDEWALK
 from tridentnet.viz import figures as fg
 from tridentnet.viz.training_logs import curves_from_history, read_training_curves
@@ -29,7 +30,7 @@ def test_scene_panel_colours_at_closed_form_pixels():
     best = np.array([[10.0, 6.0], [20.0, 6.0]])  # u = 170: on the sidewalk
     modes = np.stack([best, np.array([[10.0, -10.0], [20.0, -10.0]]), np.array([[30.0, -20.0], [36.0, -20.0]])])
     probs = np.array([0.6, 0.3, 0.1])
-    img = fg.scene_panel(crop(), gt, best, modes, probs)
+    img = fg.scene_panel(crop(), gt, best, modes, probs, InputSpec())
     assert img.shape == (400, 400, 3) and img.dtype == np.uint8
     assert tuple(img[150, 200]) == fg.GT_RGB and tuple(img[100, 200]) == fg.GT_RGB
     assert tuple(img[150, 170]) == fg.BEST_RGB
@@ -51,7 +52,7 @@ def test_plan_panel_scales_codes_and_marks_ego():
     plan = np.zeros((200, 200), dtype=np.uint8)
     plan[:, 96:104] = 1
     plan[:100, 98:102] = 2
-    img = fg.plan_panel(plan, 400)
+    img = fg.plan_panel(plan, 400, (100, 100))
     assert img.shape == (400, 400, 3)
     assert tuple(img[10, 200]) == (0, 255, 0) and tuple(img[300, 194]) == (255, 255, 255)
     assert tuple(img[300, 100]) == (0, 0, 0)
@@ -60,8 +61,8 @@ def test_plan_panel_scales_codes_and_marks_ego():
 
 def test_figure6_panel_and_tile_shapes():
     sample = {"semantic": crop(), "plan": np.zeros((200, 200), np.uint8), "waypoints": np.array([[3.0, 0.0]])}
-    pred = {"best_xy": np.array([[3.0, 0.2]]), "modes_xy": np.zeros((12, 1, 2)), "mode_probs": np.full(12, 1 / 12)}
-    panel = fg.figure6_panel(sample, pred, "caption")
+    pred = {"best_xy_m": np.array([[3.0, 0.2]]), "modes_xy_m": np.zeros((12, 1, 2)), "mode_probs": np.full(12, 1 / 12)}
+    panel = fg.figure6_panel(sample, pred, InputSpec(), "caption")
     assert panel.shape == (400 + fg.CAPTION_PX, 804, 3)
     grid = fg.tile([panel] * 5, cols=3, pad_px=4)
     assert grid.shape == (2 * panel.shape[0] + 4, 3 * 804 + 8, 3)
@@ -88,12 +89,12 @@ def test_error_plot_and_loss_curves_are_written(tmp_path):
 
 def test_training_curves_from_history_and_tensorboard(tmp_path):
     history = [
-        {"epoch": 1, "step": 10, "train": {"loss": 3.0, "kl": 0.5}, "val": {"ade": 2.0}},
-        {"epoch": 2, "step": 20, "train": {"loss": 2.0, "kl": 0.4}, "val": {"ade": 1.5}},
+        {"epoch": 1, "step": 10, "train": {"loss": 3.0, "kl": 0.5}, "val": {"ade_full_m": 2.0}},
+        {"epoch": 2, "step": 20, "train": {"loss": 2.0, "kl": 0.4}, "val": {"ade_full_m": 1.5}},
     ]
     (tmp_path / "history.json").write_text(json.dumps(history))
     curves = curves_from_history(tmp_path / "history.json")
-    np.testing.assert_array_equal(curves["val/ade"][0], [10.0, 20.0])
+    np.testing.assert_array_equal(curves["val/ade_full_m"][0], [10.0, 20.0])
     np.testing.assert_array_equal(curves["train/loss"][1], [3.0, 2.0])
     from torch.utils.tensorboard import SummaryWriter
 
@@ -104,7 +105,7 @@ def test_training_curves_from_history_and_tensorboard(tmp_path):
     curves = read_training_curves(tmp_path)
     assert len(curves["train/loss"][0]) == 20  # per step from TensorBoard
     assert curves["train/loss"][1][-1] == pytest.approx(2.0, abs=1e-6)
-    assert "val/ade" in curves and curves["train/kl"][0].tolist() == [10.0, 20.0]  # per epoch where TB has none
+    assert "val/ade_full_m" in curves and curves["train/kl"][0].tolist() == [10.0, 20.0]  # per epoch where TB has none
 
 
 def test_bad_history_is_one_clear_error(tmp_path):

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import torch
 
+from tridentnet.input_spec import InputSpec
 from tridentnet.scene.classes import ROAD
 from tridentnet.viz import figures as fg
 from tridentnet.viz.visualize import choose_samples, visualize_model
@@ -49,7 +50,7 @@ class Stub:
         xy[:, 2, :, 1] = -5.0
         cov = torch.eye(2).expand(b, 3, H, 2, 2)
         probs = torch.tensor([0.5, 0.3, 0.2]).expand(b, 3)
-        return {"best_xy": xy[:, 0], "best_cov": cov[:, 0], "modes_xy": xy, "modes_cov": cov, "mode_probs": probs}
+        return {"best_xy_m": xy[:, 0], "best_cov_m2": cov[:, 0], "modes_xy_m": xy, "modes_cov_m2": cov, "mode_probs": probs}
 
 
 def test_choose_samples_spreads_over_each_manoeuvre():
@@ -63,6 +64,7 @@ def test_visualize_model_writes_every_figure(tmp_path):
         Split(8),
         H,
         S,
+        InputSpec(),
         tmp_path,
         n=2,
         progress=False,

@@ -36,7 +36,8 @@ import numpy as np
 from tqdm import tqdm
 
 from tridentnet import __version__
-from tridentnet.data.frame_inputs import FrameInputs, InputSpec
+from tridentnet.batch import ROUTE_POINT_COLUMNS, ROUTE_POINT_VALID
+from tridentnet.data.frame_inputs import FrameInputs, plan_renderer
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES, label_manoeuvre
 from tridentnet.data.store import (
     FORMAT_NAME,
@@ -50,30 +51,23 @@ from tridentnet.data.store import (
 from tridentnet.data.waypoints import DriveFuture
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
+from tridentnet.input_spec import InputSpec
 from tridentnet.io import atomic_write_json, atomic_write_text
 
 #: name → (horizon H, spacing S in metres): the paper's two settings.
 PRESETS: dict[str, tuple[int, float]] = {"h10s3": (10, 3.0), "h15s2": (15, 2.0)}
-ROUTE_POINT_COLUMNS = ("x_m", "y_m", "valid", "crossing", "signal", "stop")
-ROUTE_RETRY_FRAMES = 10
 
 
 @dataclass(frozen=True)
 class BuildConfig:
-    """Parameters of a dataset build (all recorded in the manifest)."""
+    """Parameters of a dataset build (all recorded in the manifest; ``input_spec`` as ``manifest["input_spec"]``)."""
 
     horizon: int
     spacing_m: float
     min_speed_mps: float = 0.2
     lookahead_m: float = 60.0
     densify_step_m: float = 0.2
-    semantic_size_px: int = 400
-    semantic_resolution_m_per_px: float = 0.2
-    plan_size_px: int = 200
-    plan_resolution_m_per_px: float = 0.5
-    route_points_each: int = 25
-    route_points_spacing_m: float = 2.0
-    reroute_distance_m: float = 15.0
+    input_spec: InputSpec = InputSpec()
     test_fraction: float = 1.0 / 3.0
     split_seed: int = 0
 
@@ -93,18 +87,19 @@ class BuildConfig:
         if not 0.0 < self.test_fraction < 1.0:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
 
-    def input_spec(self) -> InputSpec:
-        """The per-frame input sizes of this build (shared with online inference)."""
-        return InputSpec(
-            self.semantic_size_px,
-            self.semantic_resolution_m_per_px,
-            self.plan_size_px,
-            self.plan_resolution_m_per_px,
-            self.route_points_each,
-            self.route_points_spacing_m,
-            self.reroute_distance_m,
-            ROUTE_RETRY_FRAMES,
-        )
+    def to_dict(self) -> dict:
+        """The parameters as JSON-ready primitives (the shards' fingerprint; ``input_spec`` nested)."""
+        return {**asdict(self), "input_spec": self.input_spec.to_dict()}
+
+    @property
+    def semantic_size_px(self) -> int:
+        """``input_spec.semantic_size_px`` (kept for the avl-v1 importer)."""
+        return self.input_spec.semantic_size_px
+
+    @property
+    def plan_size_px(self) -> int:
+        """``input_spec.plan_size_px`` (kept for the avl-v1 importer)."""
+        return self.input_spec.plan_size_px
 
     @property
     def needed_future_m(self) -> float:
@@ -187,14 +182,12 @@ def _init_state(
     fingerprints: dict[str, dict],
     samples: dict[str, DriveSamples],
 ) -> None:
-    from tridentnet.globalplan import GlobalPlanRenderer
-
     _STATE.clear()
     _STATE.update(
         world=world,
         semantic_map=world.semantic_map,
         router=router,
-        renderer=GlobalPlanRenderer(graph, size_px=cfg.plan_size_px, resolution_m_per_px=cfg.plan_resolution_m_per_px),
+        renderer=plan_renderer(graph, cfg.input_spec),
         cfg=cfg,
         out_dir=out_dir,
         fingerprints=fingerprints,
@@ -210,7 +203,7 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
     drive = st["world"].load_drive(drive_id)
     n = len(smp.frames)
     writer = ShardWriter(st["out_dir"] / "shards", drive_id, n, cfg)
-    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec())
+    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec)
     for k, i in enumerate(smp.frames):
         i = int(i)
         pose = Pose2(float(drive.xy_m[i, 0]), float(drive.xy_m[i, 1]), float(drive.yaw_rad[i]))
@@ -237,10 +230,10 @@ class ShardWriter:
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         self.tmp.mkdir(parents=True)
-        s_px, p_px = cfg.semantic_size_px, cfg.plan_size_px
+        s_px, p_px = cfg.input_spec.semantic_size_px, cfg.input_spec.plan_size_px
         self.semantic = open_memmap(self.tmp / "semantic.npy", mode="w+", dtype=np.uint8, shape=(n, s_px, s_px))
         self.plan = open_memmap(self.tmp / "plan.npy", mode="w+", dtype=np.uint8, shape=(n, p_px, p_px))
-        self.route_points = np.zeros((n, 2 * cfg.route_points_each, len(ROUTE_POINT_COLUMNS)), dtype=np.float32)
+        self.route_points = np.zeros((n, cfg.input_spec.route_points_rows, len(ROUTE_POINT_COLUMNS)), dtype=np.float32)
 
     def finish(self, drive, smp: DriveSamples, fingerprint: dict) -> None:
         """Write the small arrays and ``shard.json`` and move the shard into ``shards/<drive_id>``."""
@@ -366,7 +359,7 @@ def build_dataset(
     base_world = dict(
         world_info, file_sha256={k: v for k, v in world_info["file_sha256"].items() if k not in drive_files}
     )
-    base_fingerprint = {"format_version": FORMAT_VERSION, "build": asdict(cfg), "world": base_world}
+    base_fingerprint = {"format_version": FORMAT_VERSION, "build": cfg.to_dict(), "world": base_world}
 
     drive_ids = world.drive_ids()
     samples: dict[str, DriveSamples] = {}
@@ -501,8 +494,7 @@ def check_routes_found(world, shards_dir: Path, drive_ids: list[str], n_total: i
     routed = 0
     for d in drive_ids:
         rp = np.load(shards_dir / d / "route_points.npy", mmap_mode="r", allow_pickle=False)
-        valid = ROUTE_POINT_COLUMNS.index("valid")
-        routed += int(np.count_nonzero(np.asarray(rp[:, :, valid]).max(axis=1, initial=0.0) > 0))
+        routed += int(np.count_nonzero(np.asarray(rp[:, :, ROUTE_POINT_VALID]).max(axis=1, initial=0.0) > 0))
     if n_total and routed < MIN_ROUTED_FRACTION * n_total:
         raise InputFileError(
             world.osm_path,
@@ -545,28 +537,21 @@ def write_manifest(
         "horizon": cfg.horizon,
         "spacing_m": cfg.spacing_m,
         "world": world_info,
-        "build": asdict(cfg),
+        "build": {k: v for k, v in asdict(cfg).items() if k != "input_spec"},
+        "input_spec": cfg.input_spec.to_dict(),
         "images": {
             "semantic": {
-                "shape_hw": [cfg.semantic_size_px] * 2,
-                "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2,
                 "pose": "precise",
                 "dtype": "uint8",
                 "values": "class ids (tridentnet.scene.classes)",
             },
             "plan": {
-                "shape_hw": [cfg.plan_size_px] * 2,
-                "resolution_m_per_px": cfg.plan_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.plan_size_px // 2] * 2,
                 "pose": "gps",
                 "dtype": "uint8",
                 "values": {"0": "background", "1": "road", "2": "route"},
             },
         },
         "route_points": {
-            "n_each": cfg.route_points_each,
-            "spacing_m": cfg.route_points_spacing_m,
             "columns": list(ROUTE_POINT_COLUMNS),
             "pose": "gps",
         },

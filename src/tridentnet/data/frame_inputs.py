@@ -12,27 +12,31 @@ only, the route points are all invalid (zeros), and routing is retried ``retry_f
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tridentnet.batch import ROUTE_POINT_COLUMNS
 from tridentnet.errors import TridentnetError
 from tridentnet.geometry.se2 import Pose2
+from tridentnet.input_spec import InputSpec
 from tridentnet.scene.crop import crop_ego_centric
 from tridentnet.scene.semantic_map import SemanticMap
 
+if TYPE_CHECKING:
+    from tridentnet.globalplan import GlobalPlanRenderer, RoadGraph, Router
 
-@dataclass(frozen=True)
-class InputSpec:
-    """Sizes and resolutions of the model's inputs (the dataset's; recorded in its manifest)."""
 
-    semantic_size_px: int = 400
-    semantic_resolution_m_per_px: float = 0.2
-    plan_size_px: int = 200
-    plan_resolution_m_per_px: float = 0.5
-    route_points_each: int = 25
-    route_points_spacing_m: float = 2.0
-    reroute_distance_m: float = 15.0
-    retry_frames: int = 10
+def plan_renderer(graph: RoadGraph, spec: InputSpec) -> GlobalPlanRenderer:
+    """The global-plan renderer of ``graph`` at the spec's plan size, resolution and ego pixel."""
+    from tridentnet.globalplan import GlobalPlanRenderer
+
+    return GlobalPlanRenderer(
+        graph,
+        size_px=spec.plan_size_px,
+        resolution_m_per_px=spec.plan_resolution_m_per_px,
+        ego_pixel_uv=spec.plan_ego_pixel_uv,
+    )
 
 
 @dataclass
@@ -52,13 +56,19 @@ class FrameInputs:
     Args:
         semantic_map: the world's global semantic map.
         router: a :class:`tridentnet.globalplan.Router` of the world's road graph.
-        renderer: a :class:`tridentnet.globalplan.GlobalPlanRenderer` of the same graph.
+        renderer: a :class:`tridentnet.globalplan.GlobalPlanRenderer` of the same graph at the spec's plan size,
+            resolution and ego pixel (:func:`plan_renderer`).
         destination_xy_m: (2,) the drive's goal, local metres.
-        spec: sizes and resolutions.
+        spec: sizes, resolutions, route-point layout and replanning rule.
     """
 
     def __init__(
-        self, semantic_map: SemanticMap, router, renderer, destination_xy_m: np.ndarray, spec: InputSpec = InputSpec()
+        self,
+        semantic_map: SemanticMap,
+        router: Router,
+        renderer: GlobalPlanRenderer,
+        destination_xy_m: np.ndarray,
+        spec: InputSpec,
     ) -> None:
         from tridentnet.globalplan import Replanner
 
@@ -75,7 +85,11 @@ class FrameInputs:
         """(S, S) u8 heading-up crop at the precise pose (written into ``out`` when given)."""
         s = self.spec
         crop = crop_ego_centric(
-            self.semantic_map, pose_local, (s.semantic_size_px, s.semantic_size_px), s.semantic_resolution_m_per_px
+            self.semantic_map,
+            pose_local,
+            (s.semantic_size_px, s.semantic_size_px),
+            s.semantic_resolution_m_per_px,
+            s.semantic_ego_pixel_uv,
         )
         if out is None:
             return crop
@@ -102,7 +116,7 @@ class FrameInputs:
         if route is None:
             return (
                 self.renderer.render_codes(gps_pose_local, None),
-                np.zeros((2 * s.route_points_each, 6), dtype=np.float32),
+                np.zeros((s.route_points_rows, len(ROUTE_POINT_COLUMNS)), dtype=np.float32),
                 False,
             )
         progress = self.replanner.progress_m

@@ -31,10 +31,12 @@ import numpy as np
 
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.input_spec import InputSpec, input_spec_from_legacy
 from tridentnet.io import read_format_json
 
 FORMAT_NAME = "tridentnet-dataset"
-FORMAT_VERSION = 1
+#: 2 stores the input spec whole (``manifest["input_spec"]``); version 1 is read through ``input_spec_from_legacy``.
+FORMAT_VERSION = 2
 SAMPLE_ID_STRIDE = 1_000_000
 SHARD_ARRAYS = ("semantic", "plan", "route_points", "waypoints")
 SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz", "shard.json")
@@ -177,8 +179,17 @@ class DatasetReader:
         self.horizon = int(manifest["horizon"])
         self.spacing_m = float(manifest["spacing_m"])
         self.manoeuvre_names = tuple(manifest.get("manoeuvre_names", MANOEUVRE_NAMES))
+        if "input_spec" in manifest:
+            self._input_spec = InputSpec.from_dict(manifest["input_spec"], str(mpath))
+        else:  # a version-1 manifest: sizes and resolutions in its images / route_points sections
+            self._input_spec = input_spec_from_legacy(manifest, str(mpath))
         self._drive_index = {d["id"]: int(d["index"]) for d in manifest["drives"]}
         self._splits: dict[str, SplitView] = {}
+
+    @property
+    def input_spec(self) -> InputSpec:
+        """The sizes, resolutions and layouts of this dataset's inputs (``manifest["input_spec"]``)."""
+        return self._input_spec
 
     def _open_shard(self, drive_id: str) -> _Shard:
         sdir = self.root / "shards" / drive_id

@@ -1,4 +1,8 @@
-"""``tridentnet evaluate``: the paper's Table 1 metrics, the baselines and robustness on a dataset split."""
+"""``tridentnet evaluate``: the paper's Table 1 metrics, the baselines and robustness on a dataset split.
+
+Settings are an :class:`~tridentnet.evaluation.config.EvalConfig`: defaults ← ``--config FILE.yaml`` ← ``--set
+key=value`` ← the shortcut flags below (each one a ``--set`` of the same key).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,17 @@ import sys
 from pathlib import Path
 
 from tridentnet.evaluation.baselines import DEFAULT_LANE_OFFSET_M
+
+#: shortcut flag (argparse dest) → EvalConfig key.
+_SHORTCUTS: tuple[tuple[str, str], ...] = (
+    ("split", "split"),
+    ("batch_size", "batch_size"),
+    ("device", "device"),
+    ("lane_offset_m", "lane_offset_m"),
+    ("max_samples", "max_samples"),
+    ("robustness_samples", "robustness_samples"),
+    ("timing_frames", "timing_frames"),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,51 +35,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--run", required=True, type=Path, help="training run folder (or checkpoint file)")
     p.add_argument("--data", required=True, type=Path, help="dataset folder")
-    p.add_argument("--split", default="test", help="split to evaluate (default: test)")
     p.add_argument("--out", type=Path, default=Path("metrics.json"), help="metrics.json to write (a .md beside it)")
     p.add_argument("--predictions", type=Path, default=None, help="also write predictions.npz here")
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, ...")
+    p.add_argument("--config", type=Path, default=None, help="evaluation settings (YAML, keys of EvalConfig)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting, e.g. --set batch_size=64 --set robustness_samples=0 (repeatable)",
+    )
+    p.add_argument("--split", default=None, help="split to evaluate (default: test)")
+    p.add_argument("--batch-size", type=int, default=None, help="samples per model call (default 32)")
+    p.add_argument("--device", default=None, help="auto (CUDA when present), cpu, cuda, ...")
     p.add_argument(
         "--lane-offset-m",
         type=float,
-        default=DEFAULT_LANE_OFFSET_M,
+        default=None,
         help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})",
     )
     p.add_argument("--max-samples", type=int, default=None, help="evaluate at most N samples, evenly spaced")
     p.add_argument(
         "--robustness-samples",
         type=int,
-        default=1000,
-        help="samples for each robustness perturbation (0: skip robustness)",
+        default=None,
+        help="samples for each robustness perturbation (0: skip robustness; default 1000)",
     )
-    p.add_argument("--timing-frames", type=int, default=20, help="frames timed at batch 1 (0: skip)")
+    p.add_argument("--timing-frames", type=int, default=None, help="frames timed at batch 1 (0: skip; default 20)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tridentnet.errors import TridentnetError
-    from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS
+    from tridentnet.evaluation.config import resolve_eval_config
     from tridentnet.evaluation.runner import evaluate_run
 
-    if args.batch_size < 1:
-        raise TridentnetError(f"--batch-size must be at least 1, got {args.batch_size}")
-    if args.max_samples is not None and args.max_samples < 1:
-        raise TridentnetError(f"--max-samples must be at least 1, got {args.max_samples}")
-    result = evaluate_run(
-        args.run,
-        args.data,
-        split=args.split,
-        out_path=args.out,
-        predictions_path=args.predictions,
-        device=args.device,
-        batch_size=args.batch_size,
-        lane_offset_m=args.lane_offset_m,
-        max_samples=args.max_samples,
-        perturbations=DEFAULT_PERTURBATIONS if args.robustness_samples > 0 else (),
-        robustness_max_samples=max(args.robustness_samples, 1),
-        timing_frames=args.timing_frames,
-    )
+    shortcuts = [f"{key}={getattr(args, dest)}" for dest, key in _SHORTCUTS if getattr(args, dest) is not None]
+    cfg = resolve_eval_config(args.config, (*args.overrides, *shortcuts))
+    result = evaluate_run(args.run, args.data, cfg, out_path=args.out, predictions_path=args.predictions)
     print(result.markdown)
     summary = {k: result.metrics[k] for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "n_samples")}
     print(json.dumps(summary), file=sys.stderr)

@@ -19,7 +19,8 @@ Definitions (displacement d_h = ‖y_h − ŷ_h‖, metres, h = 1..H):
   so the density is per m².
 - ``compliance``: share of predicted waypoints whose pixel in the ego semantic crop (nearest pixel) is road,
   lane marking or crosswalk. Waypoints that fall outside the crop count as not compliant (the denominator is
-  always H per sample); with the dataset's 80 m crop no waypoint of H10-S3 or H15-S2 can leave it.
+  always H per sample); with the default 80 m crop no waypoint of H10-S3 or H15-S2 can leave it. The crop's
+  resolution and ego pixel are the dataset's (``InputSpec``), whatever they are.
 """
 
 from __future__ import annotations
@@ -180,7 +181,7 @@ def posterior_mode_probs(
 def per_sample_compliance(
     pred_xy: np.ndarray,
     semantic: np.ndarray,
-    resolution_m_per_px: float = 0.2,
+    resolution_m_per_px: float,
     ego_pixel_uv: tuple[float, float] | None = None,
     drivable_classes: Sequence[int] = DRIVABLE_CLASSES,
 ) -> np.ndarray:
@@ -189,7 +190,7 @@ def per_sample_compliance(
     Args:
         pred_xy: (N, H, 2) waypoints, ego frame, metres.
         semantic: (N, S, S) uint8 ego-centric heading-up class ids.
-        resolution_m_per_px: metres per pixel of the crop (0.2 in the dataset).
+        resolution_m_per_px: metres per pixel of the crop (the dataset's ``input_spec.semantic_resolution_m_per_px``).
         ego_pixel_uv: (u, v) of the ego origin; None → (W // 2, H // 2).
         drivable_classes: class ids that count as compliant.
 
@@ -218,13 +219,12 @@ def per_sample_metrics(
     modes_xy: np.ndarray | None = None,
     modes_cov: np.ndarray | None = None,
     mode_probs: np.ndarray | None = None,
-    semantic: np.ndarray | None = None,
-    resolution_m_per_px: float = 0.2,
 ) -> dict[str, np.ndarray | None]:
     """Every metric of :data:`METRIC_KEYS` per sample, (N,) each, or None where it is undefined.
 
     A deterministic predictor (no modes) has K = 1: minADE_K and minFDE_K equal its ADE and FDE, and its NLL is
-    None (it has no distribution). NLL needs ``modes_cov`` and ``mode_probs``; compliance needs ``semantic``.
+    None (it has no distribution). NLL needs ``modes_cov`` and ``mode_probs``. Compliance needs the crops and
+    their geometry: it is None here; set it from :func:`per_sample_compliance`.
     """
     out: dict[str, np.ndarray | None] = dict(per_sample_displacement_metrics(pred_xy, gt_xy))
     if modes_xy is None:
@@ -236,7 +236,7 @@ def per_sample_metrics(
         out["nll"] = per_sample_mixture_nll(modes_xy, modes_cov, mode_probs, gt_xy)
     else:
         out["nll"] = None
-    out["compliance"] = per_sample_compliance(pred_xy, semantic, resolution_m_per_px) if semantic is not None else None
+    out["compliance"] = None
     return out
 
 

@@ -1,8 +1,7 @@
 """Running a model over dataset samples: numpy ↔ torch adapters, batch iteration and latency timing.
 
-The model is anything with ``predict(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]`` returning
-"best_xy" (B,H,2), "best_cov" (B,H,2,2), "modes_xy" (B,K,H,2), "modes_cov" (B,K,H,2,2), "mode_probs" (B,K)
-(``TridentNet.predict``; see docs/architecture.md). Images travel as uint8 class ids.
+The model is anything with ``predict(batch: ModelBatch) -> Prediction`` (``TridentNet.predict``; the keys, shapes,
+frames and units are in :mod:`tridentnet.batch`). Images travel as uint8 class ids.
 """
 
 from __future__ import annotations
@@ -10,31 +9,33 @@ from __future__ import annotations
 import inspect
 import time
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-#: Keys of a dataset batch that the model reads (the rest stays on the numpy side).
-MODEL_INPUT_KEYS: tuple[str, ...] = ("semantic", "plan", "route_points", "waypoints")
-PREDICTION_KEYS: tuple[str, ...] = ("best_xy", "best_cov", "modes_xy", "modes_cov", "mode_probs")
+from tridentnet.batch import MODEL_INPUT_KEYS, ModelBatch, SampleBatch
+from tridentnet.device import pick_device
+
+if TYPE_CHECKING:
+    from tridentnet.data.store import SplitView
 
 
 def resolve_device(device: str = "auto") -> torch.device:
     """ "auto" → CUDA when present, else the CPU; otherwise the named device (an unknown or unavailable one is a
     TridentnetError, one line)."""
-    from tridentnet.train.distributed import pick_device
-
     return pick_device(device)
 
 
-def model_device(model) -> torch.device:
+def model_device(model: object) -> torch.device:
+    """The device of the model's first parameter (the CPU for a model without parameters)."""
     try:
         return next(model.parameters()).device
     except (AttributeError, StopIteration):
         return torch.device("cpu")
 
 
-def batch_to_torch(batch: Mapping[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
+def batch_to_torch(batch: SampleBatch | Mapping[str, np.ndarray], device: torch.device) -> ModelBatch:
     """The model's inputs of a numpy batch as tensors on ``device`` (dtypes kept: uint8 images, float32)."""
     return {k: torch.from_numpy(np.ascontiguousarray(batch[k])).to(device) for k in MODEL_INPUT_KEYS if k in batch}
 
@@ -50,15 +51,15 @@ def outputs_to_numpy(outputs: Mapping[str, object]) -> dict[str, np.ndarray]:
     return out
 
 
-def supports_posterior(model) -> bool:
-    """True if ``model.predict`` takes ``use_posterior`` (decoding under q(z|m, y) from the batch's waypoints)."""
+def supports_posterior(model: object) -> bool:
+    """True if ``model.predict`` takes ``with_posterior`` (q(z|m, y) from the batch's waypoints, same pass)."""
     try:
-        return "use_posterior" in inspect.signature(model.predict).parameters
+        return "with_posterior" in inspect.signature(model.predict).parameters
     except (TypeError, ValueError):
         return False
 
 
-def recognition_probs_numpy(model, batch: Mapping[str, np.ndarray]) -> np.ndarray | None:
+def recognition_probs_numpy(model: object, batch: Mapping[str, np.ndarray]) -> np.ndarray | None:
     """q(z | m, y) of the model's recognition network, (B, K), from ``model(batch)["posterior_logits"]``
     (the training forward, given the batch's "waypoints"); None if the model's forward offers no such output."""
     if not isinstance(model, torch.nn.Module) or "waypoints" not in batch:
@@ -72,19 +73,28 @@ def recognition_probs_numpy(model, batch: Mapping[str, np.ndarray]) -> np.ndarra
     return torch.softmax(logits.float(), dim=-1).cpu().numpy().astype(np.float64)
 
 
-def predict_numpy(model, batch: Mapping[str, np.ndarray], use_posterior: bool = False) -> dict[str, np.ndarray]:
-    """``model.predict`` on a numpy batch, under ``torch.inference_mode``, outputs back as numpy."""
+def predict_numpy(
+    model: object, batch: Mapping[str, np.ndarray], with_posterior: bool = False
+) -> dict[str, np.ndarray]:
+    """``model.predict`` on a numpy batch, under ``torch.inference_mode``, outputs back as float64 numpy.
+
+    Args:
+        model: has ``predict`` (TridentNet's contract).
+        batch: a sample batch (numpy).
+        with_posterior: also return "posterior_probs" (the model must take ``with_posterior``).
+    """
     tb = batch_to_torch(batch, model_device(model))
     with torch.inference_mode():
-        out = model.predict(tb, use_posterior=True) if use_posterior else model.predict(tb)
+        out = model.predict(tb, with_posterior=True) if with_posterior else model.predict(tb)
     return outputs_to_numpy(out)
 
 
 def batch_indices(n: int, batch_size: int) -> list[np.ndarray]:
+    """Consecutive index chunks (each (≤ batch_size,) int64) covering ``range(n)``."""
     return [np.arange(i, min(i + batch_size, n)) for i in range(0, n, batch_size)]
 
 
-def time_inference_ms(model, split, n_frames: int = 20, warmup: int = 3) -> dict[str, float]:
+def time_inference_ms(model: object, split: SplitView, n_frames: int = 20, warmup: int = 3) -> dict[str, float]:
     """Latency of ``model.predict`` at batch 1 (all K modes), over ``n_frames`` frames spread over the split.
 
     Returns:

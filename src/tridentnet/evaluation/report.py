@@ -30,11 +30,11 @@ from tridentnet.io import atomic_write_bytes, atomic_write_json, atomic_write_te
 
 #: Required arrays of predictions.npz and their number of dimensions.
 PREDICTION_ARRAYS: dict[str, int] = {
-    "gt_xy_ego": 3,
-    "pred_xy_ego": 3,
-    "modes_xy_ego": 4,
+    "gt_xy_m": 3,
+    "best_xy_m": 3,
+    "modes_xy_m": 4,
     "mode_probs": 2,
-    "sample_ids": 1,
+    "sample_id": 1,
 }
 
 #: Human names of the baselines in the tables.
@@ -160,6 +160,7 @@ def write_metrics(path: str | Path, doc: Mapping) -> None:
 
 
 def write_markdown(path: str | Path, text: str) -> None:
+    """Write the report's Markdown atomically."""
     atomic_write_text(path, text)
 
 
@@ -186,9 +187,9 @@ def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
             raise InputFileError(p, f"lacks array {key!r}")
         if arrays[key].ndim != ndim:
             raise InputFileError(p, f"{key} has shape {arrays[key].shape}, expected {ndim} dimensions")
-    n, h = arrays["gt_xy_ego"].shape[:2]
+    n, h = arrays["gt_xy_m"].shape[:2]
     k = arrays["mode_probs"].shape[1]
-    expect = {"pred_xy_ego": (n, h, 2), "modes_xy_ego": (n, k, h, 2), "mode_probs": (n, k), "sample_ids": (n,)}
+    expect = {"best_xy_m": (n, h, 2), "modes_xy_m": (n, k, h, 2), "mode_probs": (n, k), "sample_id": (n,)}
     for key, shape in expect.items():
         if arrays[key].shape != shape:
             raise InputFileError(p, f"{key} has shape {arrays[key].shape}, expected {shape}")

@@ -11,8 +11,9 @@ Two kinds, each a rigid transform E = (dx_m, dy_m, dyaw_deg) in the ego frame (x
   model's outputs are mapped back into the ego frame by the known ``ego_from_ref`` (means and covariances)
   before scoring.
 
-Crops are re-warped with ``cv2.warpAffine`` (nearest neighbour, class ids stay exact); pixels that come from
-outside the stored crop become 0 (unknown / background): a band of |shift| / resolution pixels at one edge.
+Crops are re-warped with ``cv2.warpAffine`` (nearest neighbour, class ids stay exact) at the resolutions and ego
+pixels of the dataset's :class:`~tridentnet.input_spec.InputSpec`; pixels that come from outside the stored crop
+become 0 (unknown / background): a band of |shift| / resolution pixels at one edge.
 """
 
 from __future__ import annotations
@@ -24,25 +25,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from tridentnet.batch import BEST_COV_M2, BEST_XY_M, MODES_COV_M2, MODES_XY_M, ROUTE_POINT_VALID
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.metrics import METRIC_KEYS
 from tridentnet.geometry.se2 import Pose2, apply_transform, pixel_from_ego_matrix
-
-#: The image resolutions evaluation (robustness warps, compliance, figures) works in: the dataset builder's.
-SEMANTIC_RESOLUTION_M_PER_PX = 0.2
-PLAN_RESOLUTION_M_PER_PX = 0.5
-
-
-def check_image_resolutions(manifest: Mapping, where: str) -> None:
-    """Refuse (one line) a dataset whose semantic crop or plan resolution is not the one evaluation works in,
-    rather than scoring it with wrong pixel positions."""
-    images = manifest.get("images", {})
-    for key, expected in (("semantic", SEMANTIC_RESOLUTION_M_PER_PX), ("plan", PLAN_RESOLUTION_M_PER_PX)):
-        res = images.get(key, {}).get("resolution_m_per_px", expected)
-        if abs(float(res) - expected) > 1e-9:
-            raise TridentnetError(
-                f"{where}: {key} images are {res} m/px; evaluation and figures work at {expected} m/px"
-            )
+from tridentnet.input_spec import InputSpec
 
 
 @dataclass(frozen=True)
@@ -64,7 +51,8 @@ class Perturbation:
         """E as a pose: ``new_from_old`` for a calibration error, ``ego_from_ref`` for a moved reference."""
         return Pose2(self.dx_m, self.dy_m, math.radians(self.dyaw_deg))
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, float | str]:
+        """The perturbation as metrics.json records it."""
         return {"kind": self.kind, "dx_m": self.dx_m, "dy_m": self.dy_m, "dyaw_deg": self.dyaw_deg}
 
 
@@ -112,20 +100,31 @@ def warp_ego_images(
     return out
 
 
-def perturb_batch(batch: Mapping[str, np.ndarray], perturbation: Perturbation) -> dict[str, np.ndarray]:
-    """The model inputs as the perturbed set-up sees them (numpy batch in, numpy batch out; others copied)."""
+def perturb_batch(
+    batch: Mapping[str, np.ndarray], perturbation: Perturbation, input_spec: InputSpec
+) -> dict[str, np.ndarray]:
+    """The model inputs as the perturbed set-up sees them (numpy batch in, numpy batch out; others copied).
+
+    Args:
+        batch: a sample batch (keys of :mod:`tridentnet.batch`).
+        perturbation: what to apply.
+        input_spec: the batch's image geometry (resolutions and ego pixels).
+    """
     out = dict(batch)
     e = perturbation.pose
+    sem_res, sem_uv = input_spec.semantic_resolution_m_per_px, input_spec.semantic_ego_pixel_uv
     if perturbation.kind == "calibration":
-        out["semantic"] = warp_ego_images(batch["semantic"], e.matrix(), SEMANTIC_RESOLUTION_M_PER_PX, None)
+        out["semantic"] = warp_ego_images(batch["semantic"], e.matrix(), sem_res, sem_uv)
         return out
     ref_from_ego = e.inverse_matrix()
-    out["semantic"] = warp_ego_images(batch["semantic"], ref_from_ego, SEMANTIC_RESOLUTION_M_PER_PX, None)
+    out["semantic"] = warp_ego_images(batch["semantic"], ref_from_ego, sem_res, sem_uv)
     if "plan" in batch:
-        out["plan"] = warp_ego_images(batch["plan"], ref_from_ego, PLAN_RESOLUTION_M_PER_PX, None)
+        out["plan"] = warp_ego_images(
+            batch["plan"], ref_from_ego, input_spec.plan_resolution_m_per_px, input_spec.plan_ego_pixel_uv
+        )
     if "route_points" in batch:
         rp = np.array(batch["route_points"], dtype=np.float32, copy=True)
-        valid = rp[..., 2] > 0.5
+        valid = rp[..., ROUTE_POINT_VALID] > 0.5
         moved = apply_transform(ref_from_ego, rp[..., :2]).astype(np.float32)
         rp[..., :2] = np.where(valid[..., None], moved, rp[..., :2])
         out["route_points"] = rp
@@ -137,18 +136,18 @@ def perturb_batch(batch: Mapping[str, np.ndarray], perturbation: Perturbation) -
 def restore_predictions(pred: Mapping[str, np.ndarray], perturbation: Perturbation) -> dict[str, np.ndarray]:
     """Map model outputs back into the ego frame: identity for a calibration error, ``ego_from_ref`` otherwise.
 
-    Keys handled: "best_xy" (B,H,2), "best_cov" (B,H,2,2), "modes_xy" (B,K,H,2), "modes_cov" (B,K,H,2,2),
-    "posterior_xy" (B,H,2); others ("mode_probs", ...) are passed through.
+    Keys handled: "best_xy_m" (B,H,2), "best_cov_m2" (B,H,2,2), "modes_xy_m" (B,K,H,2), "modes_cov_m2"
+    (B,K,H,2,2), "posterior_xy_m" (B,H,2); others ("mode_probs", ...) are passed through.
     """
     out = dict(pred)
     if perturbation.kind == "calibration":
         return out
     ego_from_ref = perturbation.pose.matrix()
     rot = ego_from_ref[:2, :2]
-    for key in ("best_xy", "modes_xy", "posterior_xy"):
+    for key in (BEST_XY_M, MODES_XY_M, "posterior_xy_m"):
         if key in pred:
             out[key] = apply_transform(ego_from_ref, pred[key])
-    for key in ("best_cov", "modes_cov"):
+    for key in (BEST_COV_M2, MODES_COV_M2):
         if key in pred:
             out[key] = rot @ np.asarray(pred[key], dtype=np.float64) @ rot.T
     return out

@@ -5,12 +5,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from tridentnet.batch import ROUTE_POINT_COLUMNS  # noqa: F401  (the columns of route_points_ego, defined once)
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.globalplan.osm_reader import CROSSING, SIGNAL, STOP
 from tridentnet.globalplan.routing import Route
-
-#: Columns of :func:`route_points_ego`.
-ROUTE_POINT_COLUMNS = ("x_m", "y_m", "valid", "crossing", "signal", "stop")
 
 
 def route_points_ego(

@@ -127,8 +127,9 @@ class ModelConfig:
     def plan_channels(self) -> int:
         return NUM_PLAN_CODES - (1 if self.drop_background else 0)
 
-    def input_spec(self) -> dict[str, object]:
-        """What the model reads, as stored in checkpoints and compared against a dataset."""
+    def model_inputs(self) -> dict[str, object]:
+        """What the model reads (its input shapes and plan encoder), stored in checkpoints as
+        ``meta["model_inputs"]``; the data's sizes and resolutions are the :class:`~tridentnet.input_spec.InputSpec`."""
         spec: dict[str, object] = {
             "horizon": self.horizon,
             "semantic_size_px": self.semantic_size_px,

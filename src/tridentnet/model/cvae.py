@@ -14,6 +14,17 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from tridentnet.batch import (
+    BEST_COV_M2,
+    BEST_MODE,
+    BEST_XY_M,
+    MODE_PROBS,
+    MODES_COV_M2,
+    MODES_XY_M,
+    POSTERIOR_PROBS,
+    ModelBatch,
+    Prediction,
+)
 from tridentnet.model.config import NUM_PLAN_CODES, ModelConfig
 from tridentnet.model.encoders import ClassFractions, ConvEncoder, FutureEncoder, RoutePointsEncoder
 
@@ -37,9 +48,9 @@ def covariance_from(sigma_m: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
 class TridentNet(nn.Module):
     """The CVAE. Build with a :class:`ModelConfig`; ``TridentNet(cfg)`` is all a checkpoint needs.
 
-    Batches are dicts of tensors: "semantic" (B, 400, 400) uint8 class ids; "plan" (B, 200, 200) uint8 codes
-    (when ``plan_encoder == "raster"``); "route_points" (B, 50, 6) float32 (when "route_points"); and for
-    training "waypoints" (B, H, 2) float32 ego metres.
+    Batches are :class:`tridentnet.batch.ModelBatch` dicts of tensors: "semantic" (B, S, S) uint8 class ids;
+    "plan" (B, P, P) uint8 codes (when ``plan_encoder == "raster"``); "route_points" (B, R, 6) float32 (when
+    "route_points"); and for training "waypoints" (B, H, 2) float32 ego metres.
     """
 
     def __init__(self, cfg: ModelConfig) -> None:
@@ -106,7 +117,7 @@ class TridentNet(nn.Module):
                 self.decoder_out.bias[0].fill_(1.0)
 
     # ------------------------------------------------------------------ encoders
-    def encode_map(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    def encode_map(self, batch: ModelBatch) -> torch.Tensor:
         """Map code h_m (B, map_code_dim) from the batch's images (and/or route points)."""
         feats = [self.semantic_encoder(self.semantic_fractions(batch["semantic"]))]
         if self.plan_fractions is not None:
@@ -170,31 +181,32 @@ class TridentNet(nn.Module):
         return out
 
     @torch.inference_mode()
-    def predict(self, batch: dict[str, torch.Tensor], use_posterior: bool = False) -> dict[str, torch.Tensor]:
-        """Inference: the most likely mode z* = argmax p(z|m) and the whole mixture.
+    def predict(self, batch: ModelBatch, with_posterior: bool = False) -> Prediction:
+        """Inference: the most likely mode z* = argmax p(z|m) and the whole mixture (keys of
+        :mod:`tridentnet.batch`).
 
-        With ``use_posterior`` (analysis only: it reads the batch's "waypoints"), the mode probabilities and
-        z* come from the recognition model q(z|m, y) instead of the prior.
+        With ``with_posterior`` (analysis only: it reads the batch's "waypoints") the same pass also returns
+        "posterior_probs" (B, K) = q(z|m, y) of the recognition model; the modes do not depend on it.
 
         Returns:
-            "best_xy" (B, H, 2) ego metres, "best_cov" (B, H, 2, 2) m², "modes_xy" (B, K, H, 2),
-            "modes_cov" (B, K, H, 2, 2), "mode_probs" (B, K) = p(z | m), "best_mode" (B,) int64.
+            "best_xy_m" (B, H, 2) ego metres, "best_cov_m2" (B, H, 2, 2) m², "best_mode" (B,) int64,
+            "modes_xy_m" (B, K, H, 2), "modes_cov_m2" (B, K, H, 2, 2), "mode_probs" (B, K) = p(z | m)
+            [, "posterior_probs" (B, K)].
         """
         map_code = self.encode_map(batch)
         mu, sigma, rho = self.decode(map_code)
-        if use_posterior:
-            logits = self.posterior_logits(map_code, batch["waypoints"].float())
-        else:
-            logits = self.prior_logits(map_code)
-        probs = torch.softmax(logits, dim=-1)
+        probs = torch.softmax(self.prior_logits(map_code), dim=-1)
         cov = covariance_from(sigma, rho)
         best = probs.argmax(dim=-1)
         idx = torch.arange(len(best), device=best.device)
-        return {
-            "best_xy": mu[idx, best],
-            "best_cov": cov[idx, best],
-            "modes_xy": mu,
-            "modes_cov": cov,
-            "mode_probs": probs,
-            "best_mode": best,
+        out: Prediction = {
+            BEST_XY_M: mu[idx, best],
+            BEST_COV_M2: cov[idx, best],
+            BEST_MODE: best,
+            MODES_XY_M: mu,
+            MODES_COV_M2: cov,
+            MODE_PROBS: probs,
         }
+        if with_posterior:
+            out[POSTERIOR_PROBS] = torch.softmax(self.posterior_logits(map_code, batch["waypoints"].float()), dim=-1)
+        return out

@@ -1,16 +1,9 @@
-"""Checkpoints: self-describing, atomic, and loadable with ``torch.load(..., weights_only=True)``.
+"""Checkpoints, training side: writing them atomically, and loading one with its :class:`TrainConfig`.
 
-A checkpoint is a dict of tensors and primitives only::
-
-    format "tridentnet-checkpoint", version 1
-    config        the resolved TrainConfig as nested dicts (rebuilds the model: config["model"])
-    model_state   the model's state_dict
-    meta          data_spec (horizon, spacing_m, image sizes and resolutions, dataset content hash),
-                  input_spec (what the model reads), epoch, step, val metrics, tridentnet version
-    training      (last.pt only) optimizer, scheduler, AMP scaler, RNG states, history, best metric
-
+The format and the reading are in :mod:`tridentnet.model.checkpoint` (which inference and evaluation use);
+``read_checkpoint``, ``check_compatible`` and ``checkpoint_path`` are re-exported here for the training loop.
 A run folder holds ``checkpoints/last.pt`` (end of the latest epoch) and ``checkpoints/best.pt`` (lowest
-validation ADE so far).
+validation ``ade_full_m`` so far).
 """
 
 from __future__ import annotations
@@ -24,13 +17,28 @@ from torch import nn
 
 from tridentnet import __version__
 from tridentnet.config import ConfigError, from_dict, to_dict
-from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.errors import InputFileError
+from tridentnet.input_spec import InputSpec
 from tridentnet.io import atomic_write_bytes
+from tridentnet.model.checkpoint import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    check_compatible,
+    checkpoint_path,
+    load_model,
+    read_checkpoint,
+)
 from tridentnet.model.cvae import TridentNet
 from tridentnet.train.config import TrainConfig
 
-FORMAT_NAME = "tridentnet-checkpoint"
-FORMAT_VERSION = 1
+__all__ = [
+    "check_compatible",
+    "checkpoint_path",
+    "load_checkpoint",
+    "read_checkpoint",
+    "save_checkpoint",
+    "unwrap",
+]
 
 
 def unwrap(model: nn.Module) -> nn.Module:
@@ -43,13 +51,27 @@ def unwrap(model: nn.Module) -> nn.Module:
 def save_checkpoint(
     path: str | Path, model: nn.Module, cfg: TrainConfig, meta: dict[str, Any], training: dict[str, Any] | None = None
 ) -> Path:
-    """Write a checkpoint atomically (serialise in memory, tmp file, fsync, rename)."""
+    """Write a checkpoint atomically (serialise in memory, tmp file, fsync, rename).
+
+    Args:
+        path: the ``.pt`` file.
+        model: the model (a DDP wrapper is unwrapped).
+        cfg: the resolved run configuration.
+        meta: at least ``"input_spec"`` (an :class:`InputSpec` or its dict) and ``"dataset"`` (horizon, spacing_m,
+            content_sha256); epoch, step and validation metrics as known.
+        training: the resume state (last.pt only).
+    """
+    spec = meta["input_spec"]
+    meta = {
+        **meta,
+        "input_spec": spec.to_dict() if isinstance(spec, InputSpec) else InputSpec.from_dict(spec).to_dict(),
+    }
     payload = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "config": to_dict(cfg),
         "model_state": {k: v.detach().cpu() for k, v in unwrap(model).state_dict().items()},
-        "meta": {**meta, "tridentnet_version": __version__, "input_spec": cfg.model.input_spec()},
+        "meta": {**meta, "tridentnet_version": __version__, "model_inputs": cfg.model.model_inputs()},
     }
     if training is not None:
         payload["training"] = training
@@ -59,91 +81,19 @@ def save_checkpoint(
     return Path(path)
 
 
-def checkpoint_path(path_or_run_dir: str | Path, which: str = "best") -> Path:
-    """A checkpoint file, or ``RUN/checkpoints/<which>.pt`` (falling back to last.pt) for a run folder."""
-    p = Path(path_or_run_dir)
-    if p.is_dir():
-        for cand in (p / "checkpoints" / f"{which}.pt", p / "checkpoints" / "last.pt", p / f"{which}.pt"):
-            if cand.is_file():
-                return cand
-        raise InputFileError(p, "no checkpoint in this folder (expected checkpoints/best.pt or checkpoints/last.pt)")
-    if not p.is_file():
-        raise InputFileError(p, "checkpoint not found")
-    return p
-
-
-def read_checkpoint(path_or_run_dir: str | Path, which: str = "best") -> dict[str, Any]:
-    """The raw checkpoint dict (weights_only: a checkpoint cannot run code)."""
-    p = checkpoint_path(path_or_run_dir, which)
-    try:
-        payload = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file for the user
-        first = str(exc).splitlines()[0] if str(exc) else ""
-        raise InputFileError(p, f"not a loadable checkpoint ({type(exc).__name__}: {first})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT_NAME:
-        raise InputFileError(p, f"not a {FORMAT_NAME} file")
-    if int(payload.get("version", -1)) > FORMAT_VERSION:
-        raise InputFileError(p, f"checkpoint version {payload['version']} is newer than this tridentnet")
-    payload["path"] = str(p)
-    return payload
-
-
 def load_checkpoint(
     path_or_run_dir: str | Path, which: str = "best", device: str | torch.device = "cpu"
 ) -> tuple[TridentNet, TrainConfig, dict[str, Any]]:
-    """Rebuild the model of a checkpoint (or of a run folder: its best.pt, else last.pt), in eval mode.
+    """Rebuild the model of a checkpoint (or of a run folder: its best.pt, else last.pt), in eval mode, with its
+    typed training configuration.
 
     Returns:
-        (model, config, meta); ``meta["data_spec"]`` says what dataset it was trained on.
+        (model, config, meta); ``meta["input_spec"]`` and ``meta["dataset"]`` say what data it was trained on.
     """
     payload = read_checkpoint(path_or_run_dir, which)
     try:
         cfg = from_dict(TrainConfig, payload["config"])
     except ConfigError as exc:
         raise InputFileError(payload["path"], f"stored config is invalid ({exc})") from None
-    model = TridentNet(cfg.model)
-    missing, unexpected = model.load_state_dict(payload["model_state"], strict=False)
-    if missing or unexpected:
-        raise InputFileError(
-            payload["path"],
-            f"weights do not fit the stored model arguments (missing {missing[:3]}, unexpected {unexpected[:3]})",
-        )
-    model.to(device).eval()
-    meta = dict(payload["meta"])
-    meta["path"] = payload["path"]
-    return model, cfg, meta
-
-
-#: data_spec keys a model depends on, by which plan encoder it uses (None: always).
-_SPEC_KEYS: tuple[tuple[str, str | None], ...] = (
-    ("horizon", None),
-    ("spacing_m", None),
-    ("semantic_size_px", None),
-    ("semantic_resolution_m_per_px", None),
-    ("plan_size_px", "raster"),
-    ("plan_resolution_m_per_px", "raster"),
-    ("route_points_rows", "route_points"),
-)
-
-
-def check_compatible(meta: dict[str, Any], data_spec: dict[str, Any], where: str = "dataset") -> None:
-    """Refuse a checkpoint whose horizon, spacing or inputs differ from the dataset's, naming each difference.
-
-    Args:
-        meta: the checkpoint's meta (from :func:`load_checkpoint`).
-        data_spec: :func:`tridentnet.train.torch_data.dataset_spec` of the dataset.
-        where: how to name the dataset in the message (its path).
-    """
-    trained = meta.get("data_spec", {})
-    plan_encoder = meta.get("input_spec", {}).get("plan_encoder", "raster")
-    diffs = []
-    for key, needs in _SPEC_KEYS:
-        if needs is not None and needs != plan_encoder:
-            continue
-        a, b = trained.get(key), data_spec.get(key)
-        if a is None or b is None:
-            continue
-        if (abs(float(a) - float(b)) > 1e-9) if isinstance(a, float) or isinstance(b, float) else a != b:
-            diffs.append(f"{key} {a} (checkpoint) vs {b} ({where})")
-    if diffs:
-        raise TridentnetError(f"{meta.get('path', 'checkpoint')}: does not match {where}: " + "; ".join(diffs))
+    loaded = load_model(path_or_run_dir, which, device, payload=payload)
+    return loaded.model, cfg, loaded.meta

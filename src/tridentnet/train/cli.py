@@ -52,14 +52,16 @@ def run(args: argparse.Namespace) -> int:
     cfg = resolve_config(args.config, tuple(args.overrides))
     summary = main(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
-        brief = {k: round(summary["val"][k], 4) for k in ("ade", "fde", "min_ade", "nll") if k in summary["val"]}
+        brief = {
+            k: round(summary["val"][k], 4) for k in ("ade_full_m", "fde_m", "min_ade_k_m", "nll") if k in summary["val"]
+        }
         print(
             json.dumps(
                 {
                     "run": summary["run"],
                     "epochs": summary["epochs_done"],
                     "val": brief,
-                    "best_ade": round(summary["best_ade"], 4),
+                    "best_ade_full_m": round(summary["best_ade_full_m"], 4),
                 }
             ),
             file=sys.stdout,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
-from tridentnet.errors import TridentnetError
+from tridentnet.device import pick_device
 
 
 @dataclass(frozen=True)
@@ -32,20 +32,6 @@ class DistContext:
     @property
     def distributed(self) -> bool:
         return self.world_size > 1
-
-
-def pick_device(name: str, local_rank: int = 0) -> torch.device:
-    """``"auto"`` → ``cuda:LOCAL_RANK`` when CUDA is available, else the CPU; otherwise the named device."""
-    if name == "auto":
-        return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise TridentnetError(f"device {name!r} requested but CUDA is not available")
-    if name == "cuda":
-        return torch.device(f"cuda:{local_rank}")
-    try:
-        return torch.device(name)
-    except RuntimeError:
-        raise TridentnetError(f"unknown device {name!r} (use auto, cpu, cuda, cuda:N, ...)") from None
 
 
 def init_distributed(device_name: str = "auto") -> DistContext:

@@ -4,8 +4,8 @@ A run folder::
 
     RUN/config.yaml              the resolved configuration
     RUN/checkpoints/last.pt      end of the latest epoch, with optimizer/scheduler/RNG state (for --resume)
-    RUN/checkpoints/best.pt      lowest validation ADE so far
-    RUN/history.json             per-epoch training terms and validation metrics
+    RUN/checkpoints/best.pt      lowest validation ade_full_m so far
+    RUN/history.json             per-epoch training terms and validation metrics (named as in evaluation.metrics)
     RUN/loss_curves.png          the same as curves
     RUN/tensorboard/             event files (``tensorboard --logdir RUN/tensorboard``)
 
@@ -32,13 +32,14 @@ from tqdm import tqdm
 from tridentnet.config import apply_overrides, dump_yaml, from_dict
 from tridentnet.data.store import DatasetReader
 from tridentnet.errors import TridentnetError
+from tridentnet.evaluation.metrics import half_horizon
 from tridentnet.io import atomic_write_bytes, atomic_write_json
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
 from tridentnet.train.checkpoint import check_compatible, read_checkpoint, save_checkpoint, unwrap
 from tridentnet.train.config import OptimConfig, TrainConfig
 from tridentnet.train.distributed import DistContext, all_reduce_sum, barrier, init_distributed, shutdown
-from tridentnet.train.torch_data import dataset_spec, eval_loader, train_loader, train_val_datasets
+from tridentnet.train.torch_data import dataset_record, eval_loader, train_loader, train_val_datasets
 
 
 # ---------------------------------------------------------------------------------------------------- pieces
@@ -187,8 +188,10 @@ def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, a
     """Validation metrics over every sample (across ranks), in metres / nats.
 
     Returns:
-        "ade", "fde" (of the most likely mode z* = argmax p(z|m)), "min_ade" (best of the K modes), "nll"
-        (per-step negative log-likelihood of the prior mixture), and the loss terms ("loss", "kl", "mse", ...).
+        The metrics of :mod:`tridentnet.evaluation.metrics` under its names and definitions ("ade_full_m",
+        "ade_half_m", "fde_m", "mde_m" of the most likely mode z* = argmax p(z|m); "min_ade_k_m", "min_fde_k_m"
+        over the K modes; "nll", the prior mixture's per-waypoint NLL; compliance is left to ``evaluate``), and the
+        loss terms ("loss", "kl", "mse", "mi", "modes_used"; the loss's own NLL term as "loss_nll").
     """
     net = unwrap(model)
     net.eval()
@@ -205,16 +208,19 @@ def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, a
         best = log_p.argmax(-1)
         idx = torch.arange(len(best), device=best.device)
         err = (out["modes_xy"][idx, best] - y).norm(dim=-1)  # (B, H)
-        err_all = (out["modes_xy"] - y.unsqueeze(1)).norm(dim=-1).mean(-1)  # (B, K)
-        ll = gaussian_log_prob(y.unsqueeze(1), out["modes_xy"], out["modes_sigma"], out["modes_rho"]).mean(-1)
-        mixture_nll = -torch.logsumexp(log_p + ll, dim=-1)
+        err_all = (out["modes_xy"] - y.unsqueeze(1)).norm(dim=-1)  # (B, K, H)
+        ll = gaussian_log_prob(y.unsqueeze(1), out["modes_xy"], out["modes_sigma"], out["modes_rho"])  # (B, K, H)
+        mixture_nll = -torch.logsumexp(log_p.unsqueeze(-1) + ll, dim=1).mean(-1)  # (B,) per waypoint
         b = len(y)
         per = {
-            "ade": err.mean(-1).sum(),
-            "fde": err[:, -1].sum(),
-            "min_ade": err_all.min(-1).values.sum(),
+            **{("loss_nll" if k == "nll" else k): v * b for k, v in terms.items() if k != "kl_weight"},
+            "ade_full_m": err.mean(-1).sum(),
+            "ade_half_m": err[:, : half_horizon(err.shape[1])].mean(-1).sum(),
+            "fde_m": err[:, -1].sum(),
+            "mde_m": err.max(-1).values.sum(),
+            "min_ade_k_m": err_all.mean(-1).min(-1).values.sum(),
+            "min_fde_k_m": err_all[..., -1].min(-1).values.sum(),
             "nll": mixture_nll.sum(),
-            **{k: v * b for k, v in terms.items() if k != "kl_weight"},
         }
         for k, v in per.items():
             sums[k] = sums.get(k, 0.0) + float(v)
@@ -242,8 +248,8 @@ def plot_history(history: list[dict[str, Any]], path: Path) -> None:
     ax1.set_ylabel("loss term")
     ax1.legend(fontsize=8)
     ax1.grid(alpha=0.3)
-    for key in ("ade", "fde", "min_ade"):
-        ax2.plot(epochs, [h["val"][key] for h in history], "o-", label=f"val {key}")
+    for key in ("ade_full_m", "fde_m", "min_ade_k_m"):
+        ax2.plot(epochs, [h["val"].get(key, math.nan) for h in history], "o-", label=f"val {key}")
     ax2.set_xlabel("epoch")
     ax2.set_ylabel("metres")
     ax2.legend(fontsize=8)
@@ -279,19 +285,21 @@ def remove_stray_temp_files(out_dir: Path) -> list[Path]:
     return removed
 
 
-def _prepare_config(cfg: TrainConfig, spec: dict[str, Any], data_dir: Path) -> TrainConfig:
-    """Adopt the dataset's horizon and spacing (as the decoder's step scale); refuse image sizes the model cannot
-    read."""
+def _prepare_config(cfg: TrainConfig, reader: DatasetReader, data_dir: Path) -> TrainConfig:
+    """Adopt the dataset's horizon and spacing (as the decoder's step scale); refuse input sizes the model cannot
+    read (the dataset's input spec)."""
     m = cfg.model
-    if m.horizon != spec["horizon"] or m.step_scale_m != spec["spacing_m"]:
-        m = replace(m, horizon=int(spec["horizon"]), step_scale_m=float(spec["spacing_m"]))
-    for key in ("semantic_size_px", "plan_size_px"):
-        if key == "plan_size_px" and m.plan_encoder != "raster":
+    if m.horizon != reader.horizon or m.step_scale_m != reader.spacing_m:
+        m = replace(m, horizon=int(reader.horizon), step_scale_m=float(reader.spacing_m))
+    spec = reader.input_spec
+    for key, needs in (("semantic_size_px", None), ("plan_size_px", "raster"), ("route_points_rows", "route_points")):
+        if needs is not None and m.plan_encoder != needs:
             continue
-        if getattr(m, key) != spec[key]:
+        if getattr(m, key) != getattr(spec, key):
             raise TridentnetError(
-                f"{data_dir}: {key} is {spec[key]} but model.{key} is {getattr(m, key)} "
-                f"(use --set model.{key}={spec[key]} and a fitting input size)"
+                f"{data_dir}: {key} is {getattr(spec, key)} but model.{key} is {getattr(m, key)} "
+                f"(use --set model.{key}={getattr(spec, key)}"
+                + (" and a fitting input size)" if needs != "route_points" else ")")
             )
     return replace(cfg, model=m)
 
@@ -319,17 +327,22 @@ def main(
     ckpt_dir = out_dir / "checkpoints"
     last_path = ckpt_dir / "last.pt"
     reader = DatasetReader(data_dir)
-    spec = dataset_spec(reader)
     stored = None
     if resume:
         if not last_path.is_file():
             raise TridentnetError(f"{out_dir}: nothing to resume (no checkpoints/last.pt)")
         stored = read_checkpoint(last_path)
         cfg = apply_overrides(from_dict(TrainConfig, stored["config"]), overrides)
-        check_compatible({**stored["meta"], "path": str(last_path)}, spec, str(data_dir))
+        check_compatible(
+            {**stored["meta"], "path": str(last_path)},
+            reader.horizon,
+            reader.spacing_m,
+            reader.input_spec,
+            str(data_dir),
+        )
     elif last_path.exists():
         raise TridentnetError(f"{out_dir}: already holds a run; pass --resume to continue it or choose another --out")
-    cfg = _prepare_config(cfg, spec, data_dir)
+    cfg = _prepare_config(cfg, reader, data_dir)
 
     ctx = init_distributed(cfg.train.device)
     if cfg.train.threads and ctx.device.type == "cpu":
@@ -391,7 +404,11 @@ def main(
             f"{n_params / 1e6:.2f} M parameters, device {ctx.device}, {ctx.world_size} process(es), {todo}",
             file=sys.stderr,
         )
-    meta_base = {"data_spec": spec, "data_dir": str(data_dir)}
+    meta_base = {
+        "dataset": dataset_record(reader),
+        "input_spec": reader.input_spec.to_dict(),
+        "data_dir": str(data_dir),
+    }
 
     stop_at = cfg.train.epochs
     for epoch in range(start_epoch, cfg.train.epochs):
@@ -401,8 +418,8 @@ def main(
         )
         val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp)
         history.append({"epoch": epoch + 1, "step": step, "train": train_means, "val": val})
-        improved = val["ade"] < best_ade
-        best_ade = min(best_ade, val["ade"])
+        improved = val["ade_full_m"] < best_ade
+        best_ade = min(best_ade, val["ade_full_m"])
         if ctx.is_main:
             meta = {**meta_base, "epoch": epoch + 1, "step": step, "val": val}
             training = {
@@ -430,7 +447,8 @@ def main(
                 f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
                 f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
                 f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
-                f"{val['ade']:.3f} m FDE {val['fde']:.3f} m minADE {val['min_ade']:.3f} m nll {val['nll']:.3f}"
+                f"{val['ade_full_m']:.3f} m FDE {val['fde_m']:.3f} m minADE {val['min_ade_k_m']:.3f} m "
+                f"nll {val['nll']:.3f}"
                 f"{' *' if improved else ''}",
                 file=sys.stderr,
             )
@@ -445,7 +463,7 @@ def main(
     return {
         "epochs_done": stop_at if history else start_epoch,
         "val": last,
-        "best_ade": best_ade,
+        "best_ade_full_m": best_ade,
         "run": str(out_dir),
         "history": history,
     }

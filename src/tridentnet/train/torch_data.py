@@ -15,27 +15,18 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset, DistributedSampler, Sampler
 
+from tridentnet.batch import MODEL_INPUT_KEYS, SAMPLE_ID
 from tridentnet.data.store import SAMPLE_ID_STRIDE, DatasetReader, SplitView
 from tridentnet.errors import TridentnetError
 from tridentnet.train.config import DataConfig
 
-MODEL_KEYS = ("semantic", "plan", "route_points", "waypoints")
 
-
-def dataset_spec(reader: DatasetReader) -> dict[str, object]:
-    """What a model trained on this dataset depends on (stored in checkpoints, compared on load)."""
-    m = reader.manifest
-    images = m.get("images", {})
-    sem, plan = images.get("semantic", {}), images.get("plan", {})
+def dataset_record(reader: DatasetReader) -> dict[str, object]:
+    """What a checkpoint records of its dataset besides the input spec: horizon, spacing and content hash."""
     return {
         "horizon": reader.horizon,
         "spacing_m": reader.spacing_m,
-        "semantic_size_px": int(sem.get("shape_hw", [400])[0]),
-        "semantic_resolution_m_per_px": float(sem.get("resolution_m_per_px", 0.2)),
-        "plan_size_px": int(plan.get("shape_hw", [200])[0]),
-        "plan_resolution_m_per_px": float(plan.get("resolution_m_per_px", 0.5)),
-        "route_points_rows": 2 * int(m.get("route_points", {}).get("n_each", 25)),
-        "content_sha256": str(m.get("content_sha256", "")),
+        "content_sha256": str(reader.manifest.get("content_sha256", "")),
     }
 
 
@@ -56,8 +47,8 @@ class BatchDataset(Dataset):
 
     def __getitem__(self, positions: Sequence[int]) -> dict[str, torch.Tensor]:
         arrays = self.view.get(self.indices[np.asarray(positions, dtype=np.int64)])
-        out = {k: torch.from_numpy(arrays[k]) for k in MODEL_KEYS}
-        out["sample_id"] = torch.from_numpy(arrays["sample_id"])
+        out = {k: torch.from_numpy(arrays[k]) for k in MODEL_INPUT_KEYS}
+        out[SAMPLE_ID] = torch.from_numpy(arrays[SAMPLE_ID])
         return out
 
 

@@ -1,10 +1,11 @@
 """Figures: the paper's Figure 6 panels (OpenCV, exact pixels) and plots (matplotlib, Agg).
 
-Scene panel (one per sample, 400 × 400 px = the semantic crop at 0.2 m/px, heading up, the rear axle at pixel
-(200, 200)): the crop in the palette of :func:`tridentnet.scene.classes.colorize`; all K modes in yellow with
-opacity 0.15 + 0.85 · p_k / max p (the least likely drawn first); the most likely mode green; the ground truth
-blue; a red 10 × 10 px box centred on the rear axle. Plan panel beside it: the global plan (black background,
-white roads, green route) scaled ×2 (nearest) to the same height, the ego as the same red box.
+Scene panel (one per sample, S × S px = the semantic crop at the dataset's resolution, heading up, the rear
+axle at the ego pixel; all geometry from :class:`~tridentnet.input_spec.InputSpec`): the crop in the palette of
+:func:`tridentnet.scene.classes.colorize`; all K modes in yellow with opacity 0.15 + 0.85 · p_k / max p (the least
+likely drawn first); the most likely mode green; the ground truth blue; a red 10 × 10 px box centred on the rear
+axle. Plan panel beside it: the global plan (black background, white roads, green route) scaled (nearest) to the
+same height, the ego as the same red box at its ego pixel.
 All colours here are RGB; :func:`write_png` converts to OpenCV's BGR.
 """
 
@@ -17,7 +18,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from tridentnet.batch import BEST_XY_M, MODE_PROBS, MODES_XY_M
 from tridentnet.geometry.se2 import apply_transform, pixel_from_ego_matrix
+from tridentnet.input_spec import InputSpec
 from tridentnet.io import atomic_write_bytes
 from tridentnet.scene.classes import colorize
 
@@ -29,7 +32,20 @@ PLAN_LUT_RGB = np.array([[0, 0, 0], [255, 255, 255], [0, 255, 0]] + [[128, 128, 
 EGO_BOX_PX = 10
 CAPTION_PX = 22
 #: Loss-curve subplots, in this order first; throughput and learning rate are left out.
-CURVE_ORDER: tuple[str, ...] = ("loss", "nll", "kl", "mse", "mi", "ade", "fde", "min_ade", "modes_used")
+CURVE_ORDER: tuple[str, ...] = (
+    "loss",
+    "nll",
+    "kl",
+    "mse",
+    "mi",
+    "ade_full_m",
+    "ade_half_m",
+    "fde_m",
+    "mde_m",
+    "min_ade_k_m",
+    "min_fde_k_m",
+    "modes_used",
+)
 SKIPPED_CURVES: frozenset[str] = frozenset({"samples_per_s", "lr"})
 
 
@@ -39,7 +55,14 @@ def pixels_from_ego(xy_ego_m: np.ndarray, resolution_m_per_px: float, ego_pixel_
     return np.rint(uv).astype(np.int32)
 
 
-def _draw_trajectory(img: np.ndarray, uv: np.ndarray, rgb, radius: int, thickness: int, origin_uv) -> None:
+def _draw_trajectory(
+    img: np.ndarray,
+    uv: np.ndarray,
+    rgb: tuple[int, int, int],
+    radius: int,
+    thickness: int,
+    origin_uv: tuple[int, int],
+) -> None:
     pts = np.vstack([np.asarray(origin_uv, dtype=np.int32)[None], uv]).reshape(-1, 1, 2)
     cv2.polylines(img, [pts], isClosed=False, color=rgb, thickness=thickness, lineType=cv2.LINE_8)
     for u, v in uv:
@@ -57,25 +80,26 @@ def scene_panel(
     semantic: np.ndarray,
     gt_xy: np.ndarray | None,
     best_xy: np.ndarray | None,
-    modes_xy: np.ndarray | None = None,
-    mode_probs: np.ndarray | None = None,
-    resolution_m_per_px: float = 0.2,
+    modes_xy: np.ndarray | None,
+    mode_probs: np.ndarray | None,
+    input_spec: InputSpec,
 ) -> np.ndarray:
     """The Figure 6 scene of one sample.
 
     Args:
-        semantic: (S, S) uint8 class ids, heading-up, ego at (S // 2, S // 2).
+        semantic: (S, S) uint8 class ids, heading-up, ego at ``input_spec.semantic_ego_pixel_uv``.
         gt_xy: (H, 2) ground truth, ego metres (None: not drawn).
         best_xy: (H, 2) the most likely mode, ego metres (None: not drawn).
         modes_xy: (K, H, 2) all modes, ego metres (None: not drawn).
-        mode_probs: (K,) their probabilities.
-        resolution_m_per_px: metres per pixel of the crop.
+        mode_probs: (K,) their probabilities (None: all drawn alike).
+        input_spec: the crop's geometry (resolution and ego pixel).
 
     Returns:
         (S, S, 3) uint8 RGB.
     """
     sem = np.asarray(semantic)
-    ego = (sem.shape[1] // 2, sem.shape[0] // 2)
+    ego = input_spec.semantic_ego_pixel_uv
+    resolution_m_per_px = input_spec.semantic_resolution_m_per_px
     img = np.ascontiguousarray(colorize(sem))
     if modes_xy is not None:
         probs = np.ones(len(modes_xy)) if mode_probs is None else np.asarray(mode_probs, dtype=np.float64)
@@ -93,11 +117,14 @@ def scene_panel(
     return img
 
 
-def plan_panel(plan_codes: np.ndarray, height_px: int = 400) -> np.ndarray:
-    """The global plan (codes 0/1/2) as RGB, scaled by nearest neighbour to ``height_px``, ego box at its centre."""
-    rgb = PLAN_LUT_RGB[np.asarray(plan_codes, dtype=np.uint8)]
+def plan_panel(plan_codes: np.ndarray, height_px: int, ego_pixel_uv: tuple[int, int]) -> np.ndarray:
+    """The global plan (codes 0/1/2, (P, P)) as RGB, scaled by nearest neighbour to ``height_px``, with the ego box
+    at the scaled ``ego_pixel_uv`` (the plan's ego pixel)."""
+    codes = np.asarray(plan_codes, dtype=np.uint8)
+    rgb = PLAN_LUT_RGB[codes]
     rgb = cv2.resize(rgb, (height_px, height_px), interpolation=cv2.INTER_NEAREST)
-    draw_ego_box(rgb, (height_px // 2, height_px // 2))
+    scale = height_px / codes.shape[0]
+    draw_ego_box(rgb, (round(ego_pixel_uv[0] * scale), round(ego_pixel_uv[1] * scale)))
     return rgb
 
 
@@ -108,19 +135,27 @@ def caption(img: np.ndarray, text: str) -> np.ndarray:
     return np.vstack([img, strip])
 
 
-def figure6_panel(sample: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray], text: str = "") -> np.ndarray:
+def figure6_panel(
+    sample: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray], input_spec: InputSpec, text: str = ""
+) -> np.ndarray:
     """Scene panel and plan panel side by side (one sample), with an optional caption; RGB uint8.
 
     Args:
         sample: "semantic" (S,S), "plan" (P,P), "waypoints" (H,2) of one sample.
-        pred: "best_xy" (H,2), "modes_xy" (K,H,2), "mode_probs" (K,) of that sample.
+        pred: "best_xy_m" (H,2), "modes_xy_m" (K,H,2), "mode_probs" (K,) of that sample.
+        input_spec: the images' geometry.
         text: caption.
     """
     scene = scene_panel(
-        sample["semantic"], sample.get("waypoints"), pred.get("best_xy"), pred.get("modes_xy"), pred.get("mode_probs")
+        sample["semantic"],
+        sample.get("waypoints"),
+        pred.get(BEST_XY_M),
+        pred.get(MODES_XY_M),
+        pred.get(MODE_PROBS),
+        input_spec,
     )
     gap = np.full((scene.shape[0], 4, 3), 255, dtype=np.uint8)
-    img = np.hstack([scene, gap, plan_panel(sample["plan"], scene.shape[0])])
+    img = np.hstack([scene, gap, plan_panel(sample["plan"], scene.shape[0], input_spec.plan_ego_pixel_uv)])
     return caption(img, text) if text else img
 
 
@@ -147,7 +182,7 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
     return Path(path)
 
 
-def _save_figure(fig, path: str | Path) -> Path:
+def _save_figure(fig: object, path: str | Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
     atomic_write_bytes(path, buf.getvalue())

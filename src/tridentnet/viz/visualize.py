@@ -11,19 +11,25 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tridentnet.batch import BEST_XY_M, MODE_PROBS, MODES_XY_M
+from tridentnet.data.manoeuvre import CURVE, LEFT, MANOEUVRE_NAMES, RIGHT, STRAIGHT, U_TURN
 from tridentnet.evaluation.predict import predict_numpy
+from tridentnet.input_spec import InputSpec
 from tridentnet.viz import figures as fg
 from tridentnet.viz.training_logs import read_training_curves
 
-DEFAULT_MANOEUVRE_NAMES: tuple[str, ...] = ("straight", "left", "right", "u_turn", "curve")
+if TYPE_CHECKING:
+    from tridentnet.data.store import SplitView
+
 #: Manoeuvres shown first in figure6.png.
-TURNS_FIRST: tuple[int, ...] = (1, 2, 3, 4, 0)
+TURNS_FIRST: tuple[int, ...] = (LEFT, RIGHT, U_TURN, CURVE, STRAIGHT)
 
 
-def _manoeuvres(split) -> np.ndarray:
+def _manoeuvres(split: SplitView) -> np.ndarray:
     m = getattr(split, "manoeuvre", None)
     return np.asarray(m) if m is not None else np.asarray(split.get(np.arange(len(split)))["manoeuvre"])
 
@@ -39,16 +45,17 @@ def choose_samples(manoeuvre: np.ndarray, n_per_manoeuvre: int) -> dict[int, np.
 
 
 def visualize_model(
-    model,
-    split,
+    model: object,
+    split: SplitView,
     horizon: int,
     spacing_m: float,
+    input_spec: InputSpec,
     out_dir: str | Path,
     *,
     n: int = 8,
     run_dir: str | Path | None = None,
     arrays: dict[str, np.ndarray] | None = None,
-    manoeuvre_names: Sequence[str] = DEFAULT_MANOEUVRE_NAMES,
+    manoeuvre_names: Sequence[str] = MANOEUVRE_NAMES,
     error_samples: int = 500,
     batch_size: int = 32,
     progress: bool = True,
@@ -58,7 +65,9 @@ def visualize_model(
     Args:
         model: has ``predict`` (TridentNet's contract).
         split: a SplitView.
-        horizon, spacing_m: H and S.
+        horizon: H of the dataset.
+        spacing_m: S of the dataset, metres.
+        input_spec: the dataset's image geometry (crop and plan resolution, ego pixels).
         out_dir: folder to write into.
         n: samples per manoeuvre grid (and the number of single-sample panels).
         run_dir: the training run, for the loss curves (None: no loss curves).
@@ -86,14 +95,15 @@ def visualize_model(
             pred = predict_numpy(model, batch)
             for j in range(len(batch["sample_id"])):
                 sample = {k: batch[k][j] for k in ("semantic", "plan", "waypoints")}
-                p = {k: pred[k][j] for k in ("best_xy", "modes_xy", "mode_probs")}
-                ade = float(np.linalg.norm(p["best_xy"] - sample["waypoints"], axis=-1).mean())
-                text = f"{int(batch['sample_id'][j])}  {name}  ADE {ade:.2f} m  p* {float(p['mode_probs'].max()):.2f}"
+                p = {k: pred[k][j] for k in (BEST_XY_M, MODES_XY_M, MODE_PROBS)}
+                ade = float(np.linalg.norm(p[BEST_XY_M] - sample["waypoints"], axis=-1).mean())
+                text = f"{int(batch['sample_id'][j])}  {name}  ADE {ade:.2f} m  p* {float(p[MODE_PROBS].max()):.2f}"
                 scene = fg.scene_panel(
-                    sample["semantic"], sample["waypoints"], p["best_xy"], p["modes_xy"], p["mode_probs"]
+                    sample["semantic"], sample["waypoints"], p[BEST_XY_M], p[MODES_XY_M], p[MODE_PROBS], input_spec
                 )
                 scene_panels.setdefault(mid, []).append(fg.caption(scene, text))
-                full_panels.setdefault(mid, []).append((int(batch["sample_id"][j]), fg.figure6_panel(sample, p, text)))
+                panel = fg.figure6_panel(sample, p, input_spec, text)
+                full_panels.setdefault(mid, []).append((int(batch["sample_id"][j]), panel))
         written[f"grid_{name}"] = fg.write_png(out / f"grid_{name}.png", fg.tile(scene_panels[mid], cols=4))
 
     # single panels, round-robin over manoeuvres (turns first) so that each kind appears
@@ -116,17 +126,19 @@ def visualize_model(
     if arrays is None:
         n_all = len(split)
         idx = np.unique(np.linspace(0, n_all - 1, min(n_all, error_samples)).astype(np.int64))
-        arrays = predict_with_baselines(model, split, idx, horizon, spacing_m, batch_size, progress=progress)
-    lines = {"TridentNet (most likely mode)": arrays["pred_xy_ego"]}
+        arrays = predict_with_baselines(
+            model, split, idx, horizon, spacing_m, input_spec, batch_size, progress=progress
+        )
+    lines = {"TridentNet (most likely mode)": arrays["best_xy_m"]}
     for key, label in (
-        ("posterior_xy_ego", "posterior best mode"),
-        ("route_following_xy_ego", "route following"),
-        ("constant_heading_xy_ego", "constant heading"),
+        ("posterior_xy_m", "posterior best mode"),
+        ("route_following_xy_m", "route following"),
+        ("constant_heading_xy_m", "constant heading"),
     ):
         if key in arrays:
             lines[label] = arrays[key]
     written["error_by_waypoint"] = fg.plot_error_by_waypoint(
-        arrays["gt_xy_ego"], lines, out / "error_by_waypoint.png", spacing_m
+        arrays["gt_xy_m"], lines, out / "error_by_waypoint.png", spacing_m
     )
     return written
 
@@ -138,20 +150,28 @@ def visualize_run(
     n: int = 8,
     split: str = "test",
     device: str = "auto",
-    **kwargs,
+    **kwargs: object,
 ) -> dict[str, Path | list[Path]]:
     """Load a run and a dataset, then :func:`visualize_model` (``kwargs`` pass through)."""
     from tridentnet.data.store import DatasetReader
-    from tridentnet.evaluation.robustness import check_image_resolutions
     from tridentnet.evaluation.runner import load_run_model
 
     reader = DatasetReader(data_dir)
-    check_image_resolutions(reader.manifest, str(data_dir))
     view = reader.split(split)
     if len(view) == 0:
         from tridentnet.errors import TridentnetError
 
         raise TridentnetError(f"{data_dir}: split {split!r} has no samples to draw")
-    model, _cfg, _meta = load_run_model(run_dir, device, reader)
+    loaded = load_run_model(run_dir, device, reader)
     kwargs.setdefault("manoeuvre_names", reader.manoeuvre_names)
-    return visualize_model(model, view, reader.horizon, reader.spacing_m, out_dir, n=n, run_dir=run_dir, **kwargs)
+    return visualize_model(
+        loaded.model,
+        view,
+        reader.horizon,
+        reader.spacing_m,
+        reader.input_spec,
+        out_dir,
+        n=n,
+        run_dir=run_dir,
+        **kwargs,
+    )
