@@ -10,9 +10,11 @@ from _common import summary_ms, time_calls, write_result
 from tridentnet.evaluation import baselines as bl
 from tridentnet.evaluation import metrics as mt
 from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS, perturb_batch
+from tridentnet.input_spec import InputSpec
 from tridentnet.viz.figures import scene_panel
 
 N, K, H, S = 3000, 12, 10, 3.0
+SPEC = InputSpec()
 
 
 def main() -> None:
@@ -26,7 +28,7 @@ def main() -> None:
     best = modes[:, 0]
 
     t_metrics = time_calls(lambda: mt.per_sample_metrics(gt, best, modes, cov, probs), n=5, warmup=1)
-    t_compliance = time_calls(lambda: mt.per_sample_compliance(best[:64], sem), n=20)
+    t_compliance = time_calls(lambda: mt.per_sample_compliance(best[:64], sem, SPEC.semantic_resolution_m_per_px), n=20)
 
     # L-shaped routes (50 m ahead, a left turn 10 m ahead), 2 m apart, like route_points_ego's output
     rp = np.zeros((256, 50, 6), dtype=np.float32)
@@ -40,9 +42,10 @@ def main() -> None:
 
     batch = {"semantic": sem, "plan": sem[:, :200, :200].copy(), "route_points": rp[:64]}
     t_warp = {
-        p.name: time_calls(lambda p=p: perturb_batch(batch, p), n=5, warmup=1) / len(sem) for p in DEFAULT_PERTURBATIONS
+        p.name: time_calls(lambda p=p: perturb_batch(batch, p, SPEC), n=5, warmup=1) / len(sem)
+        for p in DEFAULT_PERTURBATIONS
     }
-    t_panel = time_calls(lambda: scene_panel(sem[0], gt[0], best[0], modes[0], probs[0]), n=30)
+    t_panel = time_calls(lambda: scene_panel(sem[0], gt[0], best[0], modes[0], probs[0], SPEC), n=30)
 
     write_result(
         "evaluation",

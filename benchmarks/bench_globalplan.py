@@ -79,7 +79,7 @@ def main() -> int:
             node = pred[node]
         search[i] = (time.perf_counter() - t0) * 1e3
 
-    renderer = GlobalPlanRenderer(graph)
+    renderer = GlobalPlanRenderer(graph, 200, 0.5)
     s, g, yaw, route = max(pairs, key=lambda p: p[3].length_m)
     poses = [Pose2(*route.points_at(t), yaw) for t in np.linspace(0, route.length_m, 50)]
     it = iter(range(10**9))

@@ -96,7 +96,9 @@ def test_images(built_dataset, small_world):
     assert batch["waypoints"].shape == (12, 10, 2) and batch["sample_id"].dtype == np.int64
     xy, yaw = view.frames("pose_xy_m")[idx], view.frames("pose_yaw_rad")[idx]
     for k in range(12):
-        np.testing.assert_array_equal(batch["semantic"][k], crop_ego_centric(smap, Pose2(*xy[k], yaw[k])))
+        np.testing.assert_array_equal(
+            batch["semantic"][k], crop_ego_centric(smap, Pose2(*xy[k], yaw[k]), (400, 400), 0.2)
+        )
     # the ego stands on a drivable class in (nearly) every sample; the route is drawn near the ego
     all_b = view.get(np.arange(len(view)))
     ego_class = all_b["semantic"][:, 200, 200]

@@ -65,7 +65,13 @@ class StubModel:
         modes = torch.stack([straight, straight + torch.tensor([0.0, 4.0])], dim=1)
         cov = torch.eye(2).expand(b, K, H, 2, 2)
         probs = torch.tensor([[0.7, 0.3]]).expand(b, K)
-        return {"best_xy_m": modes[:, 0], "best_cov_m2": cov[:, 0], "modes_xy_m": modes, "modes_cov_m2": cov, "mode_probs": probs}
+        return {
+            "best_xy_m": modes[:, 0],
+            "best_cov_m2": cov[:, 0],
+            "modes_xy_m": modes,
+            "modes_cov_m2": cov,
+            "mode_probs": probs,
+        }
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ EAST, NORTH, WEST = 0.0, math.pi / 2, math.pi
 
 @pytest.fixture(scope="module")
 def renderer(town_graph):
-    return GlobalPlanRenderer(town_graph)
+    return GlobalPlanRenderer(town_graph, 200, 0.5)
 
 
 def test_roads_only_closed_form(renderer):
@@ -102,13 +102,13 @@ def test_no_roads_in_window_is_black(renderer):
 
 def test_bad_parameters(town_graph):
     with pytest.raises(TridentnetError, match="must be positive"):
-        GlobalPlanRenderer(town_graph, size_px=0)
+        GlobalPlanRenderer(town_graph, size_px=0, resolution_m_per_px=0.5)
 
 
 @pytest.mark.shared
 def test_monaco_ego_on_road(shared_data):
     g = load_road_graph(shared_data("osm/monaco.osm.pbf"))
-    r = GlobalPlanRenderer(g)
+    r = GlobalPlanRenderer(g, 200, 0.5)
     rng = np.random.default_rng(3)
     for e in rng.integers(0, g.n_edges, size=30):
         p = g.edge_points_xy_m(int(e))

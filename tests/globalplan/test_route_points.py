@@ -49,7 +49,7 @@ def test_flags_and_validity_near_route_ends(town_router):
 @pytest.mark.parametrize("yaw", [0.3, -2.0, 3.0])
 def test_points_invariant_to_frame(town_router, yaw):
     route = town_router.route((20.0, 0.0), (100.0, 150.0), EAST)
-    a = route_points_ego(route, Pose2(70.0, 0.0, EAST))
-    b = route_points_ego(route, Pose2(70.0, 0.0, yaw))
+    a = route_points_ego(route, Pose2(70.0, 0.0, EAST), 25, 2.0)
+    b = route_points_ego(route, Pose2(70.0, 0.0, yaw), 25, 2.0)
     rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])  # ego_b → ego_a rotation
     np.testing.assert_allclose(b[:, :2] @ rot.T * b[:, 2:3], a[:, :2] * a[:, 2:3], atol=1e-4)

@@ -55,7 +55,7 @@ def test_markers_land_at_closed_form_pixels(yaw_deg, expected):
     smap = blank_map()
     for value, xy in MARKERS.items():
         put(smap, xy, value)
-    crop = crop_ego_centric(smap, Pose2(*EGO_XY, math.radians(yaw_deg)))
+    crop = crop_ego_centric(smap, Pose2(*EGO_XY, math.radians(yaw_deg)), (400, 400), RES)
     assert crop.shape == (400, 400) and crop.dtype == np.uint8
     for value, uv in expected.items():
         assert where(crop, value) == [uv], (yaw_deg, value)
@@ -94,7 +94,7 @@ def test_crop_pixel_from_local_matches_the_crop():
     # whole crop equals an independent nearest lookup at each crop pixel centre (except rounding ties)
     rng = np.random.default_rng(1)
     smap = SemanticMap.north_up(rng.integers(0, 6, (500, 500), dtype=np.uint8), -50.0, 50.0, RES)
-    crop = crop_ego_centric(smap, ego)
+    crop = crop_ego_centric(smap, ego, (400, 400), RES)
     vv, uu = np.mgrid[0:400, 0:400]
     uv1 = np.stack([uu, vv, np.ones_like(uu)], axis=-1).reshape(-1, 3).astype(np.float64)
     local = (uv1 @ np.linalg.inv(m).T)[:, :2]
@@ -105,13 +105,13 @@ def test_crop_pixel_from_local_matches_the_crop():
 def test_outside_the_map_is_unknown():
     smap = SemanticMap.north_up(np.full((100, 100), 4, np.uint8), 0.0, 20.0, RES)  # covers x 0..20, y 0..20
     # ego at the map's west edge facing north: its left half (image left) is off the map
-    crop = crop_ego_centric(smap, Pose2(0.0, 10.0, math.pi / 2))
+    crop = crop_ego_centric(smap, Pose2(0.0, 10.0, math.pi / 2), (400, 400), RES)
     assert np.all(crop[:, :199] == 0)
     # right of the ego, within 10 m (50 px) north and south, the map
     assert np.all(crop[151:250, 201:300] == 4)
     assert np.all(crop[:, 301:] == 0)  # beyond x = 20 m
     # far away: all unknown, and fast (empty window)
-    assert not np.any(crop_ego_centric(smap, Pose2(1e6, -1e6, 0.3)))
+    assert not np.any(crop_ego_centric(smap, Pose2(1e6, -1e6, 0.3), (400, 400), RES))
 
 
 def test_large_map_window():
@@ -119,5 +119,5 @@ def test_large_map_window():
     ids = np.zeros((50, 40_000), np.uint8)
     ids[25, 39_000] = 3
     smap = SemanticMap.north_up(ids, 0.0, 5.0, RES)  # pixel (39000, 25) is local (7800, 0)
-    crop = crop_ego_centric(smap, Pose2(7800.0 - 2.0, 0.0, 0.0), (40, 40))
+    crop = crop_ego_centric(smap, Pose2(7800.0 - 2.0, 0.0, 0.0), (40, 40), RES)
     assert where(crop, 3) == [(20, 10)]  # 2 m ahead

@@ -53,7 +53,9 @@ def test_run_writes_everything(trained_run, fake_dataset):
     assert summary["val"]["ade_full_m"] > 0 and summary["val"]["fde_m"] >= 0
     # validation reports evaluation's metric names, consistent with each other
     val = history[-1]["val"]
-    assert val["min_ade_k_m"] <= val["ade_full_m"] <= val["mde_m"] and val["min_fde_k_m"] <= val["fde_m"] <= val["mde_m"]
+    assert (
+        val["min_ade_k_m"] <= val["ade_full_m"] <= val["mde_m"] and val["min_fde_k_m"] <= val["fde_m"] <= val["mde_m"]
+    )
     assert np.isfinite(val["nll"]) and np.isfinite(val["loss_nll"]) and "ade" not in val
     # the dataset's horizon and spacing were adopted and stored
     _, cfg, meta = load_checkpoint(out)

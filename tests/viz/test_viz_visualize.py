@@ -50,7 +50,13 @@ class Stub:
         xy[:, 2, :, 1] = -5.0
         cov = torch.eye(2).expand(b, 3, H, 2, 2)
         probs = torch.tensor([0.5, 0.3, 0.2]).expand(b, 3)
-        return {"best_xy_m": xy[:, 0], "best_cov_m2": cov[:, 0], "modes_xy_m": xy, "modes_cov_m2": cov, "mode_probs": probs}
+        return {
+            "best_xy_m": xy[:, 0],
+            "best_cov_m2": cov[:, 0],
+            "modes_xy_m": xy,
+            "modes_cov_m2": cov,
+            "mode_probs": probs,
+        }
 
 
 def test_choose_samples_spreads_over_each_manoeuvre():

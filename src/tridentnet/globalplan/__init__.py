@@ -5,9 +5,9 @@ See ``docs/global-plan.md``. The public API::
     graph = load_road_graph("town.osm.pbf")
     router = Router(graph, snap_radius_m=50.0)
     route = router.route(start_xy_m, goal_xy_m, start_yaw_rad)
-    renderer = GlobalPlanRenderer(graph)
+    renderer = GlobalPlanRenderer(graph, size_px=200, resolution_m_per_px=0.5)  # the model's: InputSpec
     image_rgb = renderer.render(pose, route)
-    points = route_points_ego(route, pose)
+    points = route_points_ego(route, pose, n_each=25, spacing_m=2.0)
 """
 
 from tridentnet.globalplan.osm_reader import CROSSING, DRIVABLE_HIGHWAYS, GIVE_WAY, SIGNAL, STOP

@@ -88,6 +88,7 @@ def _route(args: argparse.Namespace) -> int:
     from tridentnet.globalplan.render import GlobalPlanRenderer
     from tridentnet.globalplan.road_graph import load_road_graph
     from tridentnet.globalplan.routing import Router
+    from tridentnet.input_spec import InputSpec
 
     s_lat, s_lon, heading = _parse_point(args.start, "start", allow_heading=True)
     g_lat, g_lon, _ = _parse_point(args.goal, "goal", allow_heading=False)
@@ -108,7 +109,11 @@ def _route(args: argparse.Namespace) -> int:
             d = ahead - route.polyline_local_m[0]
             yaw = math.atan2(d[1], d[0]) if float(d @ d) > 0 else 0.0
         pose = Pose2(float(start_xy[0]), float(start_xy[1]), float(yaw))
-        rgb = GlobalPlanRenderer(graph).render(pose, route, progress_m=0.0)
+        spec = InputSpec()  # the dataset builder's plan: size, resolution and ego pixel
+        renderer = GlobalPlanRenderer(
+            graph, spec.plan_size_px, spec.plan_resolution_m_per_px, ego_pixel_uv=spec.plan_ego_pixel_uv
+        )
+        rgb = renderer.render(pose, route, progress_m=0.0)
         ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         if not ok:
             raise TridentnetError(f"{args.png}: could not encode the PNG")

@@ -39,8 +39,8 @@ class GlobalPlanRenderer:
     def __init__(
         self,
         graph: RoadGraph,
-        size_px: int = 200,
-        resolution_m_per_px: float = 0.5,
+        size_px: int,
+        resolution_m_per_px: float,
         road_thickness_px: int = 8,
         route_thickness_px: int = 8,
         ego_pixel_uv: tuple[float, float] | None = None,

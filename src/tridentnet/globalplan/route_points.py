@@ -12,7 +12,7 @@ from tridentnet.globalplan.routing import Route
 
 
 def route_points_ego(
-    route: Route, pose: Pose2, n_each: int = 25, spacing_m: float = 2.0, progress_m: float | None = None
+    route: Route, pose: Pose2, n_each: int, spacing_m: float, progress_m: float | None = None
 ) -> npt.NDArray[np.float32]:
     """Route points behind and ahead of the ego, in the ego frame.
 

@@ -41,8 +41,8 @@ def default_ego_pixel_uv(size_px: int | tuple[int, int]) -> tuple[int, int]:
 
 def crop_pixel_from_local(
     pose_local: Pose2,
-    resolution_m_per_px: float = 0.2,
-    ego_pixel_uv: tuple[float, float] = (200, 200),
+    resolution_m_per_px: float,
+    ego_pixel_uv: tuple[float, float],
 ) -> np.ndarray:
     """3×3 ``crop_pixel_from_local``: local metres → pixel (u, v) of the heading-up crop at ``pose_local``.
 
@@ -60,8 +60,8 @@ def crop_pixel_from_local(
 def map_pixel_from_crop_pixel(
     semantic_map: SemanticMap,
     pose_local: Pose2,
-    resolution_m_per_px: float = 0.2,
-    ego_pixel_uv: tuple[float, float] = (200, 200),
+    resolution_m_per_px: float,
+    ego_pixel_uv: tuple[float, float],
 ) -> np.ndarray:
     """3×3 affine taking crop pixels (u, v) to the map's pixels (u, v); the sampling map of the crop."""
     return semantic_map.pixel_from_local @ np.linalg.inv(
@@ -72,8 +72,8 @@ def map_pixel_from_crop_pixel(
 def crop_ego_centric(
     semantic_map: SemanticMap,
     pose_local: Pose2,
-    size_px: int | tuple[int, int] = (400, 400),
-    resolution_m_per_px: float = 0.2,
+    size_px: int | tuple[int, int],
+    resolution_m_per_px: float,
     ego_pixel_uv: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Heading-up ego-centric crop of class ids.
