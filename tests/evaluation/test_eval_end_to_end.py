@@ -100,12 +100,14 @@ def test_predictions_reproduce_the_metrics(evaluated, tiny_run):
 def test_ground_truth_lies_on_the_road_of_its_crop(evaluated, tiny_run):
     # an independent check of the pixel convention on real samples: the driven path is on drivable classes,
     # its mirror image (a left/right flip of the frame) is not
-    split = DatasetReader(tiny_run.dataset).split("test")
+    reader = DatasetReader(tiny_run.dataset)
+    split = reader.split("test")
     batch = split.get(np.arange(len(split)))
     gt = batch["waypoints"].astype(np.float64)
-    assert mt.per_sample_compliance(gt, batch["semantic"]).mean() > 0.9
+    res = reader.input_spec.semantic_resolution_m_per_px
+    assert mt.per_sample_compliance(gt, batch["semantic"], res).mean() > 0.9
     mirrored = gt * np.array([1.0, -1.0])
-    assert mt.per_sample_compliance(mirrored, batch["semantic"]).mean() < 0.8
+    assert mt.per_sample_compliance(mirrored, batch["semantic"], res).mean() < 0.8
     assert "Ground truth on drivable classes" in (evaluated / "metrics.md").read_text()
 
 

@@ -133,7 +133,9 @@ def _logsumexp(x: np.ndarray, axis: int) -> np.ndarray:
     return np.squeeze(m, axis=axis) + np.log(np.sum(np.exp(x - m), axis=axis))
 
 
-def _check_mixture(modes_xy: np.ndarray, modes_cov: np.ndarray, mode_probs: np.ndarray, gt: np.ndarray):
+def _check_mixture(
+    modes_xy: np.ndarray, modes_cov: np.ndarray, mode_probs: np.ndarray, gt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     modes = _check_xy("modes_xy", modes_xy, 4)
     cov = np.asarray(modes_cov, dtype=np.float64)
     probs = np.asarray(mode_probs, dtype=np.float64)
