@@ -191,7 +191,7 @@ for {train_summary.get("epochs_done", "?")} epochs; evaluated on the test split 
 {chr(10).join(_verdict(metrics))}
 
 Full figures: [`metrics.json`](metrics.json); per-sample predictions: [`predictions.npz`](predictions.npz)
-(`gt_xy_ego`, `pred_xy_ego`, `modes_xy_ego`, `mode_probs`, `sample_ids`); the training run: `run/`
+(`gt_xy_m`, `best_xy_m`, `modes_xy_m`, `mode_probs`, `sample_id`); the training run: `run/`
 (`config.yaml`, `checkpoints/`, `history.json`, TensorBoard logs in `run/tensorboard`).
 
 ## Figures

@@ -11,9 +11,10 @@ metrics.json (floats in metres unless named otherwise; None/null where a metric 
      "robustness": {"<perturbation>": {"perturbation": {...}, "n_samples", "metrics": {...},
                                        "nominal": {...}, "delta": {...}}}}
 
-predictions.npz: ``gt_xy_ego`` (N,H,2), ``pred_xy_ego`` (N,H,2), ``modes_xy_ego`` (N,K,H,2), ``mode_probs``
-(N,K), ``sample_ids`` (N,) int64 — ego frame, metres — plus ``manoeuvre`` (N,) uint8, ``modes_cov_ego``
-(N,K,H,2,2) and ``best_mode`` (N,) so that every metric but compliance can be recomputed from the file alone.
+predictions.npz (names of :mod:`tridentnet.batch`): ``gt_xy_m`` (N,H,2), ``best_xy_m`` (N,H,2), ``modes_xy_m``
+(N,K,H,2), ``mode_probs`` (N,K), ``sample_id`` (N,) int64 — ego frame, metres — plus ``manoeuvre`` (N,) uint8,
+``modes_cov_m2`` (N,K,H,2,2) and ``best_mode`` (N,) so that every metric but compliance can be recomputed from
+the file alone.
 """
 
 from __future__ import annotations
