@@ -86,6 +86,8 @@ class BuildConfig:
             raise TridentnetError(f"split seed must be a non-negative integer, got {self.split_seed!r}")
         if not 0.0 < self.test_fraction < 1.0:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
+        if not isinstance(self.input_spec, InputSpec):
+            raise TridentnetError(f"input_spec must be an InputSpec, got {type(self.input_spec).__name__}")
 
     def to_dict(self) -> dict:
         """The parameters as JSON-ready primitives (the shards' fingerprint; ``input_spec`` nested)."""
