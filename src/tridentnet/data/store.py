@@ -38,21 +38,23 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tridentnet import __version__
+from tridentnet.batch import ROUTE_POINT_COLUMNS
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.input_spec import InputSpec, input_spec_from_legacy
 from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name
 
 if TYPE_CHECKING:
     from tridentnet.data.build import BuildConfig
 
 FORMAT_NAME = "tridentnet-dataset"
-FORMAT_VERSION = 1
+#: 2 stores the input spec whole (``manifest["input_spec"]``); version 1 is read through ``input_spec_from_legacy``.
+FORMAT_VERSION = 2
 SAMPLE_ID_STRIDE = 1_000_000
 SHARD_ARRAYS = ("semantic", "plan", "route_points", "waypoints")
 SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz", "shard.json")
 FRAME_FIELDS = ("frame", "t_s", "pose_xy_m", "pose_yaw_rad", "gps_xy_m", "gps_yaw_rad", "speed_mps", "manoeuvre")
 SPLITS = ("train", "test")
-ROUTE_POINT_COLUMNS = ("x_m", "y_m", "valid", "crossing", "signal", "stop")
 
 
 def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -242,8 +244,17 @@ class DatasetReader:
         self.horizon = int(manifest["horizon"])
         self.spacing_m = float(manifest["spacing_m"])
         self.manoeuvre_names = tuple(manifest.get("manoeuvre_names", MANOEUVRE_NAMES))
+        if "input_spec" in manifest:
+            self._input_spec = InputSpec.from_dict(manifest["input_spec"], str(mpath))
+        else:  # a version-1 manifest: sizes and resolutions in its images / route_points sections
+            self._input_spec = input_spec_from_legacy(manifest, str(mpath))
         self._drive_index = {d["id"]: int(d["index"]) for d in manifest["drives"]}
         self._splits: dict[str, SplitView] = {}
+
+    @property
+    def input_spec(self) -> InputSpec:
+        """The sizes, resolutions and layouts of this dataset's inputs (``manifest["input_spec"]``)."""
+        return self._input_spec
 
     def _open_shard(self, drive_id: str) -> _Shard:
         sdir = self.root / "shards" / drive_id
@@ -467,31 +478,13 @@ def write_manifest(
         "horizon": cfg.horizon,
         "spacing_m": cfg.spacing_m,
         "world": world_info,
-        "build": asdict(cfg),
+        "build": {k: v for k, v in asdict(cfg).items() if k != "input_spec"},
+        "input_spec": cfg.input_spec.to_dict(),
         "images": {
-            "semantic": {
-                "shape_hw": [cfg.semantic_size_px] * 2,
-                "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2,
-                "pose": "precise",
-                "dtype": "uint8",
-                "values": "class ids (tridentnet.scene.classes)",
-            },
-            "plan": {
-                "shape_hw": [cfg.plan_size_px] * 2,
-                "resolution_m_per_px": cfg.plan_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.plan_size_px // 2] * 2,
-                "pose": "gps",
-                "dtype": "uint8",
-                "values": {"0": "background", "1": "road", "2": "route"},
-            },
+            "semantic": {"pose": "precise", "dtype": "uint8", "values": "class ids (tridentnet.scene.classes)"},
+            "plan": {"pose": "gps", "dtype": "uint8", "values": {"0": "background", "1": "road", "2": "route"}},
         },
-        "route_points": {
-            "n_each": cfg.route_points_each,
-            "spacing_m": cfg.route_points_spacing_m,
-            "columns": list(ROUTE_POINT_COLUMNS),
-            "pose": "gps",
-        },
+        "route_points": {"columns": list(ROUTE_POINT_COLUMNS), "pose": "gps"},
         "waypoints": {
             "frame": "ego (x forward, y left, rear axle)",
             "unit": "m",
