@@ -108,7 +108,9 @@ def read_window(path: Path) -> CommonRoadWindow:
     level = logging.getLogger("commonroad").level
     logging.getLogger("commonroad").setLevel(logging.ERROR)  # deprecation notes of 2020a files, per lanelet
     try:
-        scenario, _ = CommonRoadFileReader(str(path)).open()
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", module="commonroad")  # e.g. "Not a valid scenario ID" of a user's file
+            scenario, _ = CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # the reader raises whatever its XML walk hits
         raise InputFileError(path, f"not a readable CommonRoad scenario ({type(exc).__name__}: {exc})") from exc
     finally:
@@ -205,7 +207,7 @@ def speed_ratio(w: CommonRoadWindow) -> float | None:
         ok = np.diff(steps) == 1
         fd = np.hypot(*np.diff(xy, axis=0).T) / w.declared_dt_s
         v = 0.5 * (speed[1:] + speed[:-1])
-        sel = ok & (v > 1.0) & np.isfinite(v)
+        sel = ok & (v > 1.0) & np.isfinite(v) & np.isfinite(fd)
         ratios.append(fd[sel] / v[sel])
     r = np.concatenate(ratios) if ratios else np.zeros(0)
     return float(np.median(r)) if len(r) >= 10 else None
@@ -321,8 +323,8 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
     if dt_s is not None and not (np.isfinite(dt_s) and dt_s > 0):
         raise TridentnetError(f"--dt must be a positive number of seconds, got {dt_s}")
     files = find_files(paths)
-    bar = tqdm(files, desc="commonroad read", unit="file", file=sys.stderr, disable=not progress)
-    windows = [read_window(p) for p in bar]
+    with tqdm(files, desc="commonroad read", unit="file", file=sys.stderr, disable=not progress) as bar:
+        windows = [read_window(p) for p in bar]  # (the bar ends its line before an error is printed)
     by_rec: dict[str, list[CommonRoadWindow]] = {}
     for w in windows:
         by_rec.setdefault(w.recording, []).append(w)

@@ -584,9 +584,10 @@ def write_recording_world(
     all_xy = np.concatenate([rec.map.all_points_xy_m(), *[tr.xy_m for tr in sel.used]])
     frame = SourceFrame(rec.crs, 0.5 * (all_xy.min(axis=0) + all_xy.max(axis=0)), first)
     drives: list[DriveLog] = []
-    for tr in tqdm(sel.used, desc=f"{rec.source} drives", unit="track", file=sys.stderr, disable=not progress):
-        moved = AgentTrack(**{**tr.__dict__, "xy_m": rear_axle_xy_m(tr), "rear_axle": True})
-        drives.extend(track_to_drives(moved, frame, rec.name, seed))
+    with tqdm(sel.used, desc=f"{rec.source} drives", unit="track", file=sys.stderr, disable=not progress) as bar:
+        for tr in bar:
+            moved = AgentTrack(**{**tr.__dict__, "xy_m": rear_axle_xy_m(tr), "rear_axle": True})
+            drives.extend(track_to_drives(moved, frame, rec.name, seed))
     if not drives:
         raise InputFileError(first, "no track long enough for a drive (3 s and 5 m after splitting at jumps)")
     canvas = rasterise_recording_map(rec.map, frame, np.concatenate([d.xy_m for d in drives]), resolution_m_per_px)
