@@ -66,6 +66,18 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     )
     cr.set_defaults(func=_run_commonroad)
 
+    ia = sub.add_parser(
+        "interaction",
+        help="INTERACTION track CSVs with their scene's Lanelet2 map: every recorded vehicle a drive",
+        description="One world from the track files of one scene (not georeferenced: the scene's x/y are the "
+        "world's local frame).",
+    )
+    ia.add_argument("tracks", nargs="+", metavar="TRACKS.csv", help="vehicle_tracks_*.csv files of the scene")
+    ia.add_argument("--map", required=True, help="the scene's Lanelet2 map (.osm)")
+    ia.add_argument("--out", required=True, help="output world folder")
+    _recording_options(ia)
+    ia.set_defaults(func=_run_interaction)
+
 
 def _recording_options(p: argparse.ArgumentParser) -> None:
     """Options shared by the recording importers (see importers/recording.py)."""
@@ -127,6 +139,21 @@ def _run_commonroad(args: argparse.Namespace) -> int:
         finally:
             _print_warnings(caught)
     _print_recording_results(results, "CommonRoad")
+    return 0
+
+
+def _run_interaction(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.interaction import import_interaction
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = import_interaction(
+                args.tracks, args.map, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+            )
+        finally:
+            _print_warnings(caught)
+    _print_recording_results([result], "INTERACTION")
     return 0
 
 

@@ -6,7 +6,7 @@ What is read:
   left/right adjacency and its driving direction, line markings (``solid``, ``dashed``, their doubles and broad
   variants; ``no_marking`` and curbs are "no paint", ``unknown`` stays unknown), lanelet types (crosswalk and
   sidewalk lanelets paint those classes; intersection lanelets get no lane-change connectors) and road users
-  (a lanelet only for bicycles or pedestrians is not in the road graph; a lanelet whose ``userBidirectional``
+  (a lanelet only for bicycles or pedestrians is road surface but not in the road graph; one whose ``userBidirectional``
   holds a vehicle type is two-way); **stop lines** → lane marking. CommonRoad has no vegetation layer, and no
   sidewalk or crosswalk unless lanelets are typed so: those classes stay unknown;
 - **dynamic obstacles** → tracks: the initial state and the trajectory's states (position, orientation,
@@ -144,7 +144,7 @@ def read_window(path: Path) -> CommonRoadWindow:
         elif "SIDEWALK" in types:
             surface = "sidewalk"
         elif users and not users & (VEHICLE_USERS | {"PRIORITY_VEHICLE", "MOTORCYCLE"}):
-            surface = "other"  # bicycles / pedestrians only: paved, painted as road below, not routed
+            surface = "paved"  # bicycles / pedestrians only: road surface, not routed
         else:
             surface = "road"
         lane = MapLane(

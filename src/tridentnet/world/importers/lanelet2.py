@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,6 +41,7 @@ from tridentnet.world import dynamics
 from tridentnet.world.format import DriveLog, WorldManifest, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
+from tridentnet.world.importers.recording import MapLane, RecordingMap
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -147,18 +149,33 @@ def assemble_rings(ways: list[list[int]]) -> list[list[int]]:
     return rings
 
 
-def load_lanelet2(path: str | Path) -> Lanelet2Map:
-    """Read a Lanelet2 OSM XML file into the local frame around the centre of its nodes."""
+def load_lanelet2(
+    path: str | Path,
+    xy_from_latlon: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
+) -> Lanelet2Map:
+    """Read a Lanelet2 OSM XML file.
+
+    Args:
+        path: the map.
+        xy_from_latlon: (lat (N,), lon (N,)) degrees → (N, 2) metres: the frame to read the map into, e.g. a
+            dataset's own projection of a map that is not georeferenced. None: the local frame around the
+            centre of the file's nodes (then ``projection`` relates it to lat/lon; otherwise ``projection`` is
+            the identity frame at (0, 0), see :class:`~tridentnet.world.importers.recording.SourceFrame`).
+    """
     path = require_file(path, "Lanelet2 map")
     data = read_osm_xml(path)
     if not data.nodes:
         raise InputFileError(path, "no nodes: not an OSM/Lanelet2 file")
     ll = np.array(list(data.nodes.values()))
-    lat0 = 0.5 * (ll[:, 0].min() + ll[:, 0].max())
-    lon0 = 0.5 * (ll[:, 1].min() + ll[:, 1].max())
-    proj = LocalProjection(round(float(lat0), 7), round(float(lon0), 7))
     ids = np.fromiter(data.nodes.keys(), dtype=np.int64, count=len(data.nodes))
-    xy_all = proj.to_local(ll[:, 0], ll[:, 1])
+    if xy_from_latlon is None:
+        lat0 = 0.5 * (ll[:, 0].min() + ll[:, 0].max())
+        lon0 = 0.5 * (ll[:, 1].min() + ll[:, 1].max())
+        proj = LocalProjection(round(float(lat0), 7), round(float(lon0), 7))
+        xy_all = proj.to_local(ll[:, 0], ll[:, 1])
+    else:
+        proj = LocalProjection(0.0, 0.0)
+        xy_all = np.asarray(xy_from_latlon(ll[:, 0], ll[:, 1]), dtype=np.float64).reshape(-1, 2)
     node_xy = dict(zip(ids.tolist(), xy_all, strict=True))
     skipped = 0
 
@@ -407,3 +424,96 @@ def import_lanelet2(
     )
     write_world(out, manifest, canvas.to_semantic_map(), drives, osm_xml)
     return Path(out), [float(dynamics.arc_length_m(d.xy_m)[-1]) for d in drives]
+
+
+# ----------------------------------------------------------------------------------------------------------
+# As a recording's map (for importers of recorded tracks on a Lanelet2 map, e.g. INTERACTION)
+
+#: Painted line kinds of Lanelet2 line subtypes (``dashed_dashed`` is not in the Lanelet2 spec but harmless).
+LINE_KINDS = ("solid", "dashed", "solid_solid", "solid_dashed", "dashed_solid", "dashed_dashed")
+
+
+def _buffer(xy: FloatArray, width_m: float) -> FloatArray:
+    """A polyline (M, 2) widened into a polygon (2M, 2) ``width_m`` wide."""
+    return np.vstack([offset_polyline(xy, 0.5 * width_m), offset_polyline(xy, -0.5 * width_m)[::-1]])
+
+
+def pair_pedestrian_markings(lines: list[FloatArray], min_gap_m: float = 1.5, max_gap_m: float = 8.0) -> tuple:
+    """Pair the two painted edges of each crosswalk (``pedestrian_marking`` lines): nearly parallel
+    (|cos| > 0.9), their midpoints ``min_gap_m``–``max_gap_m`` apart across the lines and within half a line's
+    length along them; the closest pairs first. Returns (polygons (K, 2) of the pairs, the unpaired lines)."""
+    ok = [np.asarray(ln, dtype=np.float64) for ln in lines if len(ln) >= 2]
+    info = []
+    for ln in ok:
+        d = ln[-1] - ln[0]
+        length = float(np.linalg.norm(d))
+        info.append((ln.mean(axis=0), d / max(length, 1e-9), length))
+    cands = []
+    for i in range(len(ok)):
+        for j in range(i + 1, len(ok)):
+            (ci, ui, li), (cj, uj, lj) = info[i], info[j]
+            if abs(float(ui @ uj)) < 0.9:
+                continue
+            v = cj - ci
+            along = abs(float(v @ ui))
+            across = abs(float(ui[0] * v[1] - ui[1] * v[0]))
+            if min_gap_m <= across <= max_gap_m and along <= 0.5 * max(li, lj):
+                cands.append((across, i, j))
+    used: set[int] = set()
+    polys = []
+    for _, i, j in sorted(cands):
+        if i in used or j in used:
+            continue
+        used |= {i, j}
+        b = ok[j] if float(info[i][1] @ info[j][1]) > 0 else ok[j][::-1]
+        polys.append(np.vstack([ok[i], b[::-1]]))
+    return polys, [ln for k, ln in enumerate(ok) if k not in used]
+
+
+def to_recording_map(m: Lanelet2Map) -> RecordingMap:
+    """The Lanelet2 map as a :class:`~tridentnet.world.importers.recording.RecordingMap` (same frame).
+
+    Surfaces as in :func:`rasterise` (road/highway/bus lanelets routed; bicycle and emergency lanes paved;
+    crosswalk and zebra-bounded lanelets crosswalk; walkway lanelets sidewalk); areas: vegetation, walkway
+    (sidewalk), parking (road); crosswalks also from zebra markings (0.5 m) and from pairs of
+    ``pedestrian_marking`` lines (the edges of a crosswalk; an unpaired one is painted 0.5 m wide); painted lines
+    from ``line_thin`` / ``line_thick`` ways by subtype and from stop lines. A layer the map has none of is
+    None (its class stays unknown).
+    """
+    lanes: dict[str, MapLane] = {}
+    for k, ln in sorted(m.lanelets.items()):
+        if ln.subtype == "crosswalk" or (ln.left_type == "zebra_marking" and ln.right_type == "zebra_marking"):
+            surface = "crosswalk"
+        elif ln.subtype == "walkway":
+            surface = "sidewalk"
+        elif ln.subtype in DRIVABLE_SUBTYPES:
+            surface = "road"
+        elif ln.subtype in ROAD_SUBTYPES:
+            surface = "paved"
+        else:
+            surface = "other"
+        lanes[str(k)] = MapLane(str(k), ln.left_xy, ln.right_xy, surface=surface, one_way=ln.one_way)
+    succ, _ = routing_graph(m)
+    for d, bs in succ.items():
+        if not d.reverse:
+            lanes[str(d.id)].successors = sorted({str(b.id) for b in bs if not b.reverse})
+    crosswalks = [_buffer(xy, ZEBRA_WIDTH_M) for t, _, xy in m.lines if t == "zebra_marking" and len(xy) >= 2]
+    paired, single = pair_pedestrian_markings([xy for t, _, xy in m.lines if t == "pedestrian_marking"])
+    crosswalks += paired + [_buffer(xy, ZEBRA_WIDTH_M) for xy in single]
+    extra_lines = []
+    for ltype, sub, xy in m.lines:
+        if ltype == "stop_line":
+            extra_lines.append((xy, "solid", LINE_WIDTH_M["stop_line"]))
+        elif ltype in ("line_thin", "line_thick") and sub in LINE_KINDS:
+            extra_lines.append((xy, sub, LINE_WIDTH_M[ltype]))
+    has_crosswalk = bool(crosswalks) or any(ln.surface == "crosswalk" for ln in lanes.values())
+    walk = m.areas.get("walkway", [])
+    return RecordingMap(
+        lanes=lanes,
+        road_areas_xy_m=list(m.areas.get("parking", [])),
+        crosswalks_xy_m=crosswalks if has_crosswalk else None,
+        sidewalks_xy_m=walk if walk or any(ln.surface == "sidewalk" for ln in lanes.values()) else None,
+        vegetation_xy_m=m.areas.get("vegetation") or None,
+        extra_lines=extra_lines,
+        dash_m=DASH_M,
+    )

@@ -47,7 +47,7 @@ from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
 from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
-from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
+from tridentnet.world.importers.osm_export import RoadLine, build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
 
 FloatArray = npt.NDArray[np.float64]
@@ -74,8 +74,9 @@ MARK_KINDS = (
 MARK_WIDTH_M = 0.15
 BROAD_MARK_WIDTH_M = 0.3
 DOUBLE_OFFSET_M = 0.15
-#: Lane surfaces, each painted as its class.
-SURFACES = {"road": classes.ROAD, "crosswalk": classes.CROSSWALK, "sidewalk": classes.SIDEWALK}
+#: Lane surfaces, each painted as its class: ``road`` lanes are driven (road graph, drives), ``paved`` ones (bicycle
+#: lanes, shoulders) are road surface but not routed.
+SURFACES = {"road": classes.ROAD, "paved": classes.ROAD, "crosswalk": classes.CROSSWALK, "sidewalk": classes.SIDEWALK}
 
 
 class ImportDataWarning(UserWarning):
@@ -100,7 +101,8 @@ class MapLane:
         successors: ids of the lanes that follow it.
         left_neighbor: id of the lane to its left, if any; ``left_same_direction`` whether it runs the same way.
         right_neighbor: likewise to the right.
-        surface: ``road`` (vehicles drive on it), ``crosswalk``, ``sidewalk``, or ``other`` (not painted).
+        surface: ``road`` (vehicles drive on it), ``paved`` (road surface, not routed), ``crosswalk``, ``sidewalk``,
+            or ``other`` (not painted).
         is_intersection: the lane lies inside an intersection (no lane-change connectors there).
         one_way: False when vehicles drive it both ways.
     """
@@ -149,7 +151,7 @@ class RecordingMap:
     def classes_mapped(self) -> list[str]:
         """The class names this map really provides (in class-id order)."""
         out = []
-        if any(ln.surface == "road" for ln in self.lanes.values()) or self.road_areas_xy_m:
+        if any(ln.surface in ("road", "paved") for ln in self.lanes.values()) or self.road_areas_xy_m:
             out.append("road")
         marks = [m for ln in self.lanes.values() for m in (ln.left_mark, ln.right_mark)]
         if any(m != "unknown" for m in marks) or self.extra_lines:
@@ -217,6 +219,11 @@ class Recording:
     dt_s: float | None = None
     notes: str = ""
     extra: dict = field(default_factory=dict)
+    #: the map's file when it is not ``files[0]`` (named in map errors)
+    map_file: Path | None = None
+    #: road lines (source frame) to export instead of :func:`recording_road_lines` of the map, e.g. the routing
+    #: graph of a Lanelet2 map with its two-way lanelets.
+    road_lines: list[RoadLine] | None = None
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -393,10 +400,12 @@ def track_to_drives(
     seed: int,
     min_drive_s: float = 3.0,
     min_drive_m: float = 5.0,
+    start_times: dict[str, float] | None = None,
 ) -> list[DriveLog]:
     """The drives of one track: split at pose jumps, resampled to 10 Hz, moved to the local frame, given
     GPS-grade noise; destination = the last pose. Parts shorter than ``min_drive_s`` or ``min_drive_m`` are
-    dropped (with a warning when a split made them). ``tr.xy_m`` must already be rear-axle positions."""
+    dropped (with a warning when a split made them). ``tr.xy_m`` must already be rear-axle positions.
+    ``start_times`` (if given) receives each drive's start on the recording's clock (s), by drive id."""
     drives = []
     label = f"{name} track {tr.track_id}"
     parts = split_at_jumps(tr.t_s, tr.xy_m, tr.yaw_rad, label)
@@ -418,6 +427,8 @@ def track_to_drives(
         did = safe_id(f"{name}_{tr.track_id}" + (f"_p{k}" if len(parts) > 1 else ""))
         gps_xy, gps_yaw = dynamics.gps_noise(xy, yaw, drive_rng(seed, did))
         drives.append(DriveLog(did, t, xy, yaw, speed, gps_xy, gps_yaw, xy[-1].copy()))
+        if start_times is not None:
+            start_times[did] = round(float(tr.t_s[sl][0]), 6)
     return drives
 
 
@@ -487,7 +498,8 @@ def rasterise_recording_map(
     canvas.fill_polygons(local(m.vegetation_xy_m), classes.VEGETATION)
     layers = {"sidewalk": m.sidewalks_xy_m, "road": m.road_areas_xy_m, "crosswalk": m.crosswalks_xy_m}
     for surface, areas in layers.items():
-        polys = [frame.to_local(ln.polygon_xy_m) for ln in lanes if ln.surface == surface] + local(areas)
+        kinds = ("road", "paved") if surface == "road" else (surface,)
+        polys = [frame.to_local(ln.polygon_xy_m) for ln in lanes if ln.surface in kinds] + local(areas)
         canvas.fill_polygons(polys, SURFACES[surface])
     drawn: set[bytes] = set()
     lines = [(b, k, None) for ln in lanes for b, k in ((ln.left_xy_m, ln.left_mark), (ln.right_xy_m, ln.right_mark))]
@@ -495,11 +507,12 @@ def rasterise_recording_map(
     for bound, kind, width in lines:
         key = np.round(bound, 2).tobytes()  # a bound shared by two lanes is drawn once
         rkey = np.round(bound[::-1], 2).tobytes()
-        if key in drawn or rkey in drawn:
+        paint = mark_lines(kind)
+        if not paint or key in drawn or rkey in drawn:
             continue
         drawn.add(key)
         xy = frame.to_local(bound)
-        for off, dashed, broad in mark_lines(kind):
+        for off, dashed, broad in paint:
             w = width if width is not None else (BROAD_MARK_WIDTH_M if broad else MARK_WIDTH_M)
             canvas.draw_polyline(
                 offset_polyline(xy, off) if off else xy, classes.LANE_MARKING, w, m.dash_m if dashed else None
@@ -573,7 +586,7 @@ def write_recording_world(
     first = rec.files[0] if rec.files else Path(rec.name)
     road_lanes = [ln for ln in rec.map.lanes.values() if ln.surface == "road"]
     if not road_lanes:
-        raise InputFileError(first, "no drivable lanes (lanelets) in the map")
+        raise InputFileError(rec.map_file or first, "no drivable lanes (lanelets) in the map")
     for tr in rec.tracks:
         check_track(tr)
     sel = select_tracks(rec.tracks, agents, min_track_m)
@@ -584,15 +597,23 @@ def write_recording_world(
     all_xy = np.concatenate([rec.map.all_points_xy_m(), *[tr.xy_m for tr in sel.used]])
     frame = SourceFrame(rec.crs, 0.5 * (all_xy.min(axis=0) + all_xy.max(axis=0)), first)
     drives: list[DriveLog] = []
+    start_times: dict[str, float] = {}
     with tqdm(sel.used, desc=f"{rec.source} drives", unit="track", file=sys.stderr, disable=not progress) as bar:
         for tr in bar:
             moved = AgentTrack(**{**tr.__dict__, "xy_m": rear_axle_xy_m(tr), "rear_axle": True})
-            drives.extend(track_to_drives(moved, frame, rec.name, seed))
+            drives.extend(track_to_drives(moved, frame, rec.name, seed, start_times=start_times))
     if not drives:
         raise InputFileError(first, "no track long enough for a drive (3 s and 5 m after splitting at jumps)")
     canvas = rasterise_recording_map(rec.map, frame, np.concatenate([d.xy_m for d in drives]), resolution_m_per_px)
+    if rec.road_lines is not None:
+        lines = [
+            RoadLine(frame.to_local(ln.xy_m), ln.start_key, ln.end_key, ln.oneway, ln.highway, ln.name)
+            for ln in rec.road_lines
+        ]
+    else:
+        lines = recording_road_lines(rec.map, frame)
     osm_xml = build_osm_xml(
-        recording_road_lines(rec.map, frame),
+        lines,
         frame.projection,
         np.random.default_rng([seed, *rec.name.encode()]),
         source=f"tridentnet-{rec.source}",
@@ -630,6 +651,8 @@ def write_recording_world(
             "tracks_used_by_type": dict(sorted(types.items())),
             "tracks_skipped": dict(sorted(sel.skipped.items())),
             "rear_axle_behind_centre_fraction": REAR_AXLE_BEHIND_CENTRE,
+            # drive id → its first pose's time on the recording's clock (s), for splits by time in a recording
+            "drive_start_s": start_times,
             **rec.extra,
         },
     )
