@@ -12,8 +12,8 @@ What is read:
   coordinates of (0, 0)); the same projection brings them back to the tracks' frame (the tracks lie 0.5 m
   from the lanelet centre lines this way, 0.8 m with a transverse Mercator at (0, 0)).
 
-The world's local frame is the scene's x/y (not georeferenced; stated in the manifest). The routing graph of
-``roads.osm`` is the Lanelet2 map's (:func:`~tridentnet.world.importers.lanelet2.road_lines`).
+The world's local frame is the scene's x/y (not georeferenced; stated in the manifest). ``roads.osm`` is made
+from the lanelets' successors (shared nodes, or ends within 1 m) and same-direction neighbours.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy.typing as npt
 from pyproj import Proj
 
 from tridentnet.errors import InputFileError, require_file
-from tridentnet.world.importers.lanelet2 import load_lanelet2, road_lines, to_recording_map
+from tridentnet.world.importers.lanelet2 import load_lanelet2, to_recording_map
 from tridentnet.world.importers.recording import (
     AgentTrack,
     Recording,
@@ -127,6 +127,5 @@ def import_interaction(
         dt_s=float(np.median(dts)) if len(dts) else None,
         notes=f"INTERACTION scene {map_path.stem} (research use, non-commercial); Lanelet2 map.",
         extra={"map_file": str(map_path), "track_files": [str(p) for p in files], "n_lanelets": len(lmap.lanelets)},
-        road_lines=road_lines(lmap),
     )
     return write_recording_world(rec, out, agents, min_track_m, seed, progress=progress)

@@ -102,6 +102,7 @@ class Lanelet:
     left_way: int
     right_way: int
     right_reversed: bool
+    left_reversed: bool
     left_type: str
     right_type: str
 
@@ -120,6 +121,23 @@ class Lanelet2Map:
     areas: dict[str, list[FloatArray]]  # multipolygon subtype → outer rings (M, 2)
     lines: list[tuple[str, str, FloatArray]]  # (type, subtype, (M, 2)) of every way
     skipped: int = 0
+
+
+def middle_point(xy_m: FloatArray) -> FloatArray:
+    """The middle vertex of a polyline (M, 2) with more than two points, else the mean of its ends (Lanelet2's)."""
+    return xy_m[len(xy_m) // 2] if len(xy_m) > 2 else 0.5 * (xy_m[0] + xy_m[-1])
+
+
+def signed_distance_m(line_xy_m: FloatArray, p_xy_m: FloatArray) -> float:
+    """Distance (m) from ``p`` to the polyline (M, 2), positive when ``p`` lies to its left (nearest segment)."""
+    a, b = line_xy_m[:-1], line_xy_m[1:]
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", p_xy_m - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-18), 0.0, 1.0)
+    q = a + t[:, None] * d
+    dist = np.hypot(*(p_xy_m - q).T)
+    i = int(np.argmin(dist))
+    side = d[i, 0] * (p_xy_m[1] - a[i, 1]) - d[i, 1] * (p_xy_m[0] - a[i, 0])
+    return float(dist[i] if side > 0 else -dist[i])
 
 
 def assemble_rings(ways: list[list[int]]) -> list[list[int]]:
@@ -212,11 +230,14 @@ def load_lanelet2(
             if lxy is None or rxy is None or len(lxy) < 2 or len(rxy) < 2:
                 skipped += 1
                 continue
-            same = np.linalg.norm(lxy[0] - rxy[0]) + np.linalg.norm(lxy[-1] - rxy[-1])
-            flipped = np.linalg.norm(lxy[0] - rxy[-1]) + np.linalg.norm(lxy[-1] - rxy[0])
-            rev = bool(flipped < same)
+            # Lanelet2's own rule (lanelet2_core geometry::align): the left bound is inverted unless the right
+            # bound's middle lies to its right, then the right bound unless the left's middle lies to its left.
+            left_rev = bool(signed_distance_m(lxy, middle_point(rxy)) >= 0.0)
+            if left_rev:
+                lxy, ln_ = lxy[::-1], list(ln_)[::-1]
+            rev = bool(signed_distance_m(rxy, middle_point(lxy)) <= 0.0)
             if rev:
-                rxy, rn = rxy[::-1], rn[::-1]
+                rxy, rn = rxy[::-1], list(rn)[::-1]
             subtype = tags.get("subtype", "road")
             ow = tags.get("one_way", "yes" if subtype in ("road", "highway", "bus_lane") else "no")
             lanelets[rid] = Lanelet(
@@ -230,6 +251,7 @@ def load_lanelet2(
                 roles["left"],
                 roles["right"],
                 rev,
+                left_rev,
                 lt.get("type", ""),
                 rt.get("type", ""),
             )
@@ -335,7 +357,7 @@ def road_lines(m: Lanelet2Map) -> list:
     pairs = []
     by_right = {(ln.right_way, ln.right_reversed): k for k, ln in m.lanelets.items() if k in centres}
     for k, ln in m.lanelets.items():
-        nb = by_right.get((ln.left_way, False))  # a lanelet whose right bound is my left bound, same direction
+        nb = by_right.get((ln.left_way, ln.left_reversed))  # its right bound is my left bound, same direction
         if k in centres and nb is not None and nb != k and ln.one_way and m.lanelets[nb].one_way:
             pairs.append((str(k), str(nb)))
     hw = {str(k): ("primary" if m.lanelets[k].subtype == "highway" else "residential") for k in centres}
@@ -429,6 +451,8 @@ def import_lanelet2(
 # ----------------------------------------------------------------------------------------------------------
 # As a recording's map (for importers of recorded tracks on a Lanelet2 map, e.g. INTERACTION)
 
+#: Lanelets whose ends lie this close (m) are joined when they share no nodes.
+JOIN_GAP_M = 1.0
 #: Painted line kinds of Lanelet2 line subtypes (``dashed_dashed`` is not in the Lanelet2 spec but harmless).
 LINE_KINDS = ("solid", "dashed", "solid_solid", "solid_dashed", "dashed_solid", "dashed_dashed")
 
@@ -493,10 +517,26 @@ def to_recording_map(m: Lanelet2Map) -> RecordingMap:
         else:
             surface = "other"
         lanes[str(k)] = MapLane(str(k), ln.left_xy, ln.right_xy, surface=surface, one_way=ln.one_way)
-    succ, _ = routing_graph(m)
+    succ, centres = routing_graph(m)
     for d, bs in succ.items():
         if not d.reverse:
             lanes[str(d.id)].successors = sorted({str(b.id) for b in bs if not b.reverse})
+    # Lanelets that meet without sharing nodes (maps drawn by hand): B follows A when A's centre line ends
+    # within JOIN_GAP_M of where B's begins, heading within 45 degrees.
+    ends = {k: (c[-1], c[-1] - c[max(len(c) - 3, 0)], c[0], c[min(2, len(c) - 1)] - c[0]) for k, c in centres.items()}
+    for a, (ea, ta, _, _) in ends.items():
+        for b, (_, _, sb, tb) in ends.items():
+            if a == b or str(b) in lanes[str(a)].successors or np.hypot(*(ea - sb)) > JOIN_GAP_M:
+                continue
+            if float(ta @ tb) > np.cos(np.pi / 4) * np.linalg.norm(ta) * np.linalg.norm(tb):
+                lanes[str(a)].successors.append(str(b))
+    # same-direction neighbours: one's left bound is the other's right bound, the same way round
+    by_right = {(ln.right_way, ln.right_reversed): k for k, ln in m.lanelets.items()}
+    for k, ln in m.lanelets.items():
+        nb = by_right.get((ln.left_way, ln.left_reversed))
+        if nb is not None and nb != k:
+            lanes[str(k)].left_neighbor, lanes[str(k)].left_same_direction = str(nb), True
+            lanes[str(nb)].right_neighbor, lanes[str(nb)].right_same_direction = str(k), True
     crosswalks = [_buffer(xy, ZEBRA_WIDTH_M) for t, _, xy in m.lines if t == "zebra_marking" and len(xy) >= 2]
     paired, single = pair_pedestrian_markings([xy for t, _, xy in m.lines if t == "pedestrian_marking"])
     crosswalks += paired + [_buffer(xy, ZEBRA_WIDTH_M) for xy in single]

@@ -96,6 +96,7 @@ def build_osm_xml(
     coarsen_tol_m: float = 1.0,
     offset: bool = True,
     source: str = "tridentnet",
+    offset_scale: float = 1.0,
 ) -> str:
     """OSM XML (version 0.6) of the road lines, coarsened and offset like real OSM.
 
@@ -105,6 +106,8 @@ def build_osm_xml(
         rng: random generator for the offset field.
         coarsen_tol_m: Douglas–Peucker tolerance, metres.
         offset: apply the offset field (False: nodes on the true centre lines, for tests).
+        offset_scale: the field's displacements are multiplied by this (lane-level graphs of recorded traffic
+            use 0.5: a road-scale 1.5–2 m shift puts a lane's centre line onto its neighbour's).
         source: value of each way's ``tridentnet:source`` tag.
 
     Returns:
@@ -133,7 +136,7 @@ def build_osm_xml(
         ways.append((refs, ln))
     xy = np.asarray(node_xy, dtype=np.float64).reshape(-1, 2)
     if field is not None and len(xy):
-        xy = xy + field(xy)
+        xy = xy + offset_scale * field(xy)
     latlon = projection.to_latlon(xy) if len(xy) else np.zeros((0, 2))
     out = ["<?xml version='1.0' encoding='UTF-8'?>", f"<osm version='0.6' generator={quoteattr(source)}>"]
     for i, (lat, lon) in enumerate(latlon, start=1):

@@ -47,7 +47,7 @@ from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
 from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
-from tridentnet.world.importers.osm_export import RoadLine, build_osm_xml, centre_line, lane_graph_lines
+from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
 
 FloatArray = npt.NDArray[np.float64]
@@ -58,6 +58,9 @@ VEHICLE_TYPES = ("car", "truck", "bus")
 REAR_AXLE_BEHIND_CENTRE = {"car": 0.3, "truck": 0.25, "bus": 0.25}
 #: A track that never leaves a circle of this radius (m) around its mean position is a parked vehicle.
 PARKED_RADIUS_M = 2.0
+#: roads.osm is lane-level here: its OSM-like displacement (``osm_export``) is halved to 0.25–1.5 m, because the
+#: full 1.5–2 m shift moves a lane's centre line onto its neighbour's and routes start on the wrong lane.
+OSM_OFFSET_SCALE = 0.5
 #: Line-marking kinds of :class:`MapLane` (source formats map their own names onto these).
 MARK_KINDS = (
     "solid",
@@ -221,9 +224,6 @@ class Recording:
     extra: dict = field(default_factory=dict)
     #: the map's file when it is not ``files[0]`` (named in map errors)
     map_file: Path | None = None
-    #: road lines (source frame) to export instead of :func:`recording_road_lines` of the map, e.g. the routing
-    #: graph of a Lanelet2 map with its two-way lanelets.
-    road_lines: list[RoadLine] | None = None
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -605,18 +605,12 @@ def write_recording_world(
     if not drives:
         raise InputFileError(first, "no track long enough for a drive (3 s and 5 m after splitting at jumps)")
     canvas = rasterise_recording_map(rec.map, frame, np.concatenate([d.xy_m for d in drives]), resolution_m_per_px)
-    if rec.road_lines is not None:
-        lines = [
-            RoadLine(frame.to_local(ln.xy_m), ln.start_key, ln.end_key, ln.oneway, ln.highway, ln.name)
-            for ln in rec.road_lines
-        ]
-    else:
-        lines = recording_road_lines(rec.map, frame)
     osm_xml = build_osm_xml(
-        lines,
+        recording_road_lines(rec.map, frame),
         frame.projection,
         np.random.default_rng([seed, *rec.name.encode()]),
         source=f"tridentnet-{rec.source}",
+        offset_scale=OSM_OFFSET_SCALE,
     )
     mapped = rec.map.classes_mapped()
     digest = hashlib.sha256("\n".join(sorted(p.name for p in rec.files)).encode()).hexdigest()[:12]
