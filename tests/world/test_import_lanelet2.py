@@ -190,3 +190,38 @@ def test_drives_deterministic_in_seed(shared_data):
         np.testing.assert_array_equal(x.xy_m, y.xy_m)
         np.testing.assert_array_equal(x.gps_xy_m, y.gps_xy_m)
     assert not np.array_equal(a[0].xy_m[:10], c[0].xy_m[:10]) or len(a[0]) != len(c[0])
+
+
+@pytest.mark.parametrize(
+    ("rel", "max_successor_differences"),
+    [
+        ("interaction/DR_USA_Intersection_EP0/DR_USA_Intersection_EP0.osm", 0),
+        ("lanelet2/karlsruhe_mapping_example.osm", 4),
+        ("commonroad/SinD/sind_tianjin_lanelet2.osm", 0),
+    ],
+)
+def test_reader_agrees_with_official_lanelet2_bindings(shared_data, rel, max_successor_differences):
+    """The hand-written reader against the official bindings (lanelet2 on PyPI): bound orientation of every
+    lanelet, and the routing graph's successors of every drivable lanelet (measured: equal on EP0 and SinD; the
+    official graph finds 4 more successors on Karlsruhe, of 328 lanelets)."""
+    lanelet2 = pytest.importorskip("lanelet2")
+    from lanelet2.io import Origin
+    from lanelet2.projection import UtmProjector
+
+    path = shared_data(rel)
+    ours = load_lanelet2(path)
+    ref = lanelet2.io.load(str(path), UtmProjector(Origin(0.0, 0.0)))
+    rules = lanelet2.traffic_rules.create(
+        lanelet2.traffic_rules.Locations.Germany, lanelet2.traffic_rules.Participants.Vehicle
+    )
+    graph = lanelet2.routing.RoutingGraph(ref, rules)
+    succ, _ = routing_graph(ours)
+    n = differ = 0
+    for ll in ref.laneletLayer:
+        mine = ours.lanelets[ll.id]
+        assert mine.left_reversed == ll.leftBound.inverted() and mine.right_reversed == ll.rightBound.inverted()
+        d = DirectedLanelet(ll.id, False)
+        if d in succ and rules.canPass(ll):
+            n += 1
+            differ += {b.id for b in succ[d] if not b.reverse} != {x.id for x in graph.following(ll)}
+    assert n >= 50 and differ <= max_successor_differences
