@@ -303,3 +303,12 @@ def test_dataset_spacing_rule_on_av2_world(shared_data, tmp_path):
         assert np.all(np.hypot(*(wp - prev).transpose(2, 0, 1)) >= 3.0 - 1e-3)
         n += len(view)
     assert n > 0  # a 75 m drive: only its first ~40 m have 30 m of future
+
+
+def test_cli_agents_option(shared_data, tmp_path):
+    """``--agents vehicles`` (the default, as for every recording importer) takes the AV and the moving
+    vehicles; ``--agents ego`` the AV only."""
+    folder, _ = make_scenario(shared_data, tmp_path / "scen")
+    assert run_cli(["world", "import", "av2", str(folder), "--out", str(tmp_path / "v")]) == 0
+    assert run_cli(["world", "import", "av2", str(folder), "--out", str(tmp_path / "e"), "--agents", "ego"]) == 0
+    assert len(World(tmp_path / "v").drive_ids()) == 2 and len(World(tmp_path / "e").drive_ids()) == 1

@@ -28,10 +28,17 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--out", required=True, help="output world folder")
     a.add_argument("--osm", default=None, help="use this real OSM extract as roads.osm instead of the lane graph")
     a.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: the AV and every moving vehicle/bus track of a scenario; ego: the AV only (default "
+        "vehicles; sensor logs hold the AV only)",
+    )
+    a.add_argument(
         "--tracks",
         choices=("ego", "all"),
-        default="ego",
-        help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)",
+        default=None,
+        help="older spelling of --agents (all = vehicles); overrides it when given",
     )
     a.add_argument(
         "--min-track-m",
@@ -117,7 +124,12 @@ def _run_av2(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_av2(
-                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
+                args.path,
+                args.out,
+                osm=args.osm,
+                tracks=args.tracks or ("ego" if args.agents == "ego" else "all"),
+                seed=args.seed,
+                min_track_m=args.min_track_m,
             )
         finally:
             _print_warnings(caught)
