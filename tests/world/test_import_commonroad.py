@@ -266,3 +266,20 @@ def test_real_mona_windows_georeferenced(shared_data, tmp_path):
     assert np.all((ll > [48.170, 11.585]) & (ll < [48.180, 11.600]))  # MONA: 48.1736-48.1772 N, 11.589-11.597 E
     on = np.concatenate([np.isin(world.semantic_map.lookup(d.xy_m), classes.DRIVABLE_CLASSES) for d in drives])
     assert on.mean() > 0.97
+
+
+def test_real_sind_with_its_lanelet2_map(shared_data, tmp_path):
+    """SinD's own Lanelet2 map (local x/y stored as lat/lon, UTM around (0, 0)) replaces the scenario's lanelets:
+    crosswalks and painted lines come with it, in the same frame as the tracks."""
+    folder = shared_data("commonroad/SinD")
+    files = [folder / "CHN_SIND-7281_1_T-75.cr.xml"]
+    with pytest.warns(ImportDataWarning):
+        (res,) = import_commonroad(
+            files, tmp_path / "w", lanelet2_map=folder / "sind_tianjin_lanelet2.osm", progress=False
+        )
+    world = World(res.path)
+    assert world.manifest.classes_mapped == ["road", "lane_marking", "crosswalk"]
+    counts = np.bincount(world.semantic_map.class_ids.ravel(), minlength=classes.NUM_CLASSES)
+    assert counts[classes.CROSSWALK] > 5000  # four 6 m x 26 m crosswalks at 0.2 m/px
+    on = np.concatenate([np.isin(world.semantic_map.lookup(d.xy_m), classes.DRIVABLE_CLASSES) for d in world.drives()])
+    assert on.mean() > 0.97

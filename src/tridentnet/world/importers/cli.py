@@ -71,6 +71,13 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="time step in seconds, overriding the declared one and the one measured from the data",
     )
+    cr.add_argument(
+        "--lanelet2-map",
+        default=None,
+        metavar="MAP.osm",
+        help="a Lanelet2 map of the same place to use instead of the scenarios' lanelets (e.g. SinD's own map, "
+        "with crosswalks and painted lines)",
+    )
     cr.set_defaults(func=_run_commonroad)
 
     ia = sub.add_parser(
@@ -146,7 +153,13 @@ def _run_commonroad(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_commonroad(
-                args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, dt_s=args.dt, seed=args.seed
+                args.paths,
+                args.out,
+                agents=args.agents,
+                min_track_m=args.min_track_m,
+                dt_s=args.dt,
+                seed=args.seed,
+                lanelet2_map=args.lanelet2_map,
             )
         finally:
             _print_warnings(caught)

@@ -41,9 +41,11 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from pyproj import CRS, Transformer
 from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.world.importers.lanelet2 import load_lanelet2, to_recording_map, utm_origin_xy_from_latlon
 from tridentnet.world.importers.recording import (
     AgentTrack,
     ImportDataWarning,
@@ -51,6 +53,7 @@ from tridentnet.world.importers.recording import (
     Recording,
     RecordingImportResult,
     RecordingMap,
+    horizontal_crs,
     write_recording_world,
 )
 
@@ -389,6 +392,21 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
     return out
 
 
+def lanelet2_map_for(rec: Recording, path: Path) -> RecordingMap:
+    """A Lanelet2 map of the recording's place in its source frame: through the recording's CRS when it is
+    georeferenced, else as a local map (Lanelet2 ``UtmProjector`` at (0, 0), as SinD's map is stored)."""
+    if rec.crs is None:
+        to_xy = utm_origin_xy_from_latlon
+    else:
+        tf = Transformer.from_crs("EPSG:4326", CRS.from_user_input(horizontal_crs(rec.crs)), always_xy=True)
+
+        def to_xy(lat: FloatArray, lon: FloatArray) -> FloatArray:
+            x, y = tf.transform(lon, lat)
+            return np.column_stack([x, y])
+
+    return to_recording_map(load_lanelet2(path, to_xy))
+
+
 def import_commonroad(
     paths: list[str | Path],
     out: str | Path,
@@ -396,10 +414,20 @@ def import_commonroad(
     min_track_m: float = 20.0,
     dt_s: float | None = None,
     seed: int = 0,
+    lanelet2_map: str | Path | None = None,
     progress: bool = True,
 ) -> list[RecordingImportResult]:
-    """Import CommonRoad files/folders: one world per recording, at ``out`` (one) or ``out/<recording>``."""
+    """Import CommonRoad files/folders: one world per recording, at ``out`` (one) or ``out/<recording>``.
+
+    ``lanelet2_map``: a Lanelet2 map of the same place to use instead of the scenarios' lanelet networks (e.g.
+    SinD's own map, which has crosswalks, zebra and painted lines; read by :func:`lanelet2_map_for`).
+    """
     recs = read_recordings(paths, dt_s, progress)
+    if lanelet2_map is not None:
+        for rec in recs:
+            rec.map = lanelet2_map_for(rec, Path(lanelet2_map))
+            rec.map_file = Path(lanelet2_map)
+            rec.extra["lanelet2_map"] = str(lanelet2_map)
     results = []
     for rec in recs:
         world_dir = Path(out) if len(recs) == 1 else Path(out) / rec.name

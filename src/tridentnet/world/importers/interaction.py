@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from pyproj import Proj
 
 from tridentnet.errors import InputFileError, require_file
 from tridentnet.world.importers.lanelet2 import load_lanelet2, to_recording_map
+from tridentnet.world.importers.lanelet2 import utm_origin_xy_from_latlon as xy_from_latlon
 from tridentnet.world.importers.recording import (
     AgentTrack,
     Recording,
@@ -37,14 +37,6 @@ FloatArray = npt.NDArray[np.float64]
 
 COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width")
 AGENT_TYPES = {"car": "car", "truck": "truck", "bus": "bus", "truck_bus": "truck"}
-
-
-def xy_from_latlon(lat_deg: FloatArray, lon_deg: FloatArray) -> FloatArray:
-    """INTERACTION map lat/lon → the scene's x/y (m): UTM zone 31 (that of (0, 0)) minus the UTM of (0, 0)."""
-    utm = Proj(proj="utm", zone=31, ellps="WGS84")
-    e0, n0 = utm(0.0, 0.0)
-    e, n = utm(np.asarray(lon_deg, dtype=np.float64), np.asarray(lat_deg, dtype=np.float64))
-    return np.column_stack([np.asarray(e) - e0, np.asarray(n) - n0])
 
 
 def read_tracks(path: str | Path) -> list[AgentTrack]:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from pyproj import Proj
 from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
@@ -121,6 +122,16 @@ class Lanelet2Map:
     areas: dict[str, list[FloatArray]]  # multipolygon subtype → outer rings (M, 2)
     lines: list[tuple[str, str, FloatArray]]  # (type, subtype, (M, 2)) of every way
     skipped: int = 0
+
+
+def utm_origin_xy_from_latlon(lat_deg: FloatArray, lon_deg: FloatArray) -> FloatArray:
+    """Lat/lon of a Lanelet2 map that stores local x/y (INTERACTION, SinD) → those x/y, metres: Lanelet2's
+    ``UtmProjector`` around (0, 0), i.e. UTM zone 31 minus the UTM coordinates of (0, 0), as the datasets' tools
+    wrote them (SinD's map then meets its CommonRoad lanelets' extremes to 0.1 mm)."""
+    utm = Proj(proj="utm", zone=31, ellps="WGS84")
+    e0, n0 = utm(0.0, 0.0)
+    e, n = utm(np.asarray(lon_deg, dtype=np.float64), np.asarray(lat_deg, dtype=np.float64))
+    return np.column_stack([np.asarray(e) - e0, np.asarray(n) - n0])
 
 
 def middle_point(xy_m: FloatArray) -> FloatArray:
