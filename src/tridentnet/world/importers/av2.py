@@ -23,7 +23,6 @@ import hashlib
 import json
 import re
 import sys
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,12 +35,12 @@ from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.io import atomic_write_bytes
 from tridentnet.scene import classes
-from tridentnet.world import dynamics
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
 from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
-from tridentnet.world.importers.recording import ImportDataWarning, resample_track, safe_id, split_at_jumps
+from tridentnet.world.importers.recording import AgentTrack, track_to_drives
+from tridentnet.world.importers.recording import ImportDataWarning as ImportDataWarning  # re-exported
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -369,34 +368,14 @@ class CityFrame:
 # Drives
 
 
-def make_drives(
-    log: Av2Log, frame: CityFrame, rng: np.random.Generator, min_drive_s: float = 3.0, min_drive_m: float = 5.0
-) -> list[DriveLog]:
-    """The drives of a log: each track split at pose jumps, resampled to 10 Hz, moved to the local frame,
-    given GPS-grade noise; destination = its last pose. Parts shorter than ``min_drive_s`` or than
-    ``min_drive_m`` of path are dropped (with a warning when a split made them)."""
+def make_drives(log: Av2Log, frame: CityFrame, seed: int) -> list[DriveLog]:
+    """The drives of a log: each track through :func:`~tridentnet.world.importers.recording.track_to_drives`
+    (split at pose jumps, resampled to 10 Hz, moved to the local frame, GPS-grade noise seeded by ``seed`` and
+    the drive id; destination = its last pose). AV2 poses are used as they are (the ego's are rear-axle poses)."""
     drives = []
     for tr in log.tracks:
-        parts = split_at_jumps(tr.t_s, tr.xy_city, tr.yaw_city, f"{log.log_id} track {tr.name}")
-        for k, sl in enumerate(parts):
-            if sl.stop - sl.start < 2:
-                continue
-            t, xy_c, yaw_c, speed = resample_track(tr.t_s[sl], tr.xy_city[sl], tr.yaw_city[sl])
-            length = float(np.sum(np.hypot(*np.diff(xy_c, axis=0).T)))
-            if t[-1] < min_drive_s or length < min_drive_m:
-                if len(parts) > 1:
-                    warnings.warn(
-                        f"{log.log_id} track {tr.name}: part {k} ({t[-1]:.1f} s, {length:.1f} m) is too "
-                        "short for a drive and is dropped",
-                        ImportDataWarning,
-                        stacklevel=2,
-                    )
-                continue
-            xy = frame.to_local(xy_c)
-            yaw = frame.yaw_to_local(yaw_c)
-            gps_xy, gps_yaw = dynamics.gps_noise(xy, yaw, rng)
-            did = safe_id(f"{log.log_id}_{tr.name}" + (f"_p{k}" if len(parts) > 1 else ""))
-            drives.append(DriveLog(did, t, xy, yaw, speed, gps_xy, gps_yaw, xy[-1].copy()))
+        track = AgentTrack(tr.name, "car", tr.t_s, tr.xy_city, tr.yaw_city, rear_axle=True, source_file=log.folder)
+        drives.extend(track_to_drives(track, frame, log.log_id, seed))
     return drives
 
 
@@ -587,7 +566,7 @@ def import_av2(
         frame = CityFrame(city, centre)
         drives: list[DriveLog] = []
         for log in city_logs:
-            drives.extend(make_drives(log, frame, rng))
+            drives.extend(make_drives(log, frame, seed))
             bar.update(1)
         if not drives:
             raise TridentnetError(f"{path}: no drive long enough in the {city} logs")
