@@ -116,7 +116,7 @@ def import_interaction(
         map=to_recording_map(lmap),
         tracks=tracks,
         crs=None,
-        dt_s=float(np.median(dts)) if len(dts) else None,
+        dt_s=round(float(np.median(dts)), 6) if len(dts) else None,
         notes=f"INTERACTION scene {map_path.stem} (research use, non-commercial); Lanelet2 map.",
         extra={"map_file": str(map_path), "track_files": [str(p) for p in files], "n_lanelets": len(lmap.lanelets)},
     )
