@@ -38,6 +38,7 @@ import numpy as np
 import numpy.typing as npt
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
+from scipy.interpolate import Akima1DInterpolator
 from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
@@ -368,7 +369,11 @@ def split_at_jumps(
 def resample_track(
     t_s: FloatArray, xy_m: FloatArray, yaw_rad: FloatArray, hz: float = 10.0
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Resample poses to ``hz``: linear in x, y and unwrapped yaw; duplicate timestamps dropped.
+    """Resample poses to ``hz``; duplicate timestamps dropped. Positions: linear where the source is at least as
+    dense as the output, else (sparse sources such as SinD's 0.5 s steps, four points at least) the modified Akima
+    piecewise cubic (``makima``, per axis: through every source point, no overshoot or backward step where a
+    vehicle stops), which cuts the corners of turns far less than straight segments between 0.5 s steps do (a
+    10 m-radius turn at 5 m/s: 2 cm off the circle instead of 8 cm). Yaw: linear, unwrapped.
 
     Returns ``t_s`` (K,) from 0, ``xy_m`` (K, 2), ``yaw_rad`` (K,), ``speed_mps`` (K,) (central differences of
     the resampled positions).
@@ -377,7 +382,10 @@ def resample_track(
     t, xy, yaw = t_s[keep], xy_m[keep], np.unwrap(yaw_rad[keep])
     n = int(np.floor((t[-1] - t[0]) * hz + 1e-9)) + 1
     t_out = t[0] + np.arange(n) / hz
-    xy_out = np.column_stack([np.interp(t_out, t, xy[:, 0]), np.interp(t_out, t, xy[:, 1])])
+    if len(t) >= 4 and float(np.median(np.diff(t))) > 1.5 / hz:
+        xy_out = Akima1DInterpolator(t, xy, axis=0, method="makima")(np.clip(t_out, t[0], t[-1]))
+    else:
+        xy_out = np.column_stack([np.interp(t_out, t, xy[:, 0]), np.interp(t_out, t, xy[:, 1])])
     yaw_out = np.interp(t_out, t, yaw)
     speed = np.linalg.norm(np.gradient(xy_out, 1.0 / hz, axis=0), axis=1) if n >= 2 else np.zeros(n)
     return t_out - t_out[0], xy_out, yaw_out, speed
