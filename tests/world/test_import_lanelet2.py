@@ -193,17 +193,17 @@ def test_drives_deterministic_in_seed(shared_data):
 
 
 @pytest.mark.parametrize(
-    ("rel", "max_successor_differences"),
+    "rel",
     [
-        ("interaction/DR_USA_Intersection_EP0/DR_USA_Intersection_EP0.osm", 0),
-        ("lanelet2/karlsruhe_mapping_example.osm", 4),
-        ("commonroad/SinD/sind_tianjin_lanelet2.osm", 0),
+        "interaction/DR_USA_Intersection_EP0/DR_USA_Intersection_EP0.osm",
+        "lanelet2/karlsruhe_mapping_example.osm",
+        "commonroad/SinD/sind_tianjin_lanelet2.osm",
     ],
 )
-def test_reader_agrees_with_official_lanelet2_bindings(shared_data, rel, max_successor_differences):
-    """The hand-written reader against the official bindings (lanelet2 on PyPI): bound orientation of every
-    lanelet, and the routing graph's successors of every drivable lanelet (measured: equal on EP0 and SinD; the
-    official graph finds 4 more successors on Karlsruhe, of 328 lanelets)."""
+def test_reader_agrees_with_official_lanelet2_bindings(shared_data, rel):
+    """The hand-written reader against the official bindings (lanelet2 on PyPI): the bound orientation of every
+    lanelet, and the routing graph's successors of every drivable lanelet (a two-way lanelet entered from its
+    end counts as that lanelet) — identical on all three shared maps."""
     lanelet2 = pytest.importorskip("lanelet2")
     from lanelet2.io import Origin
     from lanelet2.projection import UtmProjector
@@ -223,5 +223,5 @@ def test_reader_agrees_with_official_lanelet2_bindings(shared_data, rel, max_suc
         d = DirectedLanelet(ll.id, False)
         if d in succ and rules.canPass(ll):
             n += 1
-            differ += {b.id for b in succ[d] if not b.reverse} != {x.id for x in graph.following(ll)}
-    assert n >= 50 and differ <= max_successor_differences
+            differ += {b.id for b in succ[d]} != {x.id for x in graph.following(ll)}
+    assert n >= 50 and differ == 0
