@@ -28,10 +28,17 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--out", required=True, help="output world folder")
     a.add_argument("--osm", default=None, help="use this real OSM extract as roads.osm instead of the lane graph")
     a.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: the AV and every moving vehicle/bus track of a scenario; ego: the AV only (default "
+        "vehicles; sensor logs hold the AV only)",
+    )
+    a.add_argument(
         "--tracks",
         choices=("ego", "all"),
-        default="ego",
-        help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)",
+        default=None,
+        help="older spelling of --agents (all = vehicles); overrides it when given",
     )
     a.add_argument(
         "--min-track-m",
@@ -64,7 +71,26 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="time step in seconds, overriding the declared one and the one measured from the data",
     )
+    cr.add_argument(
+        "--lanelet2-map",
+        default=None,
+        metavar="MAP.osm",
+        help="a Lanelet2 map of the same place to use instead of the scenarios' lanelets (e.g. SinD's own map, "
+        "with crosswalks and painted lines)",
+    )
     cr.set_defaults(func=_run_commonroad)
+
+    ia = sub.add_parser(
+        "interaction",
+        help="INTERACTION track CSVs with their scene's Lanelet2 map: every recorded vehicle a drive",
+        description="One world from the track files of one scene (not georeferenced: the scene's x/y are the "
+        "world's local frame).",
+    )
+    ia.add_argument("tracks", nargs="+", metavar="TRACKS.csv", help="vehicle_tracks_*.csv files of the scene")
+    ia.add_argument("--map", required=True, help="the scene's Lanelet2 map (.osm)")
+    ia.add_argument("--out", required=True, help="output world folder")
+    _recording_options(ia)
+    ia.set_defaults(func=_run_interaction)
 
 
 def _recording_options(p: argparse.ArgumentParser) -> None:
@@ -105,7 +131,12 @@ def _run_av2(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_av2(
-                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
+                args.path,
+                args.out,
+                osm=args.osm,
+                tracks=args.tracks or ("ego" if args.agents == "ego" else "all"),
+                seed=args.seed,
+                min_track_m=args.min_track_m,
             )
         finally:
             _print_warnings(caught)
@@ -122,11 +153,32 @@ def _run_commonroad(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_commonroad(
-                args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, dt_s=args.dt, seed=args.seed
+                args.paths,
+                args.out,
+                agents=args.agents,
+                min_track_m=args.min_track_m,
+                dt_s=args.dt,
+                seed=args.seed,
+                lanelet2_map=args.lanelet2_map,
             )
         finally:
             _print_warnings(caught)
     _print_recording_results(results, "CommonRoad")
+    return 0
+
+
+def _run_interaction(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.interaction import import_interaction
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = import_interaction(
+                args.tracks, args.map, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+            )
+        finally:
+            _print_warnings(caught)
+    _print_recording_results([result], "INTERACTION")
     return 0
 
 

@@ -6,7 +6,7 @@ What is read:
   left/right adjacency and its driving direction, line markings (``solid``, ``dashed``, their doubles and broad
   variants; ``no_marking`` and curbs are "no paint", ``unknown`` stays unknown), lanelet types (crosswalk and
   sidewalk lanelets paint those classes; intersection lanelets get no lane-change connectors) and road users
-  (a lanelet only for bicycles or pedestrians is not in the road graph; a lanelet whose ``userBidirectional``
+  (a lanelet only for bicycles or pedestrians is road surface but not in the road graph; one whose ``userBidirectional``
   holds a vehicle type is two-way); **stop lines** → lane marking. CommonRoad has no vegetation layer, and no
   sidewalk or crosswalk unless lanelets are typed so: those classes stay unknown;
 - **dynamic obstacles** → tracks: the initial state and the trajectory's states (position, orientation,
@@ -41,9 +41,11 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from pyproj import CRS, Transformer
 from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.world.importers.lanelet2 import load_lanelet2, to_recording_map, utm_origin_xy_from_latlon
 from tridentnet.world.importers.recording import (
     AgentTrack,
     ImportDataWarning,
@@ -51,6 +53,7 @@ from tridentnet.world.importers.recording import (
     Recording,
     RecordingImportResult,
     RecordingMap,
+    horizontal_crs,
     write_recording_world,
 )
 
@@ -108,7 +111,9 @@ def read_window(path: Path) -> CommonRoadWindow:
     level = logging.getLogger("commonroad").level
     logging.getLogger("commonroad").setLevel(logging.ERROR)  # deprecation notes of 2020a files, per lanelet
     try:
-        scenario, _ = CommonRoadFileReader(str(path)).open()
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", module="commonroad")  # e.g. "Not a valid scenario ID" of a user's file
+            scenario, _ = CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # the reader raises whatever its XML walk hits
         raise InputFileError(path, f"not a readable CommonRoad scenario ({type(exc).__name__}: {exc})") from exc
     finally:
@@ -142,7 +147,7 @@ def read_window(path: Path) -> CommonRoadWindow:
         elif "SIDEWALK" in types:
             surface = "sidewalk"
         elif users and not users & (VEHICLE_USERS | {"PRIORITY_VEHICLE", "MOTORCYCLE"}):
-            surface = "other"  # bicycles / pedestrians only: paved, painted as road below, not routed
+            surface = "paved"  # bicycles / pedestrians only: road surface, not routed
         else:
             surface = "road"
         lane = MapLane(
@@ -205,7 +210,7 @@ def speed_ratio(w: CommonRoadWindow) -> float | None:
         ok = np.diff(steps) == 1
         fd = np.hypot(*np.diff(xy, axis=0).T) / w.declared_dt_s
         v = 0.5 * (speed[1:] + speed[:-1])
-        sel = ok & (v > 1.0) & np.isfinite(v)
+        sel = ok & (v > 1.0) & np.isfinite(v) & np.isfinite(fd)
         ratios.append(fd[sel] / v[sel])
     r = np.concatenate(ratios) if ratios else np.zeros(0)
     return float(np.median(r)) if len(r) >= 10 else None
@@ -321,8 +326,8 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
     if dt_s is not None and not (np.isfinite(dt_s) and dt_s > 0):
         raise TridentnetError(f"--dt must be a positive number of seconds, got {dt_s}")
     files = find_files(paths)
-    bar = tqdm(files, desc="commonroad read", unit="file", file=sys.stderr, disable=not progress)
-    windows = [read_window(p) for p in bar]
+    with tqdm(files, desc="commonroad read", unit="file", file=sys.stderr, disable=not progress) as bar:
+        windows = [read_window(p) for p in bar]  # (the bar ends its line before an error is printed)
     by_rec: dict[str, list[CommonRoadWindow]] = {}
     for w in windows:
         by_rec.setdefault(w.recording, []).append(w)
@@ -387,6 +392,21 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
     return out
 
 
+def lanelet2_map_for(rec: Recording, path: Path) -> RecordingMap:
+    """A Lanelet2 map of the recording's place in its source frame: through the recording's CRS when it is
+    georeferenced, else as a local map (Lanelet2 ``UtmProjector`` at (0, 0), as SinD's map is stored)."""
+    if rec.crs is None:
+        to_xy = utm_origin_xy_from_latlon
+    else:
+        tf = Transformer.from_crs("EPSG:4326", CRS.from_user_input(horizontal_crs(rec.crs)), always_xy=True)
+
+        def to_xy(lat: FloatArray, lon: FloatArray) -> FloatArray:
+            x, y = tf.transform(lon, lat)
+            return np.column_stack([x, y])
+
+    return to_recording_map(load_lanelet2(path, to_xy))
+
+
 def import_commonroad(
     paths: list[str | Path],
     out: str | Path,
@@ -394,10 +414,20 @@ def import_commonroad(
     min_track_m: float = 20.0,
     dt_s: float | None = None,
     seed: int = 0,
+    lanelet2_map: str | Path | None = None,
     progress: bool = True,
 ) -> list[RecordingImportResult]:
-    """Import CommonRoad files/folders: one world per recording, at ``out`` (one) or ``out/<recording>``."""
+    """Import CommonRoad files/folders: one world per recording, at ``out`` (one) or ``out/<recording>``.
+
+    ``lanelet2_map``: a Lanelet2 map of the same place to use instead of the scenarios' lanelet networks (e.g.
+    SinD's own map, which has crosswalks, zebra and painted lines; read by :func:`lanelet2_map_for`).
+    """
     recs = read_recordings(paths, dt_s, progress)
+    if lanelet2_map is not None:
+        for rec in recs:
+            rec.map = lanelet2_map_for(rec, Path(lanelet2_map))
+            rec.map_file = Path(lanelet2_map)
+            rec.extra["lanelet2_map"] = str(lanelet2_map)
     results = []
     for rec in recs:
         world_dir = Path(out) if len(recs) == 1 else Path(out) / rec.name

@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from pyproj import Proj
 from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
@@ -40,6 +42,7 @@ from tridentnet.world import dynamics
 from tridentnet.world.format import DriveLog, WorldManifest, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
+from tridentnet.world.importers.recording import MapLane, RecordingMap
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -100,6 +103,7 @@ class Lanelet:
     left_way: int
     right_way: int
     right_reversed: bool
+    left_reversed: bool
     left_type: str
     right_type: str
 
@@ -118,6 +122,33 @@ class Lanelet2Map:
     areas: dict[str, list[FloatArray]]  # multipolygon subtype → outer rings (M, 2)
     lines: list[tuple[str, str, FloatArray]]  # (type, subtype, (M, 2)) of every way
     skipped: int = 0
+
+
+def utm_origin_xy_from_latlon(lat_deg: FloatArray, lon_deg: FloatArray) -> FloatArray:
+    """Lat/lon of a Lanelet2 map that stores local x/y (INTERACTION, SinD) → those x/y, metres: Lanelet2's
+    ``UtmProjector`` around (0, 0), i.e. UTM zone 31 minus the UTM coordinates of (0, 0), as the datasets' tools
+    wrote them (SinD's map then meets its CommonRoad lanelets' extremes to 0.1 mm)."""
+    utm = Proj(proj="utm", zone=31, ellps="WGS84")
+    e0, n0 = utm(0.0, 0.0)
+    e, n = utm(np.asarray(lon_deg, dtype=np.float64), np.asarray(lat_deg, dtype=np.float64))
+    return np.column_stack([np.asarray(e) - e0, np.asarray(n) - n0])
+
+
+def middle_point(xy_m: FloatArray) -> FloatArray:
+    """The middle vertex of a polyline (M, 2) with more than two points, else the mean of its ends (Lanelet2's)."""
+    return xy_m[len(xy_m) // 2] if len(xy_m) > 2 else 0.5 * (xy_m[0] + xy_m[-1])
+
+
+def signed_distance_m(line_xy_m: FloatArray, p_xy_m: FloatArray) -> float:
+    """Distance (m) from ``p`` to the polyline (M, 2), positive when ``p`` lies to its left (nearest segment)."""
+    a, b = line_xy_m[:-1], line_xy_m[1:]
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", p_xy_m - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-18), 0.0, 1.0)
+    q = a + t[:, None] * d
+    dist = np.hypot(*(p_xy_m - q).T)
+    i = int(np.argmin(dist))
+    side = d[i, 0] * (p_xy_m[1] - a[i, 1]) - d[i, 1] * (p_xy_m[0] - a[i, 0])
+    return float(dist[i] if side > 0 else -dist[i])
 
 
 def assemble_rings(ways: list[list[int]]) -> list[list[int]]:
@@ -147,18 +178,33 @@ def assemble_rings(ways: list[list[int]]) -> list[list[int]]:
     return rings
 
 
-def load_lanelet2(path: str | Path) -> Lanelet2Map:
-    """Read a Lanelet2 OSM XML file into the local frame around the centre of its nodes."""
+def load_lanelet2(
+    path: str | Path,
+    xy_from_latlon: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
+) -> Lanelet2Map:
+    """Read a Lanelet2 OSM XML file.
+
+    Args:
+        path: the map.
+        xy_from_latlon: (lat (N,), lon (N,)) degrees → (N, 2) metres: the frame to read the map into, e.g. a
+            dataset's own projection of a map that is not georeferenced. None: the local frame around the
+            centre of the file's nodes (then ``projection`` relates it to lat/lon; otherwise ``projection`` is
+            the identity frame at (0, 0), see :class:`~tridentnet.world.importers.recording.SourceFrame`).
+    """
     path = require_file(path, "Lanelet2 map")
     data = read_osm_xml(path)
     if not data.nodes:
         raise InputFileError(path, "no nodes: not an OSM/Lanelet2 file")
     ll = np.array(list(data.nodes.values()))
-    lat0 = 0.5 * (ll[:, 0].min() + ll[:, 0].max())
-    lon0 = 0.5 * (ll[:, 1].min() + ll[:, 1].max())
-    proj = LocalProjection(round(float(lat0), 7), round(float(lon0), 7))
     ids = np.fromiter(data.nodes.keys(), dtype=np.int64, count=len(data.nodes))
-    xy_all = proj.to_local(ll[:, 0], ll[:, 1])
+    if xy_from_latlon is None:
+        lat0 = 0.5 * (ll[:, 0].min() + ll[:, 0].max())
+        lon0 = 0.5 * (ll[:, 1].min() + ll[:, 1].max())
+        proj = LocalProjection(round(float(lat0), 7), round(float(lon0), 7))
+        xy_all = proj.to_local(ll[:, 0], ll[:, 1])
+    else:
+        proj = LocalProjection(0.0, 0.0)
+        xy_all = np.asarray(xy_from_latlon(ll[:, 0], ll[:, 1]), dtype=np.float64).reshape(-1, 2)
     node_xy = dict(zip(ids.tolist(), xy_all, strict=True))
     skipped = 0
 
@@ -195,11 +241,14 @@ def load_lanelet2(path: str | Path) -> Lanelet2Map:
             if lxy is None or rxy is None or len(lxy) < 2 or len(rxy) < 2:
                 skipped += 1
                 continue
-            same = np.linalg.norm(lxy[0] - rxy[0]) + np.linalg.norm(lxy[-1] - rxy[-1])
-            flipped = np.linalg.norm(lxy[0] - rxy[-1]) + np.linalg.norm(lxy[-1] - rxy[0])
-            rev = bool(flipped < same)
+            # Lanelet2's own rule (lanelet2_core geometry::align): the left bound is inverted unless the right
+            # bound's middle lies to its right, then the right bound unless the left's middle lies to its left.
+            left_rev = bool(signed_distance_m(lxy, middle_point(rxy)) >= 0.0)
+            if left_rev:
+                lxy, ln_ = lxy[::-1], list(ln_)[::-1]
+            rev = bool(signed_distance_m(rxy, middle_point(lxy)) <= 0.0)
             if rev:
-                rxy, rn = rxy[::-1], rn[::-1]
+                rxy, rn = rxy[::-1], list(rn)[::-1]
             subtype = tags.get("subtype", "road")
             ow = tags.get("one_way", "yes" if subtype in ("road", "highway", "bus_lane") else "no")
             lanelets[rid] = Lanelet(
@@ -213,6 +262,7 @@ def load_lanelet2(path: str | Path) -> Lanelet2Map:
                 roles["left"],
                 roles["right"],
                 rev,
+                left_rev,
                 lt.get("type", ""),
                 rt.get("type", ""),
             )
@@ -318,7 +368,7 @@ def road_lines(m: Lanelet2Map) -> list:
     pairs = []
     by_right = {(ln.right_way, ln.right_reversed): k for k, ln in m.lanelets.items() if k in centres}
     for k, ln in m.lanelets.items():
-        nb = by_right.get((ln.left_way, False))  # a lanelet whose right bound is my left bound, same direction
+        nb = by_right.get((ln.left_way, ln.left_reversed))  # its right bound is my left bound, same direction
         if k in centres and nb is not None and nb != k and ln.one_way and m.lanelets[nb].one_way:
             pairs.append((str(k), str(nb)))
     hw = {str(k): ("primary" if m.lanelets[k].subtype == "highway" else "residential") for k in centres}
@@ -407,3 +457,114 @@ def import_lanelet2(
     )
     write_world(out, manifest, canvas.to_semantic_map(), drives, osm_xml)
     return Path(out), [float(dynamics.arc_length_m(d.xy_m)[-1]) for d in drives]
+
+
+# ----------------------------------------------------------------------------------------------------------
+# As a recording's map (for importers of recorded tracks on a Lanelet2 map, e.g. INTERACTION)
+
+#: Lanelets whose ends lie this close (m) are joined when they share no nodes.
+JOIN_GAP_M = 1.0
+#: Painted line kinds of Lanelet2 line subtypes (``dashed_dashed`` is not in the Lanelet2 spec but harmless).
+LINE_KINDS = ("solid", "dashed", "solid_solid", "solid_dashed", "dashed_solid", "dashed_dashed")
+
+
+def _buffer(xy: FloatArray, width_m: float) -> FloatArray:
+    """A polyline (M, 2) widened into a polygon (2M, 2) ``width_m`` wide."""
+    return np.vstack([offset_polyline(xy, 0.5 * width_m), offset_polyline(xy, -0.5 * width_m)[::-1]])
+
+
+def pair_pedestrian_markings(lines: list[FloatArray], min_gap_m: float = 1.5, max_gap_m: float = 8.0) -> tuple:
+    """Pair the two painted edges of each crosswalk (``pedestrian_marking`` lines): nearly parallel
+    (|cos| > 0.9), their midpoints ``min_gap_m``–``max_gap_m`` apart across the lines and within half a line's
+    length along them; the closest pairs first. Returns (polygons (K, 2) of the pairs, the unpaired lines)."""
+    ok = [np.asarray(ln, dtype=np.float64) for ln in lines if len(ln) >= 2]
+    info = []
+    for ln in ok:
+        d = ln[-1] - ln[0]
+        length = float(np.linalg.norm(d))
+        info.append((ln.mean(axis=0), d / max(length, 1e-9), length))
+    cands = []
+    for i in range(len(ok)):
+        for j in range(i + 1, len(ok)):
+            (ci, ui, li), (cj, uj, lj) = info[i], info[j]
+            if abs(float(ui @ uj)) < 0.9:
+                continue
+            v = cj - ci
+            along = abs(float(v @ ui))
+            across = abs(float(ui[0] * v[1] - ui[1] * v[0]))
+            if min_gap_m <= across <= max_gap_m and along <= 0.5 * max(li, lj):
+                cands.append((across, i, j))
+    used: set[int] = set()
+    polys = []
+    for _, i, j in sorted(cands):
+        if i in used or j in used:
+            continue
+        used |= {i, j}
+        b = ok[j] if float(info[i][1] @ info[j][1]) > 0 else ok[j][::-1]
+        polys.append(np.vstack([ok[i], b[::-1]]))
+    return polys, [ln for k, ln in enumerate(ok) if k not in used]
+
+
+def to_recording_map(m: Lanelet2Map) -> RecordingMap:
+    """The Lanelet2 map as a :class:`~tridentnet.world.importers.recording.RecordingMap` (same frame).
+
+    Surfaces as in :func:`rasterise` (road/highway/bus lanelets routed; bicycle and emergency lanes paved;
+    crosswalk and zebra-bounded lanelets crosswalk; walkway lanelets sidewalk); areas: vegetation, walkway
+    (sidewalk), parking (road); crosswalks also from zebra markings (0.5 m) and from pairs of
+    ``pedestrian_marking`` lines (the edges of a crosswalk; an unpaired one is painted 0.5 m wide); painted lines
+    from ``line_thin`` / ``line_thick`` ways by subtype and from stop lines. A layer the map has none of is
+    None (its class stays unknown).
+    """
+    lanes: dict[str, MapLane] = {}
+    for k, ln in sorted(m.lanelets.items()):
+        if ln.subtype == "crosswalk" or (ln.left_type == "zebra_marking" and ln.right_type == "zebra_marking"):
+            surface = "crosswalk"
+        elif ln.subtype == "walkway":
+            surface = "sidewalk"
+        elif ln.subtype in DRIVABLE_SUBTYPES:
+            surface = "road"
+        elif ln.subtype in ROAD_SUBTYPES:
+            surface = "paved"
+        else:
+            surface = "other"
+        lanes[str(k)] = MapLane(str(k), ln.left_xy, ln.right_xy, surface=surface, one_way=ln.one_way)
+    succ, centres = routing_graph(m)
+    for d, bs in succ.items():
+        if not d.reverse:
+            lanes[str(d.id)].successors = sorted({str(b.id) for b in bs if not b.reverse})
+    # Lanelets that meet without sharing nodes (maps drawn by hand): B follows A when A's centre line ends
+    # within JOIN_GAP_M of where B's begins, heading within 45 degrees.
+    ends = {k: (c[-1], c[-1] - c[max(len(c) - 3, 0)], c[0], c[min(2, len(c) - 1)] - c[0]) for k, c in centres.items()}
+    for a, (ea, ta, _, _) in ends.items():
+        for b, (_, _, sb, tb) in ends.items():
+            if a == b or str(b) in lanes[str(a)].successors or np.hypot(*(ea - sb)) > JOIN_GAP_M:
+                continue
+            if float(ta @ tb) > np.cos(np.pi / 4) * np.linalg.norm(ta) * np.linalg.norm(tb):
+                lanes[str(a)].successors.append(str(b))
+    # same-direction neighbours: one's left bound is the other's right bound, the same way round
+    by_right = {(ln.right_way, ln.right_reversed): k for k, ln in m.lanelets.items()}
+    for k, ln in m.lanelets.items():
+        nb = by_right.get((ln.left_way, ln.left_reversed))
+        if nb is not None and nb != k:
+            lanes[str(k)].left_neighbor, lanes[str(k)].left_same_direction = str(nb), True
+            lanes[str(nb)].right_neighbor, lanes[str(nb)].right_same_direction = str(k), True
+    crosswalks = [_buffer(xy, ZEBRA_WIDTH_M) for t, _, xy in m.lines if t == "zebra_marking" and len(xy) >= 2]
+    paired, single = pair_pedestrian_markings([xy for t, _, xy in m.lines if t == "pedestrian_marking"])
+    crosswalks += paired + [_buffer(xy, ZEBRA_WIDTH_M) for xy in single]
+    extra_lines = []
+    for ltype, sub, xy in m.lines:
+        if ltype == "stop_line":
+            extra_lines.append((xy, "solid", LINE_WIDTH_M["stop_line"]))
+        elif ltype in ("line_thin", "line_thick") and sub in LINE_KINDS:
+            extra_lines.append((xy, sub, LINE_WIDTH_M[ltype]))
+    has_crosswalk = bool(crosswalks) or any(ln.surface == "crosswalk" for ln in lanes.values())
+    walk = m.areas.get("walkway", [])
+    return RecordingMap(
+        lanes=lanes,
+        road_areas_xy_m=list(m.areas.get("parking", [])),
+        crosswalks_xy_m=crosswalks if has_crosswalk else None,
+        sidewalks_xy_m=walk if walk or any(ln.surface == "sidewalk" for ln in lanes.values()) else None,
+        vegetation_xy_m=m.areas.get("vegetation") or None,
+        extra_lines=extra_lines,
+        dash_m=DASH_M,
+    )
