@@ -1,4 +1,4 @@
-"""``tridentnet world import av2|lanelet2``: registered by ``tridentnet.world.cli`` via :func:`register_import`."""
+"""``tridentnet world import av2|lanelet2|scenarionet``, registered by ``tridentnet.world.cli``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from tridentnet.world.cli import non_negative_int
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
-    """Add ``import av2`` and ``import lanelet2`` under the ``world`` command group."""
+    """Add ``import av2``, ``import lanelet2`` and ``import scenarionet`` under the ``world`` command group."""
     p = world_subparsers.add_parser("import", help="import a real map and drives (Argoverse 2, Lanelet2) as a world")
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
@@ -45,6 +45,29 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     ll.add_argument("--drives", type=int, default=20, help="number of drives to generate (default 20)")
     ll.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     ll.set_defaults(func=_run_lanelet2)
+
+    sn = sub.add_parser(
+        "scenarionet",
+        help="ScenarioNet scenario pickles (nuScenes, Waymo, ...), read through a restricted unpickler",
+        description="One world per location area: a single world is written to --out, several to "
+        "--out/<location>. Pickles are loaded admitting only numpy arrays and builtin containers.",
+    )
+    sn.add_argument("paths", nargs="+", metavar="PATH", help="scenario pickles (sd_*.pkl) or folders holding them")
+    sn.add_argument("--out", required=True, help="output world folder")
+    sn.add_argument(
+        "--agents",
+        choices=("ego", "vehicles"),
+        default="vehicles",
+        help="ego: the recording vehicle only; vehicles: also every moving vehicle track (default vehicles)",
+    )
+    sn.add_argument(
+        "--min-track-m",
+        type=float,
+        default=20.0,
+        help="minimum path length of a non-ego track to become a drive, metres (default 20)",
+    )
+    sn.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets")
+    sn.set_defaults(func=_run_scenarionet)
 
 
 def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
@@ -82,4 +105,20 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
         f"{path}: Lanelet2 world, {len(lengths)} drive(s), {min(lengths):.0f}-{max(lengths):.0f} m "
         f"(total {sum(lengths) / 1000:.2f} km)"
     )
+    return 0
+
+
+def _run_scenarionet(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.scenarionet import import_scenarionet
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            results = import_scenarionet(
+                args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+            )
+        finally:
+            _print_warnings(caught)
+    for r in results:
+        print(f"{r.path}: ScenarioNet {r.name} world, {len(r.scenarios)} scenario(s), {r.n_drives} drive(s)")
     return 0
