@@ -38,13 +38,14 @@ from tqdm import tqdm
 from tridentnet import __version__
 from tridentnet.data.frame_inputs import FrameInputs, InputSpec
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES, label_manoeuvre
+from tridentnet.data.packed import CODECS, IMAGE_KEYS, pack_npy_in_place
 from tridentnet.data.store import (
     FORMAT_NAME,
     FORMAT_VERSION,
-    SHARD_FILES,
     SPLITS,
     sha256_bytes_of,
     shard_complete,
+    shard_files_of,
     write_npz_deterministic,
 )
 from tridentnet.data.waypoints import DriveFuture
@@ -76,6 +77,10 @@ class BuildConfig:
     reroute_distance_m: float = 15.0
     test_fraction: float = 1.0 / 3.0
     split_seed: int = 0
+    #: keep every Nth frame of a drive as a sample (frame index % N == 0); 10 Hz neighbours are near-duplicates.
+    frame_stride: int = 1
+    #: how shards store the semantic crops and plans: "raw" (.npy) or "zlib" (tridentnet.data.packed).
+    image_codec: str = "raw"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -92,6 +97,10 @@ class BuildConfig:
             raise TridentnetError(f"split seed must be a non-negative integer, got {self.split_seed!r}")
         if not 0.0 < self.test_fraction < 1.0:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
+        if isinstance(self.frame_stride, bool) or not isinstance(self.frame_stride, int) or self.frame_stride < 1:
+            raise TridentnetError(f"frame stride must be a positive integer, got {self.frame_stride!r}")
+        if self.image_codec not in CODECS:
+            raise TridentnetError(f"image codec must be one of {', '.join(CODECS)}, got {self.image_codec!r}")
 
     def input_spec(self) -> InputSpec:
         """The per-frame input sizes of this build (shared with online inference)."""
@@ -146,6 +155,8 @@ def plan_drive_samples(
     (e.g. to the frames an imported sequence has images for)."""
     future = DriveFuture(drive.xy_m, drive.yaw_rad, cfg.densify_step_m, cfg.lookahead_m)
     moving = np.flatnonzero(np.asarray(drive.speed_mps) > cfg.min_speed_mps)
+    if cfg.frame_stride > 1:
+        moving = moving[moving % cfg.frame_stride == 0]
     if allowed_frames is not None:
         moving = np.intersect1d(moving, np.asarray(allowed_frames, dtype=np.int64))
     remaining = np.minimum(future.remaining_m(), cfg.lookahead_m)
@@ -233,6 +244,7 @@ class ShardWriter:
 
         self.shards_dir = Path(shards_dir)
         self.drive_id = drive_id
+        self.image_codec = cfg.image_codec
         self.tmp = self.shards_dir / f".tmp-{drive_id}-{os.getpid()}"
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
@@ -248,6 +260,7 @@ class ShardWriter:
         self.plan.flush()
         self.semantic = self.plan = None
         tmp, f = self.tmp, smp.frames
+        packed = {k: pack_npy_in_place(tmp, k) for k in IMAGE_KEYS} if self.image_codec == "zlib" else None
         np.save(tmp / "route_points.npy", self.route_points, allow_pickle=False)
         np.save(tmp / "waypoints.npy", smp.waypoints_ego_m.astype(np.float32), allow_pickle=False)
         write_npz_deterministic(
@@ -282,6 +295,7 @@ class ShardWriter:
                 "n": len(f),
                 "fingerprint": fingerprint,
                 "manoeuvre_counts": manoeuvre_counts(smp.manoeuvre),
+                **({"packed": {k: list(v) for k, v in packed.items()}} if packed else {}),
             },
         )
 
@@ -298,7 +312,7 @@ def _fsync_dir_files(folder: Path) -> None:
 def _finish_shard(tmp: Path, final: Path, meta: dict) -> None:
     """Hash the shard's files into ``shard.json``, fsync, and rename the temp folder into place."""
     meta = dict(meta)
-    meta["sha256"] = {f: sha256_bytes_of(tmp / f) for f in SHARD_FILES if f != "shard.json"}
+    meta["sha256"] = {f: sha256_bytes_of(tmp / f) for f in shard_files_of(tmp) if f != "shard.json"}
     atomic_write_text(tmp / "shard.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
     os.chmod(tmp / "shard.json", 0o644)  # readable like the arrays (mkstemp creates 0600)
     _fsync_dir_files(tmp)

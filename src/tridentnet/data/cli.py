@@ -1,4 +1,4 @@
-"""``tridentnet dataset build | info | export | import``."""
+"""``tridentnet dataset build | info | export | import | merge``."""
 
 from __future__ import annotations
 
@@ -24,6 +24,10 @@ def _config(args: argparse.Namespace, default_preset: str | None = None):
     extra = {}
     if getattr(args, "split_seed", None) is not None:
         extra["split_seed"] = args.split_seed
+    if getattr(args, "frame_stride", None) is not None:
+        extra["frame_stride"] = args.frame_stride
+    if getattr(args, "image_codec", None) is not None:
+        extra["image_codec"] = args.image_codec
     return resolve_config(preset, args.horizon, args.spacing, **extra)
 
 
@@ -87,6 +91,17 @@ def _cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_merge(args: argparse.Namespace) -> int:
+    from tridentnet.data.multi import merge_datasets, parse_source
+
+    m = merge_datasets([parse_source(s) for s in args.sources], args.out)
+    print(
+        f"{args.out}: {m['n_train']} train / {m['n_test']} test samples from {len(m['merged_from'])} datasets "
+        f"({len(m['splits']['train'])} / {len(m['splits']['test'])} drives)"
+    )
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("dataset", help="build, inspect, export and import training datasets")
     sub = p.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
@@ -99,6 +114,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, CPUs))")
     b.add_argument(
         "--split-seed", type=non_negative_int, default=None, help="seed of the train/test drive split, >= 0 (default 0)"
+    )
+    b.add_argument(
+        "--frame-stride",
+        type=int,
+        default=None,
+        metavar="N",
+        help="keep every Nth frame of a drive as a sample (default 1: every 10 Hz frame)",
+    )
+    b.add_argument(
+        "--image-codec",
+        choices=("raw", "zlib"),
+        default=None,
+        help="store crops and plans raw (.npy, ~200 KB/sample) or zlib-packed per sample (a few KB; default raw)",
     )
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_cmd_build)
@@ -114,6 +142,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--out", required=True, help="output folder")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_export)
+
+    g = sub.add_parser(
+        "merge",
+        help="one dataset over the shards of several (several worlds train together), split by recording",
+        description="SOURCE is a dataset folder, optionally suffixed :train or :test (the whole source goes "
+        "into that split) or :keep (default: its own split by drive). Nothing is copied: the merged manifest "
+        "lists the sources' shards and records the split.",
+    )
+    g.add_argument("sources", nargs="+", metavar="SOURCE", help="dataset folder[:train|:test|:keep]")
+    g.add_argument("--out", required=True, help="merged dataset folder to write")
+    g.set_defaults(func=_cmd_merge)
 
     m = sub.add_parser(
         "import",

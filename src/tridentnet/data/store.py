@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
+from tridentnet.data.packed import IMAGE_KEYS, PackedImages, packed_files
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.io import read_format_json
 
@@ -38,6 +39,8 @@ FORMAT_VERSION = 1
 SAMPLE_ID_STRIDE = 1_000_000
 SHARD_ARRAYS = ("semantic", "plan", "route_points", "waypoints")
 SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz", "shard.json")
+#: the files of a shard whose images are packed (``--image-codec zlib``, :mod:`tridentnet.data.packed`).
+PACKED_SHARD_FILES = (*(f for k in IMAGE_KEYS for f in packed_files(k)), *SHARD_FILES[2:])
 FRAME_FIELDS = ("frame", "t_s", "pose_xy_m", "pose_yaw_rad", "gps_xy_m", "gps_yaw_rad", "speed_mps", "manoeuvre")
 SPLITS = ("train", "test")
 
@@ -63,9 +66,16 @@ def sha256_bytes_of(path: Path) -> str:
     return h.hexdigest()
 
 
+def shard_files_of(shard_dir: Path) -> tuple[str, ...]:
+    """The files of the shard at ``shard_dir``: :data:`PACKED_SHARD_FILES` when its images are packed, else
+    :data:`SHARD_FILES`."""
+    packed = (Path(shard_dir) / packed_files("semantic")[0]).is_file()
+    return PACKED_SHARD_FILES if packed and not (Path(shard_dir) / "semantic.npy").is_file() else SHARD_FILES
+
+
 def shard_complete(shard_dir: Path, fingerprint: dict) -> bool:
     """True if ``shard_dir`` holds every file and was built with the parameters in ``fingerprint``."""
-    if not all((shard_dir / f).is_file() for f in SHARD_FILES):
+    if not all((shard_dir / f).is_file() for f in shard_files_of(shard_dir)):
         return False
     try:
         meta = json.loads((shard_dir / "shard.json").read_text())
@@ -181,12 +191,23 @@ class DatasetReader:
         self._splits: dict[str, SplitView] = {}
 
     def _open_shard(self, drive_id: str) -> _Shard:
-        sdir = self.root / "shards" / drive_id
-        for f in SHARD_FILES:
+        # a merged dataset (tridentnet.data.multi) says where each drive's shard is
+        sdir = self.root / self.manifest.get("shard_paths", {}).get(drive_id, f"shards/{drive_id}")
+        files = shard_files_of(sdir)
+        for f in files:
             if not (sdir / f).is_file():
                 raise InputFileError(sdir / f, "shard file missing (dataset incomplete; rebuild to resume)")
         arrays = {}
+        if files is PACKED_SHARD_FILES:
+            try:
+                shapes = json.loads((sdir / "shard.json").read_text())["packed"]
+                for key in IMAGE_KEYS:
+                    arrays[key] = PackedImages(sdir, key, tuple(shapes[key]))
+            except (OSError, json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+                raise InputFileError(sdir / "shard.json", f"lacks the packed image shapes ({exc})") from exc
         for key in SHARD_ARRAYS:
+            if key in arrays:
+                continue
             try:
                 arrays[key] = np.load(sdir / f"{key}.npy", mmap_mode="r", allow_pickle=False)
             except ValueError as exc:

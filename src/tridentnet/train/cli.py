@@ -16,7 +16,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "history.json, loss_curves.png and tensorboard/. Under torchrun the same command trains "
         "with DistributedDataParallel.",
     )
-    p.add_argument("--data", required=True, help="dataset folder (tridentnet dataset build)")
+    p.add_argument(
+        "--data",
+        required=True,
+        action="append",
+        metavar="DIR[:train|:test]",
+        help="dataset folder (tridentnet dataset build); repeat to train on several worlds together: they are "
+        "merged into RUN/data (tridentnet dataset merge; :train/:test put a whole dataset in one split)",
+    )
     p.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
     p.add_argument(
         "--config",
@@ -50,7 +57,16 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     cfg = resolve_config(args.config, tuple(args.overrides))
-    summary = main(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
+    data = args.data[0]
+    if len(args.data) > 1 or ":" in data and not os.path.isdir(data):
+        from pathlib import Path
+
+        from tridentnet.data.multi import merge_datasets, parse_source
+
+        data = str(Path(args.out) / "data")  # the merged split lives in the run folder
+        if not (args.resume and (Path(data) / "manifest.json").is_file()):
+            merge_datasets([parse_source(s) for s in args.data], data)
+    summary = main(cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
         brief = {k: round(summary["val"][k], 4) for k in ("ade", "fde", "min_ade", "nll") if k in summary["val"]}
         print(
