@@ -11,12 +11,8 @@ from tridentnet.cli import main
 from tridentnet.errors import InputFileError
 from tridentnet.scene import classes
 from tridentnet.world.format import World
-from tridentnet.world.importers.scenarionet import (
-    REAR_AXLE_BACK_FRACTION,
-    load_pickle,
-    read_scenario,
-    rear_axle_xy,
-)
+from tridentnet.world.importers.recording import REAR_AXLE_BEHIND_CENTRE
+from tridentnet.world.importers.scenarionet import agent_type, load_pickle, read_scenario, scenario_tracks
 
 
 def _error_lines(stderr: str) -> list[str]:
@@ -59,13 +55,21 @@ def test_restricted_unpickler_reads_arrays_and_containers(tmp_path):
         assert got["b"] == [1, (2.5, "x")] and got["c"] == {3, 4} and got["d"] == np.float32(2)
 
 
-def test_rear_axle_closed_form():
-    xy = np.array([[10.0, 5.0], [0.0, 0.0]])
-    yaw = np.array([0.0, np.pi / 2])
-    out = rear_axle_xy(xy, yaw, 5.0)
-    back = REAR_AXLE_BACK_FRACTION * 5.0
-    np.testing.assert_allclose(out, [[10.0 - back, 5.0], [0.0, -back]], atol=1e-12)
-    np.testing.assert_array_equal(rear_axle_xy(xy, yaw, float("nan")), xy)
+def test_tracks_split_at_invalid_steps_and_typed(tmp_path):
+    raw = _scenario()
+    valid = np.ones(120)
+    valid[50:55] = 0
+    raw["tracks"]["car1"]["state"]["valid"] = valid
+    raw["tracks"]["car1"]["metadata"]["type"] = "vehicle.bus.rigid"
+    p = tmp_path / "sd_gap.pkl"
+    p.write_bytes(pickle.dumps(raw))
+    sc = read_scenario(p)
+    tracks = {t.track_id: t for t in scenario_tracks(sc)}
+    assert sorted(tracks) == ["scene-test_car1_r0", "scene-test_car1_r1", "scene-test_ped", "scene-test_sdc"]
+    assert len(tracks["scene-test_car1_r0"].t_s) == 50 and tracks["scene-test_car1_r1"].t_s[0] == pytest.approx(5.5)
+    assert tracks["scene-test_car1_r0"].agent_type == "bus" and tracks["scene-test_ped"].agent_type == "pedestrian"
+    assert tracks["scene-test_sdc"].is_ego and tracks["scene-test_sdc"].rear_axle
+    assert agent_type(sc.tracks["ego"]) == "car"
 
 
 def _scenario(n: int = 120, nan_track: bool = False) -> dict:
@@ -121,18 +125,18 @@ def test_import_built_scenario(tmp_path):
     world = World(out)
     m = world.manifest
     assert m.source == "scenarionet" and m.classes_mapped == ["road", "lane_marking"]
-    shift = np.asarray(m.extra["map_frame_shift_m"])
+    assert m.extra["frame"] == "local"  # "testtown" is no nuScenes location: the source frame is the local frame
     drives = {d.drive_id: d for d in world.drives()}
-    assert sorted(drives) == ["scene-test_car1", "scene-test_sdc"]  # the pedestrian is no drive
-    sdc, car = drives["scene-test_sdc"], drives["scene-test_car1"]
+    assert sorted(drives) == ["testtown_scene-test_car1", "testtown_scene-test_sdc"]  # the pedestrian is no drive
+    sdc, car = drives["testtown_scene-test_sdc"], drives["testtown_scene-test_car1"]
     t = np.arange(120) * 0.1
-    np.testing.assert_allclose(sdc.xy_m[:, 0] + shift[0], -90.0 + 8.0 * t, atol=1e-5)  # the SDC is its rear axle
-    back = REAR_AXLE_BACK_FRACTION * 4.5
-    np.testing.assert_allclose(car.xy_m[:, 0] + shift[0], -60.0 + 6.0 * t - back, atol=1e-5)
+    np.testing.assert_allclose(sdc.xy_m[:, 0], -90.0 + 8.0 * t, atol=1e-5)  # the SDC is its rear axle
+    back = REAR_AXLE_BEHIND_CENTRE["car"] * 4.5
+    np.testing.assert_allclose(car.xy_m[:, 0], -60.0 + 6.0 * t - back, atol=1e-5)
     np.testing.assert_allclose(car.speed_mps[1:-1], 6.0, atol=1e-4)
     np.testing.assert_allclose(sdc.destination_xy_m, sdc.xy_m[-1])
     smap = world.semantic_map
-    ids = smap.lookup(np.array([[0.0, 0.5], [0.0, 5.0], [0.0, -1.9]]) - shift)
+    ids = smap.lookup(np.array([[0.0, 0.5], [0.0, 5.0], [0.0, -1.9]]))
     assert ids[0] == classes.ROAD and ids[1] == classes.UNKNOWN and ids[2] == classes.LANE_MARKING
 
 
@@ -167,12 +171,13 @@ def test_real_nuscenes_world(shared_data, tmp_path):
     world = World(out)
     assert world.manifest.extra["location"] == "boston-seaport"
     assert [s["id"] for s in world.manifest.extra["scenarios"]] == ["scene-0553", "scene-0655"]
+    assert world.manifest.extra["frame"] == "georeferenced"
     ids = world.drive_ids()
-    assert "scene-0655_sdc" in ids and len(ids) >= 10
+    assert "boston-seaport_scene-0655_sdc" in ids and len(ids) >= 10
     sc = read_scenario(src / "sd_nuscenes_v1.0-mini_scene-0655.pkl")
-    shift = np.asarray(world.manifest.extra["map_frame_shift_m"])
-    sdc = world.load_drive("scene-0655_sdc")
-    raw = sc.tracks["ego"].xy_m  # 10 Hz already: the drive is the raw SDC path, shifted
-    np.testing.assert_allclose(sdc.xy_m + shift, raw[: len(sdc)], atol=2e-3)
+    sdc = world.load_drive("boston-seaport_scene-0655_sdc")
+    raw = sc.tracks["ego"].xy_m[: len(sdc)]  # 10 Hz already: the drive is the raw SDC path, moved rigidly
+    np.testing.assert_allclose(np.hypot(*np.diff(sdc.xy_m, axis=0).T), np.hypot(*np.diff(raw, axis=0).T), atol=2e-3)
+    assert len(sdc) == len(sc.t_s)
     on_road = world.semantic_map.lookup(sdc.xy_m)
     assert np.mean(np.isin(on_road, [classes.ROAD, classes.LANE_MARKING, classes.CROSSWALK])) > 0.95

@@ -168,6 +168,5 @@ def _run_scenarionet(args: argparse.Namespace) -> int:
             )
         finally:
             _print_warnings(caught)
-    for r in results:
-        print(f"{r.path}: ScenarioNet {r.name} world, {len(r.scenarios)} scenario(s), {r.n_drives} drive(s)")
+    _print_recording_results(results, "ScenarioNet")
     return 0

@@ -11,29 +11,26 @@ metres in the dataset's map frame of the location (x east, y north for nuScenes)
 (``ndarray``, ``dtype``, ``_reconstruct``, ``scalar``) and builtin containers; everything else is refused with
 one line naming the file and the class, before any of it runs.
 
-**Frames.** A world's local frame is the map frame shifted to the centre of its data. nuScenes map frames are
-tied to WGS84 through the map origins of the nuScenes devkit (``NUSCENES_MAP_ORIGINS``, nuscenes-devkit issue
-144): the world's lat/lon origin is that origin moved by the shift on the local tangent plane (good to a few
-metres over a map; the drives and the semantic map use the metric frame directly). Other locations are not
-georeferenced: origin (0, 0), said in the manifest's notes.
+**World.** The scenarios of one location area become one world through the shared core of the recording
+importers (:mod:`tridentnet.world.importers.recording`, which also states the rules for drives: parked vehicles
+skipped, box centres moved to the rear axle, split at pose jumps, 10 Hz, GPS noise, destination = last pose).
+nuScenes map frames are tied to WGS84 by a transverse Mercator on the devkit's map origins
+(``NUSCENES_MAP_ORIGINS``, nuscenes-devkit issue 144), as the devkit itself does with a flat local frame: lat/lon
+are approximate (metres), distances exact. Other locations are not georeferenced (the core's local frame).
 
-**Drives.** ``--agents ego`` takes the recording vehicle (``metadata.sdc_id``, whose pose is its rear axle as
-in nuScenes' ego frame); ``vehicles`` (default) adds every ``VEHICLE`` track that moves at least
-``--min-track-m`` (parked vehicles stay out). Other vehicles' states are box centres: they are moved back
-along the heading by ``REAR_AXLE_BACK_FRACTION`` of the box length to their rear axle. A track's valid steps
-are cut into runs at invalid steps and at pose jumps, resampled to 10 Hz, given GPS-grade noise
-(:func:`tridentnet.world.dynamics.gps_noise`, seeded); the destination is the last pose.
+**Drives.** ``--agents ego`` takes the recording vehicle (``metadata.sdc_id``, whose pose is already its rear
+axle, as nuScenes' ego frame); ``vehicles`` (default) adds every ``VEHICLE`` track (car, truck or bus by its
+dataset subtype) that moves at least ``--min-track-m``. A track's valid steps are cut into runs at invalid steps.
 
-**Semantic map** (0.2 m/px): lane polygons → road (lanes without a polygon, e.g. nuScenes lane connectors, are
-drawn ``LANE_WIDTH_M`` wide along their centre line); road lines (``ROAD_LINE_*``) → lane marking, broken lines
-dashed (3 m / 9 m); crosswalk polygons → crosswalk; road edges are the road's border and draw nothing.
+**Semantic map** (0.2 m/px): lane polygons → road, and every lane a ``LANE_WIDTH_M`` band along its centre line
+(nuScenes lane connectors have no polygon); road lines (``ROAD_LINE_*``) → lane marking, broken lines dashed
+(3 m / 9 m); crosswalk polygons → crosswalk when the scenarios hold any (else unknown); road edges draw nothing.
 Sidewalk and vegetation are not in ScenarioNet maps and stay unknown. ``roads.osm`` comes from the lane centre
 lines, successors joined where a lane starts within ``JOIN_M`` of another's end in about its direction.
 """
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import pickle
 import re
@@ -46,15 +43,17 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
-from tridentnet.geometry.projection import LocalProjection
 from tridentnet.geometry.se2 import wrap_angle
-from tridentnet.scene import classes
-from tridentnet.world import dynamics
-from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
-from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
-from tridentnet.world.importers.av2 import resample_track, split_at_jumps
-from tridentnet.world.importers.osm_export import build_osm_xml, lane_graph_lines
-from tridentnet.world.importers.raster import MapCanvas
+from tridentnet.world.importers.raster import offset_polyline
+from tridentnet.world.importers.recording import (
+    AgentTrack,
+    MapLane,
+    Recording,
+    RecordingImportResult,
+    RecordingMap,
+    safe_id,
+    write_recording_world,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -90,8 +89,6 @@ NUSCENES_MAP_ORIGINS: dict[str, tuple[float, float]] = {
 
 #: files of a ScenarioNet folder that are indexes, not scenarios.
 INDEX_FILES = ("dataset_summary.pkl", "dataset_mapping.pkl")
-#: box centre → rear axle: this fraction of the box length back along the heading (0.3 × 4.6 m ≈ 1.4 m).
-REAR_AXLE_BACK_FRACTION = 0.3
 #: width of a lane drawn from its centre line when the map gives no polygon, metres.
 LANE_WIDTH_M = 3.5
 #: a lane follows another when it starts within this distance of the other's end, metres ...
@@ -167,6 +164,7 @@ class ScenarioTrack:
         yaw_rad: (N,) heading, radians CCW from the map's x axis.
         valid: (N,) bool.
         length_m: median box length over valid steps, metres (NaN when absent).
+        subtype: the dataset's own type (``metadata.type``, e.g. ``vehicle.truck``), or "".
     """
 
     id: str
@@ -175,6 +173,7 @@ class ScenarioTrack:
     yaw_rad: FloatArray
     valid: npt.NDArray[np.bool_]
     length_m: float
+    subtype: str = ""
 
 
 @dataclass
@@ -318,7 +317,10 @@ def read_scenario(path: str | Path) -> Scenario:
                 lv = lv[valid]
                 lv = lv[np.isfinite(lv) & (lv > 0)]
                 length = float(np.median(lv)) if len(lv) else np.nan
-        tracks[tid] = ScenarioTrack(tid, str(tr.get("type", "")).upper(), pos, yaw, valid, length)
+        md = tr.get("metadata") if isinstance(tr.get("metadata"), dict) else {}
+        tracks[tid] = ScenarioTrack(
+            tid, str(tr.get("type", "")).upper(), pos, yaw, valid, length, str(md.get("type", "") or "")
+        )
     if sdc and sdc not in tracks:
         raise InputFileError(p, f"metadata.sdc_id {sdc!r} is not among the tracks")
     if not isinstance(raw["map_features"], dict):
@@ -357,16 +359,20 @@ def find_scenarios(paths: list[str | Path]) -> list[Path]:
 
 
 # ----------------------------------------------------------------------------------------------------------
-# Drives
+# Scenario → recording (the shared core of recording importers writes the world)
 
 
-def rear_axle_xy(xy_m: FloatArray, yaw_rad: FloatArray, length_m: float) -> FloatArray:
-    """Box centres (N, 2) → rear axles: ``REAR_AXLE_BACK_FRACTION · length_m`` back along the heading (N,).
-    A NaN length leaves the centres as they are."""
-    if not np.isfinite(length_m):
-        return np.asarray(xy_m, dtype=np.float64).copy()
-    back = REAR_AXLE_BACK_FRACTION * length_m
-    return xy_m - back * np.column_stack([np.cos(yaw_rad), np.sin(yaw_rad)])
+def agent_type(tr: ScenarioTrack) -> str:
+    """The core's agent type of a ScenarioNet track: ``VEHICLE`` → car, truck or bus by its dataset subtype
+    (nuScenes ``vehicle.truck``, ``vehicle.bus.rigid``, ...); pedestrians, cyclists and objects → other."""
+    if tr.type != "VEHICLE":
+        return "pedestrian" if tr.type == "PEDESTRIAN" else "other"
+    sub = tr.subtype.lower()
+    if "bus" in sub:
+        return "bus"
+    if "truck" in sub or "trailer" in sub or "construction" in sub:
+        return "truck"
+    return "car"
 
 
 def _runs(valid: npt.NDArray[np.bool_]) -> list[slice]:
@@ -376,81 +382,52 @@ def _runs(valid: npt.NDArray[np.bool_]) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)]
 
 
-def drive_tracks(sc: Scenario, agents: str, min_track_m: float) -> list[ScenarioTrack]:
-    """The tracks of ``sc`` that become drives: the SDC first, then (``agents == "vehicles"``) every
-    ``VEHICLE`` track whose valid path is at least ``min_track_m`` long."""
+def scenario_tracks(sc: Scenario) -> list[AgentTrack]:
+    """The core's tracks of one scenario: one per run of valid steps (a track with gaps gives several, ``_r<k>``);
+    the SDC is the ego and already its rear axle; ids are ``<scenario>_<track>`` (the SDC ``<scenario>_sdc``)."""
     out = []
-    if sc.sdc_id:
-        out.append(sc.tracks[sc.sdc_id])
-    if agents == "vehicles":
-        for tid, tr in sc.tracks.items():
-            if tid == sc.sdc_id or tr.type != "VEHICLE":
-                continue
-            xy = tr.xy_m[tr.valid]
-            if len(xy) >= 2 and float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) >= min_track_m:
-                out.append(tr)
+    for tid, tr in sc.tracks.items():
+        runs = [r for r in _runs(tr.valid) if r.stop - r.start >= 2]
+        is_sdc = tid == sc.sdc_id
+        for k, run in enumerate(runs):
+            name = f"{sc.id}_{'sdc' if is_sdc else tid[:12]}" + (f"_r{k}" if len(runs) > 1 else "")
+            out.append(
+                AgentTrack(
+                    track_id=name,
+                    agent_type="car" if is_sdc else agent_type(tr),
+                    t_s=sc.t_s[run].copy(),
+                    xy_m=tr.xy_m[run].copy(),
+                    yaw_rad=tr.yaw_rad[run].copy(),
+                    length_m=None if not np.isfinite(tr.length_m) else tr.length_m,
+                    is_ego=is_sdc,
+                    rear_axle=is_sdc,
+                    source_file=sc.path,
+                )
+            )
     return out
 
 
-def _safe_id(s: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", s)
-
-
-def make_drives(
-    sc: Scenario,
-    shift_xy_m: FloatArray,
-    agents: str,
-    min_track_m: float,
-    rng: np.random.Generator,
-    min_drive_s: float = 3.0,
-) -> list[DriveLog]:
-    """Drives of one scenario in the world's local frame (map frame minus ``shift_xy_m`` (2,))."""
-    drives = []
-    for tr in drive_tracks(sc, agents, min_track_m):
-        is_sdc = tr.id == sc.sdc_id
-        xy_all = tr.xy_m if is_sdc else rear_axle_xy(tr.xy_m, tr.yaw_rad, tr.length_m)
-        name = f"{sc.path.name} track {tr.id}"
-        parts = []
-        for run in _runs(tr.valid):
-            t, xy, yaw = sc.t_s[run], xy_all[run], tr.yaw_rad[run]
-            parts += [(t[s], xy[s], yaw[s]) for s in split_at_jumps(t, xy, yaw, name)]
-        parts = [q for q in parts if len(q[0]) >= 2]
-        for k, (t_in, xy_in, yaw_in) in enumerate(parts):
-            t, xy, yaw, speed = resample_track(t_in, xy_in, yaw_in)
-            length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-            if t[-1] < min_drive_s or (not is_sdc and length < min_track_m):
-                continue
-            xy = xy - shift_xy_m
-            yaw = wrap_angle(yaw)
-            gps_xy, gps_yaw = dynamics.gps_noise(xy, yaw, rng)
-            who = "sdc" if is_sdc else tr.id[:12]
-            did = _safe_id(f"{sc.id}_{who}" + (f"_p{k}" if len(parts) > 1 else ""))
-            drives.append(DriveLog(did, t, xy, yaw, speed, gps_xy, gps_yaw, xy[-1].copy()))
-    return drives
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Map
-
-
-def rasterise(m: ScenarioMapData, shift_xy_m: FloatArray, extra_points_local: FloatArray, resolution: float = 0.2):
-    """The semantic map canvas (local frame = map frame − shift) of the features of ``m``."""
-    lanes = {k: v - shift_xy_m for k, v in sorted(m.lanes.items())}
-    polys = {k: v - shift_xy_m for k, v in sorted(m.lane_polygons.items())}
-    lines = [(t, v - shift_xy_m) for t, v in m.road_lines]
-    cw = [v - shift_xy_m for v in m.crosswalks]
-    pts = [*lanes.values(), *polys.values(), *(v for _, v in lines), *cw, extra_points_local.reshape(-1, 2)]
-    allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0) - 20.0, allp.max(axis=0) + 20.0
-    canvas = MapCanvas(lo[0], lo[1], hi[0], hi[1], resolution)
-    canvas.fill_polygons(list(polys.values()), classes.ROAD)
-    for lid, line in lanes.items():
-        if lid not in polys:
-            canvas.draw_polyline(line, classes.ROAD, LANE_WIDTH_M)
-    canvas.fill_polygons(cw, classes.CROSSWALK)
-    for ltype, line in lines:
-        canvas.draw_polyline(line, classes.LANE_MARKING, MARK_WIDTH_M, DASH_M if "BROKEN" in ltype else None)
-    return canvas
+def scenario_map(m: ScenarioMapData) -> RecordingMap:
+    """The core's map: lane surfaces from the lane polygons (as road areas) and, for every lane, a band
+    ``LANE_WIDTH_M`` wide along its centre line (which paints road where a lane has no polygon, e.g. nuScenes
+    lane connectors, and whose middle is the lane's centre line in ``roads.osm``), successors by
+    :func:`lane_successors`; road lines as painted lines (broken → dashed); crosswalks when the scenarios hold
+    any (else the class stays unknown)."""
+    lanes = {}
+    routed = {k: v for k, v in m.lanes.items() if float(np.sum(np.hypot(*np.diff(v, axis=0).T))) > 0.1}
+    succ = lane_successors(routed)
+    for lid, c in routed.items():
+        half = 0.5 * LANE_WIDTH_M
+        left, right = offset_polyline(c, half), offset_polyline(c, -half)
+        lanes[lid] = MapLane(lid, left, right, "unknown", "unknown", successors=succ[lid])
+    lines = [(xy, "dashed" if "BROKEN" in t else "solid", MARK_WIDTH_M) for t, xy in m.road_lines if len(xy) >= 2]
+    return RecordingMap(
+        lanes=lanes,
+        road_areas_xy_m=list(m.lane_polygons.values()),
+        crosswalks_xy_m=list(m.crosswalks) if m.crosswalks else None,
+        extra_lines=lines,
+        dash_m=DASH_M,
+    )
 
 
 def lane_successors(lanes: dict[str, FloatArray]) -> dict[str, list[str]]:
@@ -480,22 +457,8 @@ def lane_successors(lanes: dict[str, FloatArray]) -> dict[str, list[str]]:
     return succ
 
 
-def road_lines(m: ScenarioMapData, shift_xy_m: FloatArray) -> list:
-    """Road lines for :func:`build_osm_xml`: one one-way line per lane centre line, joined at successors."""
-    lanes = {k: v - shift_xy_m for k, v in m.lanes.items() if float(np.sum(np.hypot(*np.diff(v, axis=0).T))) > 0.1}
-    return lane_graph_lines(lanes, lane_successors(lanes), dict.fromkeys(lanes, True))
-
-
 # ----------------------------------------------------------------------------------------------------------
 # Import
-
-
-@dataclass
-class ScenarioNetImportResult:
-    name: str
-    path: Path
-    n_drives: int
-    scenarios: list[str]
 
 
 def group_areas(scenarios: list[Scenario]) -> list[tuple[str, list[Scenario]]]:
@@ -530,6 +493,15 @@ def group_areas(scenarios: list[Scenario]) -> list[tuple[str, list[Scenario]]]:
     return out
 
 
+def area_crs(location: str) -> str | None:
+    """A transverse Mercator CRS on the nuScenes devkit's map origin of ``location`` (None elsewhere): the
+    devkit relates its map frame to WGS84 by such a flat local frame, so lat/lon are approximate (metres)."""
+    if location not in NUSCENES_MAP_ORIGINS:
+        return None
+    lat, lon = NUSCENES_MAP_ORIGINS[location]
+    return f"+proj=tmerc +lat_0={lat!r} +lon_0={lon!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+
+
 def import_scenarionet(
     paths: list[str | Path],
     out: str | Path,
@@ -538,19 +510,20 @@ def import_scenarionet(
     seed: int = 0,
     resolution_m_per_px: float = 0.2,
     progress: bool = True,
-) -> list[ScenarioNetImportResult]:
-    """Import ScenarioNet scenarios into one world per location area.
+) -> list[RecordingImportResult]:
+    """Import ScenarioNet scenarios into one world per location area (through
+    :func:`~tridentnet.world.importers.recording.write_recording_world`).
 
     A single world is written to ``out``; several to ``out/<location>`` (or ``out/<location>-<k>``).
 
     Args:
         paths: scenario pickles or folders holding them.
         out: output folder.
-        agents: ``ego`` (the recording vehicle only) or ``vehicles`` (also every moving vehicle track).
+        agents: ``ego`` (the recording vehicle only) or ``vehicles`` (also every moving car/truck/bus track).
         min_track_m: minimum path length of a non-ego track, metres.
         seed: seeds the GPS noise and the OSM offsets.
         resolution_m_per_px: semantic map resolution.
-        progress: show a progress bar.
+        progress: show progress bars.
     """
     if agents not in ("ego", "vehicles"):
         raise TridentnetError(f"--agents must be 'ego' or 'vehicles', got {agents!r}")
@@ -563,77 +536,45 @@ def import_scenarionet(
     for sc in scenarios:
         if not sc.map.lanes:
             raise InputFileError(sc.path, "the scenario's map has no lanes")
-        if not drive_tracks(sc, agents, min_track_m):
-            raise InputFileError(sc.path, "no recording vehicle (metadata.sdc_id) and no vehicle track to drive")
     areas = group_areas(scenarios)
     out = Path(out)
     results = []
     for name, scs in areas:
-        rng = np.random.default_rng([seed, *name.encode()])
         mdata = ScenarioMapData()
-        for sc in scs:
-            mdata.lanes.update({f"{sc.id}/{k}": v for k, v in sc.map.lanes.items()})
-            mdata.lane_polygons.update({f"{sc.id}/{k}": v for k, v in sc.map.lane_polygons.items()})
+        seen: set[str] = set()
+        for sc in scs:  # scenes of one area repeat the same lanes under the same ids: keep one copy of each
+            for k, v in sc.map.lanes.items():
+                if k not in seen:
+                    seen.add(k)
+                    mdata.lanes[k] = v
+                    if k in sc.map.lane_polygons:
+                        mdata.lane_polygons[k] = sc.map.lane_polygons[k]
             mdata.road_lines += sc.map.road_lines
             mdata.road_edges += sc.map.road_edges
             mdata.crosswalks += sc.map.crosswalks
-        _dedupe_lanes(mdata)
-        pts = np.concatenate([mdata.all_points(), *[t.xy_m[t.valid] for sc in scs for t in sc.tracks.values()]])
-        shift = np.round(0.5 * (pts.min(axis=0) + pts.max(axis=0)), 1)
-        location = scs[0].location
-        if location in NUSCENES_MAP_ORIGINS:
-            lat0, lon0 = NUSCENES_MAP_ORIGINS[location]
-            lat, lon = LocalProjection(lat0, lon0).to_latlon(shift.reshape(1, 2))[0]
-            georef = f"nuScenes map frame of {location}, tied to WGS84 by the devkit's map origin (approximate)"
-        else:
-            lat, lon = 0.0, 0.0
-            georef = f"map frame of {location}; not georeferenced (lat/lon origin (0, 0) is nominal)"
-        projection = LocalProjection(round(float(lat), 8), round(float(lon), 8))
-        drives: list[DriveLog] = []
-        for sc in scs:
-            drives.extend(make_drives(sc, shift, agents, min_track_m, rng))
-        if not drives:
-            raise TridentnetError(f"{scs[0].path}: no track of the {name} scenarios is long enough for a drive")
-        canvas = rasterise(mdata, shift, np.concatenate([d.xy_m for d in drives]), resolution_m_per_px)
-        mapped = ["road"] + (["lane_marking"] if mdata.road_lines else []) + (["crosswalk"] if mdata.crosswalks else [])
-        ids = ",".join(sorted(sc.id for sc in scs))
-        manifest = WorldManifest(
-            name=f"scenarionet-{_safe_id(name)}",
+        crs = area_crs(scs[0].location)
+        georef = (
+            "nuScenes map frame, tied to WGS84 by a transverse Mercator on the devkit's map origin (approximate)"
+            if crs
+            else "not georeferenced"
+        )
+        rec = Recording(
+            name=safe_id(name),
             source="scenarionet",
-            origin_lat_deg=projection.origin_lat_deg,
-            origin_lon_deg=projection.origin_lon_deg,
-            classes_mapped=mapped,
-            world_id=f"scenarionet-{_safe_id(name)}-{hashlib.sha256(ids.encode()).hexdigest()[:12]}",
+            files=[sc.path for sc in scs],
+            map=scenario_map(mdata),
+            tracks=[t for sc in scs for t in scenario_tracks(sc)],
+            crs=crs,
+            dt_s=float(np.median(np.diff(scs[0].t_s))) if len(scs[0].t_s) > 1 else None,
             notes=(
-                f"ScenarioNet scenarios ({', '.join(sorted({sc.dataset for sc in scs}))}). Local frame: {georef}, "
-                f"shifted by {shift.tolist()} m. Sidewalk and vegetation are not in ScenarioNet maps and stay "
-                "unknown. roads.osm: lane centre lines, coarsened and offset 0.5-3 m like real OSM."
+                f"ScenarioNet scenarios ({', '.join(sorted({sc.dataset for sc in scs}))}) at {scs[0].location}; "
+                f"{georef}. Sidewalk and vegetation are not in ScenarioNet maps."
             ),
             extra={
-                "location": location,
-                "map_frame_shift_m": shift.tolist(),
+                "location": scs[0].location,
                 "scenarios": [{"id": sc.id, "file": str(sc.path), "steps": len(sc.t_s)} for sc in scs],
-                "agents": agents,
-                "min_track_m": min_track_m,
-                "seed": seed,
-                "rear_axle_back_fraction": REAR_AXLE_BACK_FRACTION,
             },
         )
-        world_dir = out if len(areas) == 1 else out / _safe_id(name)
-        refuse_foreign_folder(world_dir, WORLD_FORMAT_NAME)
-        osm_xml = build_osm_xml(road_lines(mdata, shift), projection, rng, source="tridentnet-scenarionet")
-        write_world(world_dir, manifest, canvas.to_semantic_map(), drives, osm_xml)
-        results.append(ScenarioNetImportResult(name, world_dir, len(drives), [sc.id for sc in scs]))
+        world_dir = out if len(areas) == 1 else out / safe_id(name)
+        results.append(write_recording_world(rec, world_dir, agents, min_track_m, seed, resolution_m_per_px, progress))
     return results
-
-
-def _dedupe_lanes(m: ScenarioMapData) -> None:
-    """Scenes of one area repeat the same lanes under the same ids: keep one copy of each."""
-    seen: dict[str, str] = {}
-    for key in sorted(m.lanes):
-        raw_id = key.split("/", 1)[1]
-        if raw_id in seen:
-            m.lanes.pop(key)
-            m.lane_polygons.pop(key, None)
-        else:
-            seen[raw_id] = key
