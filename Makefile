@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_OUT ?= demo
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench real clean
 
 $(STAMP): pyproject.toml requirements/constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
+
+# The real-data benchmark (not part of `make test`): import ../shared/data, build, train, evaluate per source.
+REAL_OUT ?= real
+real: $(STAMP)
+	$(BIN)/tridentnet benchmark real --out $(REAL_OUT) $(REAL_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

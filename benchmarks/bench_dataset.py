@@ -68,7 +68,8 @@ def main() -> int:
             load_s = time.perf_counter() - t0
             loader_rates = {}
             for workers in (0, 2):
-                loader, sampler = train_loader(BatchDataset(view, np.arange(len(view))), 32, seed=0, num_workers=workers)
+                ds = BatchDataset(view, np.arange(len(view)))
+                loader, sampler = train_loader(ds, 32, seed=0, num_workers=workers)
                 sampler.set_epoch(0)
                 it = iter(loader)
                 next(it)  # worker start-up not timed

@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tridentnet.evaluation.cli",
     "tridentnet.viz.cli",
     "tridentnet.demo",
+    "tridentnet.benchmark_real",
 )
 
 

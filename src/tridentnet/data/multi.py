@@ -54,7 +54,8 @@ def merge_datasets(
 
     Args:
         sources: (dataset folder, assignment) pairs; the assignment is ``"keep"``, ``"train"``, ``"test"`` or a
-            dict drive id → ``"train"`` / ``"test"`` covering every drive with samples of that source.
+            dict drive id → ``"train"`` / ``"test"`` / ``"drop"`` (left out) covering every drive with samples
+            of that source.
         out: the merged dataset folder (created; an existing one of this kind is rewritten).
         note: free text recorded in the manifest (e.g. the rule behind a per-drive assignment).
 
@@ -91,12 +92,12 @@ def merge_datasets(
         own_split = {d: s for s, ds in m["splits"].items() for d in ds}
         if isinstance(assign, dict):
             missing = sorted(d for d in own_split if d not in assign)
-            bad = sorted({v for v in assign.values() if v not in SPLITS})
+            bad = sorted({str(v) for v in assign.values() if v not in (*SPLITS, "drop")})
             if missing or bad:
                 raise TridentnetError(
                     f"{reader.root}: per-drive assignment lacks {missing[:3]} or names unknown splits {bad}"
                 )
-            split_of = {d: assign[d] for d in own_split}
+            split_of = {d: assign[d] for d in own_split if assign[d] != "drop"}
             how = "per drive"
         elif assign in ASSIGNMENTS:
             split_of = {d: (s if assign == "keep" else assign) for d, s in own_split.items()}
@@ -117,6 +118,8 @@ def merge_datasets(
             drive_of = view.sample_ids // SAMPLE_ID_STRIDE
             index_of = {d["id"]: int(d["index"]) for d in m["drives"]}
             for drive_id in view.drive_ids:
+                if drive_id not in split_of:
+                    continue
                 labels = view.manoeuvre[drive_of == index_of[drive_id]]
                 for j, mname in enumerate(MANOEUVRE_NAMES):
                     counts[split_of[drive_id]][mname] += int(np.count_nonzero(labels == j))

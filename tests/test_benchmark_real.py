@@ -1,0 +1,99 @@
+"""``tridentnet benchmark real``: the split by recording (whole sources, EP0 by time), the merged datasets, the
+report — on small synthetic worlds standing in for the real recordings."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from tridentnet.benchmark_real import (
+    EP0_TRAIN_FRACTION,
+    dataset_dir,
+    run_benchmark,
+    split_datasets,
+    write_report,
+)
+from tridentnet.data.build import build_dataset, resolve_config
+from tridentnet.data.store import DatasetReader
+from tridentnet.errors import TridentnetError
+from tridentnet.world.format import World
+from tridentnet.world.synth import synthesize_world
+
+
+@pytest.fixture(scope="module")
+def layout(tmp_path_factory):
+    """DIR with the small synthetic world standing in for MONA-East (train), MONA-West (test) and EP0 (by time)."""
+    out = tmp_path_factory.mktemp("real")
+    src = synthesize_world(tmp_path_factory.mktemp("w") / "small", preset="small", seed=0)
+    cfg = resolve_config("h10s3", None, None, frame_stride=5, image_codec="zlib")
+    for name in ("mona-east", "mona-west", "interaction-ep0"):
+        shutil.copytree(src, out / "worlds" / name)
+    # EP0: drives start 0, 60, 120, ... s on the recording's clock
+    mpath = out / "worlds" / "interaction-ep0" / "manifest.json"
+    m = json.loads(mpath.read_text())
+    m["extra"]["drive_start_s"] = {d["id"]: 60.0 * i for i, d in enumerate(m["drives"])}
+    mpath.write_text(json.dumps(m))
+    for name in ("mona-east", "mona-west", "interaction-ep0"):
+        build_dataset(out / "worlds" / name, dataset_dir(out, "h10s3", out / "worlds" / name), cfg, workers=1,
+                      progress=False)  # fmt: skip
+    return out
+
+
+def _n(ddir) -> int:
+    m = DatasetReader(ddir).manifest
+    return m["n_train"] + m["n_test"]
+
+
+def test_split_by_recording(layout):
+    split = split_datasets(layout, "h10s3")
+    ds = split["datasets"]
+    east = _n(dataset_dir(layout, "h10s3", layout / "worlds" / "mona-east"))
+    west = _n(dataset_dir(layout, "h10s3", layout / "worlds" / "mona-west"))
+    # EP0 by time, recomputed independently from the world's drive starts and lengths
+    w = World(layout / "worlds" / "interaction-ep0")
+    starts = w.manifest.extra["drive_start_s"]
+    ends = {e.id: starts[e.id] + (e.n_frames - 1) * 0.1 for e in w.manifest.drives}
+    border = min(starts.values()) + EP0_TRAIN_FRACTION * (max(ends.values()) - min(starts.values()))
+    ep0 = DatasetReader(dataset_dir(layout, "h10s3", layout / "worlds" / "interaction-ep0")).manifest
+    n_of = {d["id"]: d["n_samples"] for d in ep0["drives"] if d["split"]}
+    ep0_train = sum(n for d, n in n_of.items() if ends[d] <= border)
+    ep0_test = sum(n for d, n in n_of.items() if starts[d] >= border)
+    assert ep0_train > 0 and ep0_test > 0 and ep0_train + ep0_test <= sum(n_of.values())
+    train, test = DatasetReader(ds["train"]), DatasetReader(ds["test"])
+    assert train.manifest["n_train"] == east + ep0_train and train.manifest["n_test"] == 0
+    assert test.manifest["n_test"] == west + ep0_test and test.manifest["n_train"] == 0
+    assert DatasetReader(ds["test-MONA-West"]).manifest["n_test"] == west
+    assert DatasetReader(ds["test-INTERACTION EP0"]).manifest["n_test"] == ep0_test
+    doc = json.loads((layout / "split.json").read_text())
+    ep0_doc = next(s for s in doc["sources"] if s["source"] == "INTERACTION EP0")
+    assert set(ep0_doc["train_drives"]).isdisjoint(ep0_doc["test_drives"])
+    assert doc["n"]["train"]["train"] == east + ep0_train
+    # no drive of a test recording is in training
+    assert not set(train.manifest["splits"]["train"]) & set(test.manifest["splits"]["test"])
+
+
+def test_report_tables(layout, tmp_path):
+    split = split_datasets(layout, "h10s3")
+    m = {"n_samples": 10, "ade_full_m": 1.0, "ade_half_m": 0.5, "fde_m": 2.0, "mde_m": 2.1}
+    m["baselines"] = {
+        "route_following": {"ade_full_m": 2.0, "ade_half_m": 1.0, "fde_m": 4.0, "mde_m": 4.0},
+        "constant_heading": {"ade_full_m": 4.0, "ade_half_m": 1.0, "fde_m": 8.0, "mde_m": 8.0},
+    }
+    ours = {"test": m, "test-MONA-West": m}
+    path = write_report(tmp_path, "h10s3", split, ours, {}, {"train": 1.0}, ["a note"])
+    text = path.read_text()
+    assert "| TridentNet-H10S3, trained on the real training recordings | 1.000 | 0.500 | 2.000 | 2.100 |" in text
+    assert "| TridentNet-H10S3, UC San Diego data (paper) | 1.056 | 0.337 | 2.448 | 2.495 |" in text
+    assert "- ADE_FULL: 1.000 m, 50% below route following (2.000 m)." in text
+    assert "- FDE: 2.000 m, 75% below constant heading (8.000 m)." in text
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["results"]["test-MONA-West"]["constant_heading"]["fde_m"] == 8.0
+    assert np.isclose(metrics["results"]["test"]["model"]["ade_full_m"], 1.0)
+
+
+def test_missing_shared_folder(tmp_path):
+    with pytest.raises(TridentnetError, match="shared real data folder is absent"):
+        run_benchmark(tmp_path / "out", tmp_path / "nothing")
