@@ -350,7 +350,7 @@ def run_benchmark(
     out_dir: str | Path,
     shared: str | Path,
     overrides: tuple[str, ...] = (),
-    frame_stride: int = 5,
+    frame_stride: int = 10,
     campus_run: str | Path | None = None,
     h15: bool = False,
 ) -> Path:
@@ -396,7 +396,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     default_shared = Path(__file__).resolve().parents[3] / "shared" / "data"
     r.add_argument("--shared", type=Path, default=default_shared, help="the shared real data folder")
     r.add_argument("--campus-run", type=Path, default=None, help="a run trained on the synthetic campus (zero-shot)")
-    r.add_argument("--frame-stride", type=int, default=5, help="keep every Nth 10 Hz frame as a sample (default 5)")
+    r.add_argument("--frame-stride", type=int, default=10, help="keep every Nth 10 Hz frame as a sample (default 10)")
     r.add_argument("--h15", action="store_true", help="also build the H15-S2 datasets")
     r.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="training config override"
