@@ -94,6 +94,19 @@ def test_report_tables(layout, tmp_path):
     assert np.isclose(metrics["results"]["test"]["model"]["ade_full_m"], 1.0)
 
 
+def test_pooled_is_the_sample_weighted_mean():
+    from tridentnet.benchmark_real import pooled
+
+    a = {"n_samples": 1, "ade_full_m": 1.0, "ade_half_m": 1.0, "fde_m": 1.0, "mde_m": 1.0}
+    b = {"n_samples": 3, "ade_full_m": 2.0, "ade_half_m": 2.0, "fde_m": 5.0, "mde_m": 5.0}
+    for d, v in ((a, 4.0), (b, 8.0)):
+        d["baselines"] = {k: {"ade_full_m": v, "ade_half_m": v, "fde_m": v, "mde_m": v} for k in
+                          ("route_following", "constant_heading")}  # fmt: skip
+    p = pooled([a, b])
+    assert p["n_samples"] == 4 and p["ade_full_m"] == pytest.approx(1.75) and p["fde_m"] == pytest.approx(4.0)
+    assert p["baselines"]["route_following"]["fde_m"] == pytest.approx(7.0)
+
+
 def test_missing_shared_folder(tmp_path):
     with pytest.raises(TridentnetError, match="shared real data folder is absent"):
         run_benchmark(tmp_path / "out", tmp_path / "nothing")

@@ -15,7 +15,8 @@ Steps, each skipped when its output is complete:
    ``DIR/split.json`` and in each merged manifest;
 4. **train** TridentNet (default config, ``--set`` overrides) into ``DIR/run`` (resumed if interrupted);
 5. **evaluate** the run (and ``--campus-run``, a model trained on the synthetic campus, zero-shot) on each
-   source's test set and on all of them, beside route following and constant heading;
+   source's test set, beside route following and constant heading; the figures over all test recordings are the
+   sample-weighted means of the sources' (exact: every metric is a mean over samples);
 6. write ``DIR/metrics.json`` and ``DIR/report.md`` (the paper's Table 1 per source and overall).
 """
 
@@ -266,27 +267,63 @@ def _checkpoint_sha(run_dir: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else ""
 
 
-def evaluate(out: Path, run_dir: Path, datasets: dict[str, Path], tag: str) -> dict[str, dict]:
-    """Step 5: ``tridentnet evaluate`` of ``run_dir`` on each test set (skipped when done for this checkpoint)."""
+def evaluate(
+    out: Path, run_dir: Path, datasets: dict[str, Path], tag: str, max_samples: int | None = None
+) -> dict[str, dict]:
+    """Step 5: ``tridentnet evaluate`` of ``run_dir`` on each source's test set (skipped when done for this
+    checkpoint), and the overall figures over all test recordings: the sample-weighted mean of the sources'
+    (exact, as every Table 1 metric is a mean over samples; each test sample belongs to exactly one source).
+    ``max_samples`` caps each source's evaluation at that many samples, evenly spaced (None: all)."""
     from tridentnet.evaluation.runner import evaluate_run
 
     sha = _checkpoint_sha(run_dir)
     results = {}
     for name, ddir in datasets.items():
-        if name == "train":
+        if not name.startswith("test-"):
             continue
         path = out / "eval" / tag / f"{_slug(name)}.json"
         if path.is_file():
             doc = json.loads(path.read_text())
-            if doc.get("checkpoint_sha256") == sha:
+            if doc.get("checkpoint_sha256") == sha and doc.get("max_samples") == max_samples:
                 results[name] = doc
                 continue
         _log(f"evaluate {tag} on {name}")
-        res = evaluate_run(run_dir, ddir, split="test", perturbations=(), timing_frames=0, progress=True)
-        doc = {"checkpoint_sha256": sha, "dataset": str(ddir), **res.metrics}
+        res = evaluate_run(
+            run_dir,
+            ddir,
+            split="test",
+            out_path=path.with_name(path.stem + ".full.json"),
+            perturbations=(),
+            timing_frames=0,
+            max_samples=max_samples,
+        )
+        doc = {"checkpoint_sha256": sha, "dataset": str(ddir), "max_samples": max_samples, **res.metrics}
         atomic_write_json(path, doc)
         results[name] = doc
+    if results:
+        results = {"test": pooled(list(results.values())), **results}
     return results
+
+
+def pooled(docs: list[dict]) -> dict:
+    """The sample-weighted mean of the Table 1 metrics (model and baselines) of several evaluations."""
+    n = [int(d["n_samples"]) for d in docs]
+    total = max(sum(n), 1)
+
+    def mean(get) -> float | None:
+        vals = [get(d) for d in docs]
+        if any(v is None for v in vals):
+            return None
+        return float(sum(v * k for v, k in zip(vals, n, strict=True)) / total)
+
+    out: dict = {"n_samples": sum(n), "baselines": {}}
+    for key, _ in METRIC_KEYS:
+        out[key] = mean(lambda d, key=key: d.get(key))
+    for b in ("route_following", "constant_heading"):
+        out["baselines"][b] = {
+            key: mean(lambda d, key=key, b=b: d.get("baselines", {}).get(b, {}).get(key)) for key, _ in METRIC_KEYS
+        }
+    return out
 
 
 def _row(label: str, m: dict) -> str:
@@ -353,6 +390,7 @@ def run_benchmark(
     frame_stride: int = 10,
     campus_run: str | Path | None = None,
     h15: bool = False,
+    eval_max_samples: int | None = None,
 ) -> Path:
     """Run every step into ``out_dir`` (resumable); returns ``report.md``."""
     out, shared = Path(out_dir), Path(shared)
@@ -376,10 +414,12 @@ def run_benchmark(
     train(out, split["datasets"]["train"], overrides)
     seconds["train"] = time.perf_counter() - t
     t = time.perf_counter()
-    ours = evaluate(out, out / "run", split["datasets"], "run")
-    campus = evaluate(out, Path(campus_run), split["datasets"], "campus") if campus_run else {}
+    ours = evaluate(out, out / "run", split["datasets"], "run", eval_max_samples)
+    campus = evaluate(out, Path(campus_run), split["datasets"], "campus", eval_max_samples) if campus_run else {}
     seconds["evaluate"] = time.perf_counter() - t
     notes.append(f"training overrides: {', '.join(overrides) or 'none'}; frame stride {frame_stride}")
+    if eval_max_samples:
+        notes.append(f"each source's test set evaluated on at most {eval_max_samples} samples, evenly spaced")
     return write_report(out, "h10s3", split, ours, campus, seconds, notes)
 
 
@@ -398,12 +438,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--campus-run", type=Path, default=None, help="a run trained on the synthetic campus (zero-shot)")
     r.add_argument("--frame-stride", type=int, default=10, help="keep every Nth 10 Hz frame as a sample (default 10)")
     r.add_argument("--h15", action="store_true", help="also build the H15-S2 datasets")
+    r.add_argument("--eval-max-samples", type=int, default=None, help="evaluate each test source on at most N samples")
     r.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="training config override"
     )
     r.set_defaults(
         func=lambda a: (
-            run_benchmark(a.out, a.shared, tuple(a.overrides), a.frame_stride, a.campus_run, a.h15),
+            run_benchmark(a.out, a.shared, tuple(a.overrides), a.frame_stride, a.campus_run, a.h15, a.eval_max_samples),
             0,
         )[1]
     )
