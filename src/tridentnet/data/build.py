@@ -40,6 +40,7 @@ from tqdm import tqdm
 from tridentnet.batch import ROUTE_POINT_COLUMNS, ROUTE_POINT_VALID
 from tridentnet.data.frame_inputs import FrameInputs, plan_renderer
 from tridentnet.data.manoeuvre import label_manoeuvre
+from tridentnet.data.packed import CODECS
 from tridentnet.data.store import (
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -75,6 +76,10 @@ class BuildConfig:
     input_spec: InputSpec = InputSpec()
     test_fraction: float = 1.0 / 3.0
     split_seed: int = 0
+    #: keep every Nth frame of a drive as a sample (frame index % N == 0); 10 Hz neighbours are near-duplicates.
+    frame_stride: int = 1
+    #: how shards store the semantic crops and plans: "raw" (.npy) or "zlib" (tridentnet.data.packed).
+    image_codec: str = "raw"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -93,6 +98,10 @@ class BuildConfig:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
         if not isinstance(self.input_spec, InputSpec):
             raise TridentnetError(f"input_spec must be an InputSpec, got {type(self.input_spec).__name__}")
+        if isinstance(self.frame_stride, bool) or not isinstance(self.frame_stride, int) or self.frame_stride < 1:
+            raise TridentnetError(f"frame stride must be a positive integer, got {self.frame_stride!r}")
+        if self.image_codec not in CODECS:
+            raise TridentnetError(f"image codec must be one of {', '.join(CODECS)}, got {self.image_codec!r}")
 
     def to_dict(self) -> dict:
         """The parameters as JSON-ready primitives (the shards' fingerprint; ``input_spec`` nested)."""
@@ -148,6 +157,8 @@ def plan_drive_samples(
     (e.g. to the frames an imported sequence has images for)."""
     future = DriveFuture(drive.xy_m, drive.yaw_rad, cfg.densify_step_m, cfg.lookahead_m)
     moving = np.flatnonzero(np.asarray(drive.speed_mps) > cfg.min_speed_mps)
+    if cfg.frame_stride > 1:
+        moving = moving[moving % cfg.frame_stride == 0]
     if allowed_frames is not None:
         moving = np.intersect1d(moving, np.asarray(allowed_frames, dtype=np.int64))
     remaining = np.minimum(future.remaining_m(), cfg.lookahead_m)
@@ -229,6 +240,7 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
         cfg.input_spec.semantic_size_px,
         cfg.input_spec.plan_size_px,
         cfg.input_spec.route_points_each,
+        image_codec=cfg.image_codec,
     )
     inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec)
     for k, i in enumerate(smp.frames):
