@@ -14,13 +14,17 @@ Frames and units: ego frame (x forward, y left, rear axle), metres; images headi
 
 from __future__ import annotations
 
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from tridentnet.data.frame_inputs import Frame
 from tridentnet.errors import TridentnetError
+from tridentnet.geometry.se2 import Pose2, yaw_from_heading_deg
 from tridentnet.model.cvae import TridentNet
 
 
@@ -58,23 +62,56 @@ class TrajectoryGenerator:
         threads: torch CPU threads (0 = leave as is).
     """
 
-    def __init__(self, model: TridentNet, device: str = "auto", threads: int = 0, meta: dict | None = None) -> None:
+    def __init__(
+        self,
+        model: TridentNet,
+        device: str = "auto",
+        threads: int = 0,
+        meta: dict | None = None,
+        backend: str = "torch",
+        onnx_path: str | Path | None = None,
+    ) -> None:
         from tridentnet.train.distributed import pick_device
 
-        self.device = pick_device(device)
+        if backend not in BACKENDS:
+            raise TridentnetError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        self.backend = backend
+        self.device = pick_device("cpu" if backend == "onnx" else device)
         if threads:
             torch.set_num_threads(threads)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
         self.cfg = model.cfg
         self.meta = meta or {}
+        self.onnx = None
+        if backend == "onnx":
+            from tridentnet.deploy.onnx_runtime import OnnxTridentNet
+
+            if onnx_path is None:
+                raise TridentnetError("backend 'onnx': needs onnx_path (from_checkpoint exports one)")
+            self.onnx = OnnxTridentNet(onnx_path, self.cfg, threads=threads or 2)
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "auto", threads: int = 0) -> TrajectoryGenerator:
-        """Load a checkpoint file or a run folder (its best.pt); see ``tridentnet.train.checkpoint.load_checkpoint``."""
-        from tridentnet.train.checkpoint import load_checkpoint
+    def from_checkpoint(
+        cls, path: str | Path, device: str = "auto", threads: int = 0, backend: str = "torch"
+    ) -> TrajectoryGenerator:
+        """Load a checkpoint file or a run folder (its best.pt); see ``tridentnet.train.checkpoint.load_checkpoint``.
 
-        model, _, meta = load_checkpoint(path)
-        return cls(model, device=device, threads=threads, meta=meta)
+        ``backend="onnx"`` runs the model in onnxruntime on the CPU (``threads`` intra-op threads, default 2),
+        from ``<checkpoint stem>-<sha256>.onnx`` beside the checkpoint: reused when it matches the checkpoint's
+        hash, else exported now (atomically); see :mod:`tridentnet.deploy.onnx_export`.
+        """
+        from tridentnet.train.checkpoint import checkpoint_path, load_checkpoint
+
+        if backend not in BACKENDS:
+            raise TridentnetError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        ckpt = checkpoint_path(path)
+        model, _, meta = load_checkpoint(ckpt)
+        onnx_path = None
+        if backend == "onnx":
+            from tridentnet.deploy.onnx_export import ensure_export
+
+            onnx_path = ensure_export(ckpt)
+        return cls(model, device=device, threads=threads, meta=meta, backend=backend, onnx_path=onnx_path)
 
     @property
     def horizon(self) -> int:
@@ -88,7 +125,61 @@ class TrajectoryGenerator:
             raise TridentnetError(f"{name}: expected shape {shape}, got {a.shape}")
         return np.ascontiguousarray(a, dtype=dtype)
 
-    @torch.inference_mode()
+    def mixture(
+        self, semantic: np.ndarray, plan: np.ndarray | None = None, route_points: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """The model's mixture for a batch, on this generator's backend.
+
+        Args:
+            semantic: (B, S, S) uint8 class ids; plan (B, P, P) uint8 codes; route_points (B, R, 6) float32.
+
+        Returns:
+            "modes_xy" (B, K, H, 2) ego metres, "modes_cov" (B, K, H, 2, 2) m², "mode_probs" (B, K), float32.
+        """
+        if self.onnx is not None:
+            return self.onnx.run(semantic, plan, route_points)
+        batch = {"semantic": torch.from_numpy(semantic).to(self.device)}
+        if plan is not None:
+            batch["plan"] = torch.from_numpy(plan).to(self.device)
+        if route_points is not None:
+            batch["route_points"] = torch.from_numpy(route_points).to(self.device)
+        with torch.inference_mode():
+            out = self.model.predict(batch)
+        return {k: out[k].detach().float().cpu().numpy() for k in ("modes_xy", "modes_cov", "mode_probs")}
+
+    def generate_batch(
+        self,
+        semantic_crop_ids: np.ndarray,
+        plan_codes: np.ndarray | None = None,
+        route_points: np.ndarray | None = None,
+        n_samples: int = 20,
+        seed: int | None = None,
+    ) -> list[GenerationResult]:
+        """Trajectories for B frames in one model call (e.g. B vehicles at once).
+
+        Args:
+            semantic_crop_ids: (B, 400, 400) uint8 class ids, heading-up, 0.2 m/px.
+            plan_codes: (B, 200, 200) uint8 codes 0/1/2 (needed by the raster plan encoder).
+            route_points: (B, 50, 6) float32 (needed by the route-points encoder).
+            n_samples: samples drawn from each frame's mixture (0 for none), in numpy.
+            seed: seeds the sampling (None: fresh entropy); frame b uses the stream ``[seed, b]``.
+        """
+        c = self.cfg
+        sem = np.asarray(semantic_crop_ids)
+        if sem.ndim != 3:
+            raise TridentnetError(f"semantic_crop_ids: expected a batch (B, S, S), got shape {sem.shape}")
+        b = len(sem)
+        sem = self._check("semantic_crop_ids", sem, (b, c.semantic_size_px, c.semantic_size_px), np.uint8)
+        plan = rp = None
+        if c.plan_encoder == "raster":
+            plan = self._check("plan_codes", plan_codes, (b, c.plan_size_px, c.plan_size_px), np.uint8)
+        elif c.plan_encoder == "route_points":
+            rp = self._check("route_points", route_points, (b, c.route_points_rows, 6), np.float32)
+        out = self.mixture(sem, plan, rp)
+        return [
+            _result(out["modes_xy"][i], out["modes_cov"][i], out["mode_probs"][i], n_samples, seed, i) for i in range(b)
+        ]
+
     def generate(
         self,
         semantic_crop_ids: np.ndarray,
@@ -103,39 +194,54 @@ class TrajectoryGenerator:
             semantic_crop_ids: (400, 400) uint8 class ids, heading-up, 0.2 m/px.
             plan_codes: (200, 200) uint8 codes 0/1/2 (needed by the raster plan encoder).
             route_points: (50, 6) float32 (needed by the route-points encoder).
-            n_samples: samples drawn from the mixture (0 for none).
-            seed: seeds the sampling (None: torch's global RNG).
+            n_samples: samples drawn from the mixture (0 for none), in numpy (the same on either backend).
+            seed: seeds the sampling (None: fresh entropy).
         """
         c = self.cfg
         sem = self._check("semantic_crop_ids", semantic_crop_ids, (c.semantic_size_px,) * 2, np.uint8)
-        batch = {"semantic": torch.from_numpy(sem)[None].to(self.device)}
+        plan = rp = None
         if c.plan_encoder == "raster":
-            plan = self._check("plan_codes", plan_codes, (c.plan_size_px,) * 2, np.uint8)
-            batch["plan"] = torch.from_numpy(plan)[None].to(self.device)
+            plan = self._check("plan_codes", plan_codes, (c.plan_size_px,) * 2, np.uint8)[None]
         elif c.plan_encoder == "route_points":
-            rp = self._check("route_points", route_points, (c.route_points_rows, 6), np.float32)
-            batch["route_points"] = torch.from_numpy(rp)[None].to(self.device)
-        out = self.model.predict(batch)
-        probs = out["mode_probs"][0]
-        gen = torch.Generator(device=self.device).manual_seed(seed) if seed is not None else None
-        samples = torch.zeros(0, c.horizon, 2, device=self.device)
-        modes = torch.zeros(0, dtype=torch.int64, device=self.device)
-        if n_samples > 0:
-            modes = torch.multinomial(probs, n_samples, replacement=True, generator=gen)
-            mu, cov = out["modes_xy"][0, modes], out["modes_cov"][0, modes]  # (n, H, 2), (n, H, 2, 2)
-            noise = torch.randn(mu.shape, generator=gen, device=self.device, dtype=mu.dtype)
-            samples = mu + (torch.linalg.cholesky(cov) @ noise.unsqueeze(-1)).squeeze(-1)
-        np_ = lambda t: t.detach().float().cpu().numpy()  # noqa: E731
-        return GenerationResult(
-            best_xy_m=np_(out["best_xy"][0]),
-            best_cov_m2=np_(out["best_cov"][0]),
-            best_mode=int(out["best_mode"][0]),
-            modes_xy_m=np_(out["modes_xy"][0]),
-            modes_cov_m2=np_(out["modes_cov"][0]),
-            mode_probs=np_(probs),
-            samples_xy_m=np_(samples),
-            samples_mode=modes.cpu().numpy(),
-        )
+            rp = self._check("route_points", route_points, (c.route_points_rows, 6), np.float32)[None]
+        out = self.mixture(sem[None], plan, rp)
+        return _result(out["modes_xy"][0], out["modes_cov"][0], out["mode_probs"][0], n_samples, seed, 0)
+
+
+#: Inference backends of :class:`TrajectoryGenerator`.
+BACKENDS: tuple[str, ...] = ("torch", "onnx")
+
+
+def _result(
+    modes_xy: np.ndarray, modes_cov: np.ndarray, probs: np.ndarray, n_samples: int, seed: int | None, stream: int
+) -> GenerationResult:
+    """One frame's :class:`GenerationResult` from its mixture: z* = argmax p(z|m), samples drawn in numpy.
+
+    Args:
+        modes_xy: (K, H, 2) ego metres; modes_cov: (K, H, 2, 2) m²; probs: (K,) p(z | m).
+        stream: the frame's index in its batch (its own random stream under ``seed``).
+    """
+    best = int(np.argmax(probs))
+    H = modes_xy.shape[1]
+    samples = np.zeros((0, H, 2), dtype=np.float32)
+    modes = np.zeros(0, dtype=np.int64)
+    if n_samples > 0:
+        rng = np.random.default_rng(None if seed is None else [int(seed), int(stream)])
+        p = probs.astype(np.float64)
+        modes = rng.choice(len(p), size=n_samples, p=p / p.sum()).astype(np.int64)
+        chol = np.linalg.cholesky(modes_cov[modes].astype(np.float64))  # (n, H, 2, 2)
+        noise = rng.standard_normal((n_samples, H, 2, 1))
+        samples = (modes_xy[modes] + (chol @ noise)[..., 0]).astype(np.float32)
+    return GenerationResult(
+        best_xy_m=modes_xy[best],
+        best_cov_m2=modes_cov[best],
+        best_mode=best,
+        modes_xy_m=modes_xy,
+        modes_cov_m2=modes_cov,
+        mode_probs=probs,
+        samples_xy_m=samples,
+        samples_mode=modes,
+    )
 
 
 @dataclass(frozen=True)
@@ -188,12 +294,22 @@ class OnlinePlanner:
         self._inputs = None
 
     @classmethod
-    def from_world(cls, checkpoint: str | Path, world_dir: str | Path, device: str = "auto") -> OnlinePlanner:
-        """Load a run folder or checkpoint and a tridentnet world folder (its semantic map and roads.osm)."""
+    def from_world(
+        cls,
+        checkpoint: str | Path,
+        world_dir: str | Path,
+        device: str = "auto",
+        backend: str = "torch",
+        threads: int = 0,
+    ) -> OnlinePlanner:
+        """Load a run folder or checkpoint and a tridentnet world folder (its semantic map and roads.osm).
+
+        ``backend``/``threads``: see :meth:`TrajectoryGenerator.from_checkpoint` ("torch" or "onnx").
+        """
         from tridentnet.world.format import World
 
         world = World(world_dir)
-        gen = TrajectoryGenerator.from_checkpoint(checkpoint, device=device)
+        gen = TrajectoryGenerator.from_checkpoint(checkpoint, device=device, threads=threads, backend=backend)
         return cls(gen, world.semantic_map, world.osm_path, world.projection)
 
     def set_destination(self, destination_xy_local_m: np.ndarray) -> None:
@@ -216,3 +332,193 @@ class OnlinePlanner:
         frame = self._inputs.frame(pose, pose if gps_pose is None else gps_pose)
         result = self.generator.generate(frame.semantic, frame.plan, frame.route_points, n_samples=n_samples, seed=seed)
         return PlannedFrame(result, pose.to_parent(result.best_xy_m), frame)
+
+    # ------------------------------------------------------------------ what a vehicle has (additive API)
+    def set_destination_latlon(self, latitude_deg: float, longitude_deg: float, vehicle_id: str = "ego") -> None:
+        """Set (or change) a vehicle's goal from a GPS destination (WGS84 degrees).
+
+        ``vehicle_id`` "ego" is the vehicle of :meth:`step`; any other id adds (or re-targets) a vehicle planned by
+        :meth:`plan_batch`, each with its own route and replanning state.
+        """
+        from tridentnet.data.frame_inputs import FrameInputs
+
+        lat, lon = float(latitude_deg), float(longitude_deg)
+        if not (np.isfinite(lat) and np.isfinite(lon) and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise TridentnetError(f"destination ({latitude_deg}, {longitude_deg}): not a valid latitude/longitude")
+        goal_xy_m = self.graph.projection.to_local(lat, lon)
+        if vehicle_id == "ego":
+            self.set_destination(goal_xy_m)
+            return
+        self._fleet()[vehicle_id] = FrameInputs(self.semantic_map, self.router, self.renderer, goal_xy_m, self.spec)
+
+    def _fleet(self) -> dict:
+        if not hasattr(self, "_vehicles"):
+            self._vehicles: dict = {}
+            self._last_stamp_s: dict[str, float] = {}
+        return self._vehicles
+
+    def _vehicle_inputs(self, vehicle_id: str):
+        inputs = self._inputs if vehicle_id == "ego" else self._fleet().get(vehicle_id)
+        if inputs is None:
+            raise TridentnetError(f"online planner: vehicle {vehicle_id!r} has no destination (set_destination_latlon)")
+        return inputs
+
+    def gps_pose(self, fix: GnssFix, fallback_yaw_rad: float) -> Pose2:
+        """A GNSS fix as a pose in the world's local frame (yaw from the fix's heading, else ``fallback_yaw_rad``)."""
+        xy = self.graph.projection.to_local(fix.latitude_deg, fix.longitude_deg)
+        yaw = fallback_yaw_rad if not np.isfinite(fix.heading_deg) else yaw_from_heading_deg(fix.heading_deg)
+        return Pose2(float(xy[0]), float(xy[1]), float(yaw))
+
+    def plan(self, observation: VehicleObservation, n_samples: int = 0, seed: int | None = None) -> PlanStep:
+        """One vehicle's planner step (see :meth:`plan_batch`)."""
+        return self.plan_batch([observation], n_samples=n_samples, seed=seed)[0]
+
+    def plan_batch(
+        self, observations: Sequence[VehicleObservation], n_samples: int = 0, seed: int | None = None
+    ) -> list[PlanStep]:
+        """One planner step for each of several vehicles, with one model call for all of them.
+
+        For each observation: crop the semantic map at the map-localised pose; follow (or recompute, when the GNSS
+        pose is more than ``spec.reroute_distance_m`` off it) the route to the vehicle's destination from the GNSS
+        pose; render the global plan; then run the model on the batch and move each trajectory into the local
+        frame. A fix older than ``max_fix_age_s`` than the observation (or none) routes from the localised pose.
+
+        Raises:
+            TridentnetError: an unknown vehicle, a non-finite pose, or a stamp earlier than that vehicle's last.
+        """
+        if not observations:
+            return []
+        self._fleet()  # per-vehicle state (made on first use)
+        t0 = time.perf_counter()
+        frames, gps_poses, states = [], [], []
+        crop_s = route_s = 0.0
+        for ob in observations:
+            inputs = self._vehicle_inputs(ob.vehicle_id)
+            pose = ob.pose_local
+            if not all(np.isfinite([pose.x, pose.y, pose.yaw, ob.stamp_s])):
+                raise TridentnetError(f"vehicle {ob.vehicle_id!r} at t={ob.stamp_s}: pose or stamp is not finite")
+            last = self._last_stamp_s.get(ob.vehicle_id)
+            if last is not None and ob.stamp_s < last:
+                raise TridentnetError(
+                    f"vehicle {ob.vehicle_id!r}: stamp {ob.stamp_s:.3f} s is earlier than the last one ({last:.3f} s)"
+                )
+            self._last_stamp_s[ob.vehicle_id] = ob.stamp_s
+            fix_ok = ob.fix is not None and not (abs(ob.stamp_s - ob.fix.stamp_s) > self.max_fix_age_s)
+            gps = self.gps_pose(ob.fix, pose.yaw) if fix_ok else pose
+            ta = time.perf_counter()
+            plan, points, routed = inputs.plan(gps)
+            tb = time.perf_counter()
+            semantic = inputs.semantic(pose)
+            crop_s += time.perf_counter() - tb
+            route_s += tb - ta
+            frames.append(Frame(semantic, plan, points, routed))
+            gps_poses.append(gps)
+            states.append((inputs.replanner.replanned, inputs.replanner.n_replans))
+        t1 = time.perf_counter()
+        results = self.generator.generate_batch(
+            np.stack([f.semantic for f in frames]),
+            np.stack([f.plan for f in frames]),
+            np.stack([f.route_points for f in frames]),
+            n_samples=n_samples,
+            seed=seed,
+        )
+        t2 = time.perf_counter()
+        steps = []
+        for ob, frame, gps, (replanned, n_replans), res in zip(
+            observations, frames, gps_poses, states, results, strict=True
+        ):
+            pose = ob.pose_local
+            steps.append(
+                PlanStep(
+                    vehicle_id=ob.vehicle_id,
+                    stamp_s=ob.stamp_s,
+                    result=res,
+                    best_xy_local_m=pose.to_parent(res.best_xy_m),
+                    modes_xy_local_m=pose.to_parent(res.modes_xy_m),
+                    gps_pose_local=gps,
+                    routed=frame.routed,
+                    replanned=replanned,
+                    n_replans=n_replans,
+                    inputs=frame,
+                    stage_ms={},
+                )
+            )
+        t3 = time.perf_counter()
+        stage_ms = {
+            "crop": crop_s * 1e3,
+            "route_and_plan": route_s * 1e3,
+            "model": (t2 - t1) * 1e3,
+            "result": (t3 - t2) * 1e3,
+            "total": (t3 - t0) * 1e3,
+        }
+        for s in steps:
+            s.stage_ms.update(stage_ms)
+        return steps
+
+    #: A GNSS fix older (or newer) than this, relative to the observation's stamp, is not used for routing (s).
+    max_fix_age_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class GnssFix:
+    """A GNSS fix as a receiver gives it.
+
+    Attributes:
+        latitude_deg, longitude_deg: WGS84 position, degrees.
+        heading_deg: compass heading (degrees clockwise from north) of a dual-antenna/INS receiver; NaN when the
+            receiver gives none (``sensor_msgs/NavSatFix`` has none): the localised pose's yaw is used.
+        stamp_s: time of the fix, seconds (the same clock as the observations').
+    """
+
+    latitude_deg: float
+    longitude_deg: float
+    heading_deg: float = float("nan")
+    stamp_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class VehicleObservation:
+    """What a vehicle knows at one instant.
+
+    Attributes:
+        stamp_s: time of the observation, seconds (e.g. the odometry message's header stamp).
+        pose_local: the map-localised rear-axle pose in the world's local frame (x east, y north, yaw CCW from
+            east), metres / radians; the semantic crop is taken here and the trajectory starts here.
+        fix: the latest GNSS fix (the route is followed from it, as the dataset's plans are); None: from the pose.
+        vehicle_id: which vehicle ("ego" is the one of :meth:`OnlinePlanner.step`).
+    """
+
+    stamp_s: float
+    pose_local: Pose2
+    fix: GnssFix | None = None
+    vehicle_id: str = "ego"
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """What :meth:`OnlinePlanner.plan_batch` returns for one vehicle.
+
+    Attributes:
+        vehicle_id, stamp_s: from the observation.
+        result: the model's output (ego frame at the localised pose, metres).
+        best_xy_local_m: (H, 2) the most likely trajectory in the world's local frame, metres.
+        modes_xy_local_m: (K, H, 2) every mode in the local frame (probabilities in ``result.mode_probs``).
+        gps_pose_local: the pose the route was followed from (the fix's, or the localised pose).
+        routed: whether a route to the destination was available (else the plan shows roads only).
+        replanned: whether this step computed a new route; n_replans: routes computed so far for the vehicle.
+        inputs: the model's inputs (crop, plan codes, route points).
+        stage_ms: wall time of the batch's stages, milliseconds: "crop", "route_and_plan" (route advance or
+            replan, plan render, route points), "model", "result", "total".
+    """
+
+    vehicle_id: str
+    stamp_s: float
+    result: GenerationResult
+    best_xy_local_m: np.ndarray
+    modes_xy_local_m: np.ndarray
+    gps_pose_local: Pose2
+    routed: bool
+    replanned: bool
+    n_replans: int
+    inputs: Frame
+    stage_ms: dict[str, float]
