@@ -19,6 +19,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     o.add_argument("--run", required=True, type=Path, metavar="RUN", help="run folder (its best.pt) or a .pt file")
     o.add_argument("--out", required=True, type=Path, metavar="OUT", help="the .onnx file to write (atomically)")
+    o.add_argument(
+        "--exporter",
+        choices=("torchscript", "dynamo"),
+        default="torchscript",
+        help="torch.onnx exporter: torchscript (default, fast) or dynamo (torch.export based, slower)",
+    )
     o.set_defaults(func=_export_onnx)
 
     b = subparsers.add_parser(
@@ -49,7 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _export_onnx(args: argparse.Namespace) -> int:
     from tridentnet.deploy.onnx_export import export_checkpoint
 
-    out = export_checkpoint(args.run, args.out)
+    out = export_checkpoint(args.run, args.out, exporter=args.exporter)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 

@@ -18,14 +18,16 @@ its ``BitShift`` is unsigned only. The exported graph computes the same fraction
 ``Equal`` per class against the uint8 ids, a cast to float and an ``AveragePool`` of ``factor × factor`` blocks —
 so the vehicle feeds raw class ids, exactly as the dataset stores them. Both give exactly k / factor² per block.
 
-Export runs on the CPU (on CUDA ``GRUCell`` maps to a fused kernel the exporter does not convert); the H-step
-decoder loop is unrolled. Each export is checked against the PyTorch model through onnxruntime before it is
+Export runs on the CPU (on CUDA ``GRUCell`` maps to a fused kernel the legacy exporter does not convert); the
+H-step decoder loop is unrolled. The TorchScript exporter is the default (fast), the dynamo exporter a choice
+(``exporter="dynamo"``). Each export is checked against the PyTorch model through onnxruntime before it is
 written (atomically).
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import logging
 import warnings
@@ -50,6 +52,8 @@ CHECK_ATOL_XY_M = 1e-4
 CHECK_ATOL_PROB = 1e-5
 #: ``metadata_props`` key holding the JSON description of an export.
 METADATA_KEY = "tridentnet"
+#: The two exporters of torch 2.13 (see :func:`export_onnx_bytes`).
+EXPORTERS: tuple[str, ...] = ("torchscript", "dynamo")
 
 
 def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor) -> torch.Tensor:
@@ -120,7 +124,9 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def export_onnx_bytes(model: TridentNet, metadata: dict | None = None, check: bool = True) -> bytes:
+def export_onnx_bytes(
+    model: TridentNet, metadata: dict | None = None, check: bool = True, exporter: str = "torchscript"
+) -> bytes:
     """The serialised ONNX model of ``model`` (see the module docstring), checked against PyTorch.
 
     Args:
@@ -128,39 +134,63 @@ def export_onnx_bytes(model: TridentNet, metadata: dict | None = None, check: bo
         metadata: JSON-serialisable facts stored in the graph's ``metadata_props["tridentnet"]``.
         check: run the export in onnxruntime on random inputs at two batch sizes and refuse it unless it agrees
             with PyTorch (waypoints and covariances within ``CHECK_ATOL_XY_M``, probabilities ``CHECK_ATOL_PROB``).
+        exporter: "torchscript" (``torch.onnx.export(dynamo=False)``: deprecated in torch 2.13 but ~15× faster
+            here, 2 s against 30 s on the loaded 2-core machine) or "dynamo" (``torch.export``-based, the default
+            of torch 2.13). Both give graphs that pass the same check.
 
     Raises:
         TridentnetError: the exporter failed or the export disagrees with PyTorch.
     """
     import onnx
 
+    if exporter not in EXPORTERS:
+        raise TridentnetError(f"exporter: expected one of {', '.join(EXPORTERS)}, got {exporter!r}")
     model = model.cpu().eval()
     core = ExportableTridentNet(model).eval()
     names = core.input_names()
     args = core.example_inputs(batch=2)
-    batch = torch.export.Dim("batch", min=1, max=4096)
-    dynamic_shapes = tuple({0: batch} for _ in names)
     try:
         with warnings.catch_warnings(), torch.no_grad():
             warnings.simplefilter("ignore")
             logging.getLogger("torch.onnx").setLevel(logging.ERROR)  # e.g. "torchvision is not installed"
-            program = torch.onnx.export(
-                core,
-                args,
-                input_names=names,
-                output_names=list(OUTPUT_NAMES),
-                dynamic_shapes=dynamic_shapes,
-                opset_version=OPSET,
-                dynamo=True,
-                external_data=False,
-                verbose=False,
-            )
-            program.optimize()
-            proto = program.model_proto
+            if exporter == "dynamo":
+                batch = torch.export.Dim("batch", min=1, max=4096)
+                program = torch.onnx.export(
+                    core,
+                    args,
+                    input_names=names,
+                    output_names=list(OUTPUT_NAMES),
+                    dynamic_shapes=tuple({0: batch} for _ in names),
+                    opset_version=OPSET,
+                    dynamo=True,
+                    external_data=False,
+                    verbose=False,
+                )
+                program.optimize()
+                proto = program.model_proto
+            else:
+                buf = io.BytesIO()
+                torch.onnx.export(
+                    core,
+                    args,
+                    buf,
+                    input_names=names,
+                    output_names=list(OUTPUT_NAMES),
+                    dynamic_axes={n: {0: "batch"} for n in [*names, *OUTPUT_NAMES]},
+                    opset_version=OPSET,
+                    dynamo=False,
+                )
+                proto = onnx.load_from_string(buf.getvalue())
     except Exception as exc:  # noqa: BLE001 - the exporter raises many types; the user gets one line
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise TridentnetError(f"ONNX export failed: {first}") from exc
-    meta = {"tridentnet_version": __version__, "opset": OPSET, "inputs": names, "outputs": list(OUTPUT_NAMES)}
+        raise TridentnetError(f"ONNX export failed ({exporter}): {first}") from exc
+    meta = {
+        "tridentnet_version": __version__,
+        "opset": OPSET,
+        "exporter": exporter,
+        "inputs": names,
+        "outputs": list(OUTPUT_NAMES),
+    }
     meta.update(metadata or {})
     entry = proto.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps(meta, sort_keys=True)
@@ -208,7 +238,9 @@ def read_export_metadata(onnx_path: str | Path) -> dict | None:
     return None
 
 
-def export_checkpoint(checkpoint: str | Path, out_path: str | Path, check: bool = True) -> Path:
+def export_checkpoint(
+    checkpoint: str | Path, out_path: str | Path, check: bool = True, exporter: str = "torchscript"
+) -> Path:
     """Export a checkpoint (or a run folder's best.pt) to ``out_path``, atomically.
 
     The metadata records the checkpoint's SHA-256, its model arguments and data spec.
@@ -224,7 +256,7 @@ def export_checkpoint(checkpoint: str | Path, out_path: str | Path, check: bool 
         "model_config": to_dict(model.cfg),
         "data_spec": meta.get("data_spec", {}),
     }
-    data = export_onnx_bytes(model, facts, check=check)
+    data = export_onnx_bytes(model, facts, check=check, exporter=exporter)
     out = Path(out_path)
     atomic_write_bytes(out, data)
     return out
