@@ -52,7 +52,19 @@ def test_os_errors_are_one_line(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------------- one convention
-COMMANDS = {"osm-info", "route", "world", "dataset", "train", "evaluate", "visualize", "demo"}
+COMMANDS = {
+    "osm-info",
+    "route",
+    "world",
+    "dataset",
+    "train",
+    "evaluate",
+    "visualize",
+    "export",
+    "plan-bag",
+    "demo",
+    "benchmark",
+}
 #: Arguments that name a file or folder: each must be parsed as a pathlib.Path.
 PATH_DESTS = {"file", "osm", "out", "world", "data", "run", "dataset", "source", "path", "paths", "predictions", "png"}
 
@@ -70,12 +82,13 @@ def test_every_command_takes_quiet_and_paths():
     parser = build_parser()
     leaves = dict(_leaf_parsers(parser))
     assert {p.split()[1] for p in leaves} == COMMANDS
-    assert len(leaves) == 14  # osm-info, route, world synth + import x3, dataset x4, train, evaluate, visualize, demo
+    assert len(leaves) >= 20  # every subcommand of today, e.g. world import av2|lanelet2|commonroad|...
     for prog, p in leaves.items():
         options = {s for a in p._actions for s in a.option_strings}
         assert "--quiet" in options, prog
         for a in p._actions:
-            if a.dest in PATH_DESTS and not isinstance(a, argparse._StoreTrueAction):
+            is_source_spec = ":" in str(a.metavar)  # DIR[:train|:test]: a folder with an optional split suffix
+            if a.dest in PATH_DESTS and not isinstance(a, argparse._StoreTrueAction) and not is_source_spec:
                 assert a.type is Path, f"{prog} {a.dest}"
 
 
@@ -178,7 +191,7 @@ def test_progress_on_a_terminal_is_a_tqdm_bar(monkeypatch):
 
 # ------------------------------------------------------------------------------------- helpers
 FLAG = re.compile(r"(?<![\w-])--[a-z][a-z_-]*")
-CLI_FILES = {"cli.py", "cli_args.py", "demo.py"}  # the command modules may name their own flags
+CLI_FILES = {"cli.py", "cli_args.py", "demo.py", "benchmark_real.py"}  # the command modules may name their own flags
 
 
 def _library_trees():

@@ -17,9 +17,10 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from tridentnet import __version__, demo, progress
+from tridentnet import __version__, benchmark_real, demo, progress
 from tridentnet.cli_args import join_negative_coordinates
 from tridentnet.data import cli as data_cli
+from tridentnet.deploy import cli as deploy_cli
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation import cli as evaluation_cli
 from tridentnet.globalplan import cli as globalplan_cli
@@ -28,7 +29,17 @@ from tridentnet.viz import cli as viz_cli
 from tridentnet.world import cli as world_cli
 
 #: Modules that register subcommands, in the order they appear in ``--help``.
-COMMAND_MODULES = (globalplan_cli, world_cli, data_cli, train_cli, evaluation_cli, viz_cli, demo)
+COMMAND_MODULES = (
+    globalplan_cli,
+    world_cli,
+    data_cli,
+    train_cli,
+    evaluation_cli,
+    viz_cli,
+    deploy_cli,
+    demo,
+    benchmark_real,
+)
 
 
 class UsageError(Exception):

@@ -36,12 +36,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tridentnet.data.frame_inputs import FrameInputs, InputSpec
+from tridentnet.batch import ROUTE_POINT_COLUMNS, ROUTE_POINT_VALID
+from tridentnet.data.frame_inputs import FrameInputs, plan_renderer
 from tridentnet.data.manoeuvre import label_manoeuvre
+from tridentnet.data.packed import CODECS
 from tridentnet.data.store import (
     FORMAT_NAME,
     FORMAT_VERSION,
-    ROUTE_POINT_COLUMNS,
     ShardWriter,
     is_shard_folder,
     shard_complete,
@@ -50,6 +51,7 @@ from tridentnet.data.store import (
 from tridentnet.data.waypoints import DriveFuture
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
+from tridentnet.input_spec import InputSpec
 from tridentnet.io import OutputLock
 from tridentnet.progress import progress as progress_bar
 
@@ -64,22 +66,20 @@ STAGING_DIR = ".staging"
 
 @dataclass(frozen=True)
 class BuildConfig:
-    """Parameters of a dataset build (all recorded in the manifest)."""
+    """Parameters of a dataset build (all recorded in the manifest; ``input_spec`` as ``manifest["input_spec"]``)."""
 
     horizon: int
     spacing_m: float
     min_speed_mps: float = 0.2
     lookahead_m: float = 60.0
     densify_step_m: float = 0.2
-    semantic_size_px: int = 400
-    semantic_resolution_m_per_px: float = 0.2
-    plan_size_px: int = 200
-    plan_resolution_m_per_px: float = 0.5
-    route_points_each: int = 25
-    route_points_spacing_m: float = 2.0
-    reroute_distance_m: float = 15.0
+    input_spec: InputSpec = InputSpec()
     test_fraction: float = 1.0 / 3.0
     split_seed: int = 0
+    #: keep every Nth frame of a drive as a sample (frame index % N == 0); 10 Hz neighbours are near-duplicates.
+    frame_stride: int = 1
+    #: how shards store the semantic crops and plans: "raw" (.npy) or "zlib" (tridentnet.data.packed).
+    image_codec: str = "raw"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -96,19 +96,26 @@ class BuildConfig:
             raise TridentnetError(f"split seed must be a non-negative integer, got {self.split_seed!r}")
         if not 0.0 < self.test_fraction < 1.0:
             raise TridentnetError(f"test fraction must be in (0, 1), got {self.test_fraction}")
+        if not isinstance(self.input_spec, InputSpec):
+            raise TridentnetError(f"input_spec must be an InputSpec, got {type(self.input_spec).__name__}")
+        if isinstance(self.frame_stride, bool) or not isinstance(self.frame_stride, int) or self.frame_stride < 1:
+            raise TridentnetError(f"frame stride must be a positive integer, got {self.frame_stride!r}")
+        if self.image_codec not in CODECS:
+            raise TridentnetError(f"image codec must be one of {', '.join(CODECS)}, got {self.image_codec!r}")
 
-    def input_spec(self) -> InputSpec:
-        """The per-frame input sizes of this build (shared with online inference)."""
-        return InputSpec(
-            self.semantic_size_px,
-            self.semantic_resolution_m_per_px,
-            self.plan_size_px,
-            self.plan_resolution_m_per_px,
-            self.route_points_each,
-            self.route_points_spacing_m,
-            self.reroute_distance_m,
-            ROUTE_RETRY_FRAMES,
-        )
+    def to_dict(self) -> dict:
+        """The parameters as JSON-ready primitives (the shards' fingerprint; ``input_spec`` nested)."""
+        return {**asdict(self), "input_spec": self.input_spec.to_dict()}
+
+    @property
+    def semantic_size_px(self) -> int:
+        """``input_spec.semantic_size_px`` (kept for the avl-v1 importer)."""
+        return self.input_spec.semantic_size_px
+
+    @property
+    def plan_size_px(self) -> int:
+        """``input_spec.plan_size_px`` (kept for the avl-v1 importer)."""
+        return self.input_spec.plan_size_px
 
     @property
     def needed_future_m(self) -> float:
@@ -150,6 +157,8 @@ def plan_drive_samples(
     (e.g. to the frames an imported sequence has images for)."""
     future = DriveFuture(drive.xy_m, drive.yaw_rad, cfg.densify_step_m, cfg.lookahead_m)
     moving = np.flatnonzero(np.asarray(drive.speed_mps) > cfg.min_speed_mps)
+    if cfg.frame_stride > 1:
+        moving = moving[moving % cfg.frame_stride == 0]
     if allowed_frames is not None:
         moving = np.intersect1d(moving, np.asarray(allowed_frames, dtype=np.int64))
     remaining = np.minimum(future.remaining_m(), cfg.lookahead_m)
@@ -191,14 +200,12 @@ def _init_state(
     fingerprints: dict[str, dict],
     samples: dict[str, DriveSamples],
 ) -> None:
-    from tridentnet.globalplan import GlobalPlanRenderer
-
     _STATE.clear()
     _STATE.update(
         world=world,
         semantic_map=world.semantic_map,
         router=router,
-        renderer=GlobalPlanRenderer(graph, size_px=cfg.plan_size_px, resolution_m_per_px=cfg.plan_resolution_m_per_px),
+        renderer=plan_renderer(graph, cfg.input_spec),
         cfg=cfg,
         staging_dir=staging_dir,
         fingerprints=fingerprints,
@@ -230,11 +237,12 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
         smp.drive_index,
         n,
         cfg.horizon,
-        cfg.semantic_size_px,
-        cfg.plan_size_px,
-        cfg.route_points_each,
+        cfg.input_spec.semantic_size_px,
+        cfg.input_spec.plan_size_px,
+        cfg.input_spec.route_points_each,
+        image_codec=cfg.image_codec,
     )
-    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec())
+    inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec)
     for k, i in enumerate(smp.frames):
         i = int(i)
         pose = Pose2(float(drive.xy_m[i, 0]), float(drive.xy_m[i, 1]), float(drive.yaw_rad[i]))
@@ -315,7 +323,7 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
     base_world = dict(
         world_info, file_sha256={k: v for k, v in world_info["file_sha256"].items() if k not in drive_files}
     )
-    base_fingerprint = {"format_version": FORMAT_VERSION, "build": asdict(cfg), "world": base_world}
+    base_fingerprint = {"format_version": FORMAT_VERSION, "build": cfg.to_dict(), "world": base_world}
 
     drive_ids = world.drive_ids()
     samples: dict[str, DriveSamples] = {}
@@ -483,10 +491,9 @@ def check_routes_found(world, shard_dirs: dict[str, Path], n_total: int) -> None
             fail at the goal), else naming the OSM file.
     """
     routed = 0
-    valid = ROUTE_POINT_COLUMNS.index("valid")
     for sdir in shard_dirs.values():
         rp = np.load(sdir / "route_points.npy", mmap_mode="r", allow_pickle=False)
-        routed += int(np.count_nonzero(np.asarray(rp[:, :, valid]).max(axis=1, initial=0.0) > 0))
+        routed += int(np.count_nonzero(np.asarray(rp[:, :, ROUTE_POINT_VALID]).max(axis=1, initial=0.0) > 0))
     if n_total and routed < MIN_ROUTED_FRACTION * n_total:
         raise InputFileError(
             world.osm_path,

@@ -1,5 +1,5 @@
-"""``tridentnet world import av2|lanelet2|commonroad|interaction``: registered by ``tridentnet.world.cli`` via
-:func:`register_import`."""
+"""``tridentnet world import av2|lanelet2|commonroad|interaction|scenarionet``: registered by
+``tridentnet.world.cli`` via :func:`register_import`."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ from tridentnet.cli_args import add_quiet, non_negative_float, non_negative_int,
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
-    """Add ``import av2|lanelet2|commonroad|interaction`` under the ``world`` command group."""
+    """Add ``import av2|lanelet2|commonroad|interaction|scenarionet`` under the ``world`` command group."""
     p = world_subparsers.add_parser(
-        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION) as a world"
+        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION, ScenarioNet)"
     )
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
@@ -35,10 +35,17 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
         "--osm", type=Path, default=None, metavar="FILE", help="use this real OSM extract as roads.osm, not the lanes"
     )
     a.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: the AV and every moving vehicle/bus track of a scenario; ego: the AV only (default "
+        "vehicles; sensor logs hold the AV only)",
+    )
+    a.add_argument(
         "--tracks",
         choices=("ego", "all"),
-        default="ego",
-        help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)",
+        default=None,
+        help="older spelling of --agents (all = vehicles); overrides it when given",
     )
     a.add_argument(
         "--min-track-m",
@@ -73,8 +80,45 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="time step in seconds, overriding the declared one and the one measured from the data",
     )
+    cr.add_argument(
+        "--lanelet2-map",
+        type=Path,
+        default=None,
+        metavar="MAP.osm",
+        help="a Lanelet2 map of the same place to use instead of the scenarios' lanelets (e.g. SinD's own map, "
+        "with crosswalks and painted lines)",
+    )
     add_quiet(cr)
     cr.set_defaults(func=_run_commonroad)
+
+    ia = sub.add_parser(
+        "interaction",
+        help="INTERACTION track CSVs with their scene's Lanelet2 map: every recorded vehicle a drive",
+        description="One world from the track files of one scene (not georeferenced: the scene's x/y are the "
+        "world's local frame).",
+    )
+    ia.add_argument(
+        "tracks", nargs="+", type=Path, metavar="TRACKS.csv", help="vehicle_tracks_*.csv files of the scene"
+    )
+    ia.add_argument("--map", required=True, type=Path, metavar="MAP.osm", help="the scene's Lanelet2 map (.osm)")
+    ia.add_argument("--out", required=True, type=Path, metavar="DIR", help="output world folder")
+    _recording_options(ia)
+    add_quiet(ia)
+    ia.set_defaults(func=_run_interaction)
+
+    sn = sub.add_parser(
+        "scenarionet",
+        help="ScenarioNet scenario pickles (nuScenes, Waymo, ...), read through a restricted unpickler",
+        description="One world per location area: a single world is written to --out, several to "
+        "--out/<location>. Pickles are loaded admitting only numpy arrays and builtin containers.",
+    )
+    sn.add_argument(
+        "paths", nargs="+", type=Path, metavar="PATH", help="scenario pickles (sd_*.pkl) or folders holding them"
+    )
+    sn.add_argument("--out", required=True, type=Path, metavar="DIR", help="output world folder")
+    _recording_options(sn)
+    add_quiet(sn)
+    sn.set_defaults(func=_run_scenarionet)
 
 
 def _recording_options(p: argparse.ArgumentParser) -> None:
@@ -126,10 +170,9 @@ def _run_av2(args: argparse.Namespace) -> int:
             args.path,
             args.out,
             osm=args.osm,
-            tracks=args.tracks,
+            tracks=args.tracks or ("ego" if args.agents == "ego" else "all"),
             seed=args.seed,
             min_track_m=args.min_track_m,
-            progress=not args.quiet,
         )
     for r in results:
         lengths = ", ".join(f"{x:.0f}" for x in r.drive_lengths_m)
@@ -148,9 +191,20 @@ def _run_commonroad(args: argparse.Namespace) -> int:
             min_track_m=args.min_track_m,
             dt_s=args.dt,
             seed=args.seed,
-            progress=not args.quiet,
+            lanelet2_map=args.lanelet2_map,
         )
     _print_recording_results(results, "CommonRoad")
+    return 0
+
+
+def _run_interaction(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.interaction import import_interaction
+
+    with _warnings_to_log():
+        result = import_interaction(
+            args.tracks, args.map, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+        )
+    _print_recording_results([result], "INTERACTION")
     return 0
 
 
@@ -165,4 +219,15 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
         f"{path}: Lanelet2 world, {len(lengths)} drive(s), {min(lengths):.0f}-{max(lengths):.0f} m "
         f"(total {sum(lengths) / 1000:.2f} km)"
     )
+    return 0
+
+
+def _run_scenarionet(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.scenarionet import import_scenarionet
+
+    with _warnings_to_log():
+        results = import_scenarionet(
+            args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+        )
+    _print_recording_results(results, "ScenarioNet")
     return 0

@@ -37,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
+from scipy.interpolate import Akima1DInterpolator
 
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.polyline import polyline_length_m
@@ -57,6 +58,9 @@ VEHICLE_TYPES = ("car", "truck", "bus")
 REAR_AXLE_BEHIND_CENTRE = {"car": 0.3, "truck": 0.25, "bus": 0.25}
 #: A track that never leaves a circle of this radius (m) around its mean position is a parked vehicle.
 PARKED_RADIUS_M = 2.0
+#: roads.osm is lane-level here: its OSM-like displacement (``osm_export``) is halved to 0.25–1.5 m, because the
+#: full 1.5–2 m shift moves a lane's centre line onto its neighbour's and routes start on the wrong lane.
+OSM_OFFSET_SCALE = 0.5
 #: Line-marking kinds of :class:`MapLane` (source formats map their own names onto these).
 MARK_KINDS = (
     "solid",
@@ -73,8 +77,9 @@ MARK_KINDS = (
 MARK_WIDTH_M = 0.15
 BROAD_MARK_WIDTH_M = 0.3
 DOUBLE_OFFSET_M = 0.15
-#: Lane surfaces, each painted as its class.
-SURFACES = {"road": classes.ROAD, "crosswalk": classes.CROSSWALK, "sidewalk": classes.SIDEWALK}
+#: Lane surfaces, each painted as its class: ``road`` lanes are driven (road graph, drives), ``paved`` ones (bicycle
+#: lanes, shoulders) are road surface but not routed.
+SURFACES = {"road": classes.ROAD, "paved": classes.ROAD, "crosswalk": classes.CROSSWALK, "sidewalk": classes.SIDEWALK}
 
 
 class ImportDataWarning(UserWarning):
@@ -99,7 +104,8 @@ class MapLane:
         successors: ids of the lanes that follow it.
         left_neighbor: id of the lane to its left, if any; ``left_same_direction`` whether it runs the same way.
         right_neighbor: likewise to the right.
-        surface: ``road`` (vehicles drive on it), ``crosswalk``, ``sidewalk``, or ``other`` (not painted).
+        surface: ``road`` (vehicles drive on it), ``paved`` (road surface, not routed), ``crosswalk``, ``sidewalk``,
+            or ``other`` (not painted).
         is_intersection: the lane lies inside an intersection (no lane-change connectors there).
         one_way: False when vehicles drive it both ways.
     """
@@ -148,7 +154,7 @@ class RecordingMap:
     def classes_mapped(self) -> list[str]:
         """The class names this map really provides (in class-id order)."""
         out = []
-        if any(ln.surface == "road" for ln in self.lanes.values()) or self.road_areas_xy_m:
+        if any(ln.surface in ("road", "paved") for ln in self.lanes.values()) or self.road_areas_xy_m:
             out.append("road")
         marks = [m for ln in self.lanes.values() for m in (ln.left_mark, ln.right_mark)]
         if any(m != "unknown" for m in marks) or self.extra_lines:
@@ -216,6 +222,8 @@ class Recording:
     dt_s: float | None = None
     notes: str = ""
     extra: dict = field(default_factory=dict)
+    #: the map's file when it is not ``files[0]`` (named in map errors)
+    map_file: Path | None = None
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -350,7 +358,11 @@ def split_at_jumps(
 def resample_track(
     t_s: FloatArray, xy_m: FloatArray, yaw_rad: FloatArray, hz: float = 10.0
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Resample poses to ``hz``: linear in x, y and unwrapped yaw; duplicate timestamps dropped.
+    """Resample poses to ``hz``; duplicate timestamps dropped. Positions: linear where the source is at least as
+    dense as the output, else (sparse sources such as SinD's 0.5 s steps, four points at least) the modified Akima
+    piecewise cubic (``makima``, per axis: through every source point, no overshoot or backward step where a
+    vehicle stops), which cuts the corners of turns far less than straight segments between 0.5 s steps do (a
+    10 m-radius turn at 5 m/s: 2 cm off the circle instead of 8 cm). Yaw: linear, unwrapped.
 
     Returns ``t_s`` (K,) from 0, ``xy_m`` (K, 2), ``yaw_rad`` (K,), ``speed_mps`` (K,) (central differences of
     the resampled positions).
@@ -359,7 +371,10 @@ def resample_track(
     t, xy, yaw = t_s[keep], xy_m[keep], np.unwrap(yaw_rad[keep])
     n = int(np.floor((t[-1] - t[0]) * hz + 1e-9)) + 1
     t_out = t[0] + np.arange(n) / hz
-    xy_out = np.column_stack([np.interp(t_out, t, xy[:, 0]), np.interp(t_out, t, xy[:, 1])])
+    if len(t) >= 4 and float(np.median(np.diff(t))) > 1.5 / hz:
+        xy_out = Akima1DInterpolator(t, xy, axis=0, method="makima")(np.clip(t_out, t[0], t[-1]))
+    else:
+        xy_out = np.column_stack([np.interp(t_out, t, xy[:, 0]), np.interp(t_out, t, xy[:, 1])])
     yaw_out = np.interp(t_out, t, yaw)
     speed = np.linalg.norm(np.gradient(xy_out, 1.0 / hz, axis=0), axis=1) if n >= 2 else np.zeros(n)
     return t_out - t_out[0], xy_out, yaw_out, speed
@@ -382,10 +397,12 @@ def track_to_drives(
     seed: int,
     min_drive_s: float = 3.0,
     min_drive_m: float = 5.0,
+    start_times: dict[str, float] | None = None,
 ) -> list[DriveLog]:
     """The drives of one track: split at pose jumps, resampled to 10 Hz, moved to the local frame, given
     GPS-grade noise; destination = the last pose. Parts shorter than ``min_drive_s`` or ``min_drive_m`` are
-    dropped (with a warning when a split made them). ``tr.xy_m`` must already be rear-axle positions."""
+    dropped (with a warning when a split made them). ``tr.xy_m`` must already be rear-axle positions.
+    ``start_times`` (if given) receives each drive's start on the recording's clock (s), by drive id."""
     drives = []
     label = f"{name} track {tr.track_id}"
     parts = split_at_jumps(tr.t_s, tr.xy_m, tr.yaw_rad, label)
@@ -407,6 +424,8 @@ def track_to_drives(
         did = safe_id(f"{name}_{tr.track_id}" + (f"_p{k}" if len(parts) > 1 else ""))
         gps_xy, gps_yaw = dynamics.gps_noise(xy, yaw, drive_rng(seed, did))
         drives.append(DriveLog(did, t, xy, yaw, speed, gps_xy, gps_yaw, xy[-1].copy()))
+        if start_times is not None:
+            start_times[did] = round(float(tr.t_s[sl][0]), 6)
     return drives
 
 
@@ -476,7 +495,8 @@ def rasterise_recording_map(
     canvas.fill_polygons(local(m.vegetation_xy_m), classes.VEGETATION)
     layers = {"sidewalk": m.sidewalks_xy_m, "road": m.road_areas_xy_m, "crosswalk": m.crosswalks_xy_m}
     for surface, areas in layers.items():
-        polys = [frame.to_local(ln.polygon_xy_m) for ln in lanes if ln.surface == surface] + local(areas)
+        kinds = ("road", "paved") if surface == "road" else (surface,)
+        polys = [frame.to_local(ln.polygon_xy_m) for ln in lanes if ln.surface in kinds] + local(areas)
         canvas.fill_polygons(polys, SURFACES[surface])
     drawn: set[bytes] = set()
     lines = [(b, k, None) for ln in lanes for b, k in ((ln.left_xy_m, ln.left_mark), (ln.right_xy_m, ln.right_mark))]
@@ -484,11 +504,12 @@ def rasterise_recording_map(
     for bound, kind, width in lines:
         key = np.round(bound, 2).tobytes()  # a bound shared by two lanes is drawn once
         rkey = np.round(bound[::-1], 2).tobytes()
-        if key in drawn or rkey in drawn:
+        paint = mark_lines(kind)
+        if not paint or key in drawn or rkey in drawn:
             continue
         drawn.add(key)
         xy = frame.to_local(bound)
-        for off, dashed, broad in mark_lines(kind):
+        for off, dashed, broad in paint:
             w = width if width is not None else (BROAD_MARK_WIDTH_M if broad else MARK_WIDTH_M)
             canvas.draw_polyline(
                 offset_polyline(xy, off) if off else xy, classes.LANE_MARKING, w, m.dash_m if dashed else None
@@ -562,7 +583,7 @@ def write_recording_world(
     first = rec.files[0] if rec.files else Path(rec.name)
     road_lanes = [ln for ln in rec.map.lanes.values() if ln.surface == "road"]
     if not road_lanes:
-        raise InputFileError(first, "no drivable lanes (lanelets) in the map")
+        raise InputFileError(rec.map_file or first, "no drivable lanes (lanelets) in the map")
     for tr in rec.tracks:
         check_track(tr)
     sel = select_tracks(rec.tracks, agents, min_track_m)
@@ -573,9 +594,11 @@ def write_recording_world(
     all_xy = np.concatenate([rec.map.all_points_xy_m(), *[tr.xy_m for tr in sel.used]])
     frame = SourceFrame(rec.crs, 0.5 * (all_xy.min(axis=0) + all_xy.max(axis=0)), first)
     drives: list[DriveLog] = []
-    for tr in progress_bar(sel.used, desc=f"{rec.source} drives", unit="track", disable=not progress):
-        moved = AgentTrack(**{**tr.__dict__, "xy_m": rear_axle_xy_m(tr), "rear_axle": True})
-        drives.extend(track_to_drives(moved, frame, rec.name, seed))
+    start_times: dict[str, float] = {}
+    with progress_bar(sel.used, desc=f"{rec.source} drives", unit="track", disable=not progress) as bar:
+        for tr in bar:
+            moved = AgentTrack(**{**tr.__dict__, "xy_m": rear_axle_xy_m(tr), "rear_axle": True})
+            drives.extend(track_to_drives(moved, frame, rec.name, seed, start_times=start_times))
     if not drives:
         raise InputFileError(first, "no track long enough for a drive (3 s and 5 m after splitting at jumps)")
     canvas = rasterise_recording_map(rec.map, frame, np.concatenate([d.xy_m for d in drives]), resolution_m_per_px)
@@ -584,6 +607,7 @@ def write_recording_world(
         frame.projection,
         np.random.default_rng([seed, *rec.name.encode()]),
         source=f"tridentnet-{rec.source}",
+        offset_scale=OSM_OFFSET_SCALE,
     )
     mapped = rec.map.classes_mapped()
     digest = hashlib.sha256("\n".join(sorted(p.name for p in rec.files)).encode()).hexdigest()[:12]
@@ -618,6 +642,8 @@ def write_recording_world(
             "tracks_used_by_type": dict(sorted(types.items())),
             "tracks_skipped": dict(sorted(sel.skipped.items())),
             "rear_axle_behind_centre_fraction": REAR_AXLE_BEHIND_CENTRE,
+            # drive id → its first pose's time on the recording's clock (s), for splits by time in a recording
+            "drive_start_s": start_times,
             **rec.extra,
         },
     )
