@@ -9,15 +9,27 @@ For a cell with true class ``c`` and independent observations ``o_1 … o_n``::
 The update is additive, so the mapper stores only per-cell counts of each observed label, ``counts[v, u, o]``,
 and the log-posterior is ``log_prior + counts @ log(confusion).T``: exact, order-independent, cheap to merge
 (maps from several drives add), and integer (so re-running is bit-identical).
+
+Counts live in square tiles of ``TILE_PX`` cells allocated when a point first lands in them, so memory grows with
+the area observed, not with the map's extent (a 2 × 2 km campus at 0.2 m/px would need 2.4 GB dense).
+:meth:`SemanticMapper.save_counts` / :meth:`SemanticMapper.load_counts` store them (``.npz``, atomic) and
+:meth:`SemanticMapper.merge` adds another mapper's: partial maps of several drives merge exactly.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
+from tridentnet.errors import InputFileError, require_file
 from tridentnet.geometry.se2 import Pose2, apply_transform
+from tridentnet.io import atomic_open
 from tridentnet.scene.classes import NUM_CLASSES, UNKNOWN
 from tridentnet.scene.semantic_map import SemanticMap
+
+#: Side of the count tiles, cells.
+TILE_PX = 256
 
 
 def default_confusion(num_classes: int = NUM_CLASSES, accuracy: float = 0.85) -> np.ndarray:
@@ -71,14 +83,39 @@ class SemanticMapper:
         h = int(np.ceil((y_max_m - y_min_m) / self.resolution_m_per_px)) + 1
         self._template = SemanticMap.north_up(np.zeros((1, 1), np.uint8), x_min_m, y_max_m, self.resolution_m_per_px)
         self.pixel_from_local = self._template.pixel_from_local
-        self.counts = np.zeros((h, w, c), dtype=np.uint32)
+        self._shape_hw = (h, w)
+        self._tiles_x = (w + TILE_PX - 1) // TILE_PX
+        #: tile index (row * tiles_x + column) → (TILE_PX, TILE_PX, C) uint32 counts.
+        self.tiles: dict[int, np.ndarray] = {}
 
     @property
     def shape_hw(self) -> tuple[int, int]:
-        return (self.counts.shape[0], self.counts.shape[1])
+        return self._shape_hw
 
-    def integrate(self, points_xy_local_m: np.ndarray, labels: np.ndarray) -> int:
+    @property
+    def counts(self) -> np.ndarray:
+        """(H, W, C) uint32 dense counts of each observed label per cell (assembled from the tiles)."""
+        h, w = self._shape_hw
+        out = np.zeros((h, w, self.num_classes), dtype=np.uint32)
+        for key, tile in self.tiles.items():
+            ty, tx = divmod(key, self._tiles_x)
+            v0, u0 = ty * TILE_PX, tx * TILE_PX
+            out[v0 : v0 + TILE_PX, u0 : u0 + TILE_PX] = tile[: h - v0, : w - u0]
+        return out
+
+    def observed_cells(self) -> int:
+        """Number of cells with at least one observation."""
+        return int(sum(int((t.sum(axis=-1) > 0).sum()) for t in self.tiles.values()))
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the count tiles."""
+        return int(sum(t.nbytes for t in self.tiles.values()))
+
+    def integrate(self, points_xy_local_m: np.ndarray, labels: np.ndarray, once_per_cell: bool = False) -> int:
         """Add observations: points (N, 2) local metres with segmenter labels (N,) ints in [0, C).
+
+        ``once_per_cell`` counts each (cell, label) pair once: the points of one camera image that land in one
+        cell read the same few pixels, so their labels are one observation, not many independent ones.
 
         Returns the number of points that fell inside the map (the others are ignored).
         """
@@ -91,9 +128,21 @@ class SemanticMapper:
         uv = np.rint(apply_transform(self.pixel_from_local, pts)).astype(np.int64)
         h, w = self.shape_hw
         ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-        flat = (uv[ok, 1] * w + uv[ok, 0]) * self.num_classes + lab[ok].astype(np.int64)
+        u, v, lab = uv[ok, 0], uv[ok, 1], lab[ok].astype(np.int64)
+        c = self.num_classes
+        key = (v // TILE_PX) * self._tiles_x + u // TILE_PX
+        flat = (((v % TILE_PX) * TILE_PX + u % TILE_PX) * c + lab) + key * (TILE_PX * TILE_PX * c)
         cells, n = np.unique(flat, return_counts=True)  # O(points), not O(map): scans touch a few cells
-        self.counts.reshape(-1)[cells] += n.astype(np.uint32)
+        if once_per_cell:
+            n = np.ones_like(n)
+        tile_of, within = np.divmod(cells, TILE_PX * TILE_PX * c)
+        bounds = np.flatnonzero(np.r_[True, tile_of[1:] != tile_of[:-1], True])
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            k = int(tile_of[a])
+            tile = self.tiles.get(k)
+            if tile is None:
+                tile = self.tiles[k] = np.zeros((TILE_PX, TILE_PX, c), dtype=np.uint32)
+            tile.reshape(-1)[within[a:b]] += n[a:b].astype(np.uint32)
         return int(ok.sum())
 
     def integrate_scan(
@@ -125,13 +174,103 @@ class SemanticMapper:
     def to_semantic_map(self, min_observations: int = 1, min_probability: float = 0.0) -> SemanticMap:
         """The MAP class per cell; cells with fewer than ``min_observations`` points, or whose best class is less
         likely than ``min_probability``, are unknown."""
-        n_obs = self.counts.sum(axis=-1)
-        if min_probability > 0.0:
-            p = self.probabilities()
-            best = p.argmax(axis=-1)
-            sure = p.max(axis=-1) >= min_probability
-        else:
-            best = self.log_posterior().argmax(axis=-1)
-            sure = True
-        ids = np.where((n_obs >= min_observations) & sure, best, UNKNOWN).astype(np.uint8)
+        ids, _ = self.class_and_confidence(min_observations, min_probability)
         return SemanticMap(ids, self.pixel_from_local.copy(), self.resolution_m_per_px)
+
+    def _per_tile(self, fn) -> np.ndarray:
+        """Assemble an (H, W) uint8 layer from ``fn(counts_tile) -> (T, T) uint8`` (zero where no tile)."""
+        h, w = self._shape_hw
+        out = np.zeros((h, w), dtype=np.uint8)
+        for key in sorted(self.tiles):
+            ty, tx = divmod(key, self._tiles_x)
+            v0, u0 = ty * TILE_PX, tx * TILE_PX
+            out[v0 : v0 + TILE_PX, u0 : u0 + TILE_PX] = fn(self.tiles[key])[: h - v0, : w - u0]
+        return out
+
+    def class_and_confidence(
+        self, min_observations: int = 1, min_probability: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W) uint8 MAP class (as :meth:`to_semantic_map`) and (H, W) uint8 its posterior probability × 255
+        (0 where nothing was observed), computed tile by tile."""
+
+        h, w = self._shape_hw
+        ids = np.zeros((h, w), dtype=np.uint8)
+        conf = np.zeros((h, w), dtype=np.uint8)
+        for key in sorted(self.tiles):
+            counts = self.tiles[key]
+            lp = self.log_prior + counts.astype(np.float64) @ self.log_confusion.T
+            best = lp.argmax(axis=-1)
+            lp -= lp.max(axis=-1, keepdims=True)
+            p_best = 1.0 / np.exp(lp).sum(axis=-1)
+            n_obs = counts.sum(axis=-1)
+            keep = (n_obs >= max(min_observations, 1)) & (p_best >= min_probability)
+            ty, tx = divmod(key, self._tiles_x)
+            v0, u0 = ty * TILE_PX, tx * TILE_PX
+            sl = np.s_[v0 : v0 + TILE_PX, u0 : u0 + TILE_PX]
+            ids[sl] = np.where(keep, best, UNKNOWN).astype(np.uint8)[: h - v0, : w - u0]
+            c = np.where(n_obs > 0, np.clip(np.rint(p_best * 255.0), 1, 255), 0).astype(np.uint8)
+            conf[sl] = c[: h - v0, : w - u0]
+        return ids, conf
+
+    def majority_vote_map(self, min_observations: int = 1) -> SemanticMap:
+        """The most frequent observed label per cell (ties to the lower id), ignoring the confusion matrix and
+        the prior: the baseline the Bayes update is measured against."""
+
+        def fn(counts: np.ndarray) -> np.ndarray:
+            best = counts.argmax(axis=-1)
+            return np.where(counts.sum(axis=-1) >= max(min_observations, 1), best, UNKNOWN).astype(np.uint8)
+
+        return SemanticMap(self._per_tile(fn), self.pixel_from_local.copy(), self.resolution_m_per_px)
+
+    def _check_same_grid(self, other: SemanticMapper, where: str) -> None:
+        same = (
+            self._shape_hw == other._shape_hw
+            and np.allclose(self.pixel_from_local, other.pixel_from_local)
+            and self.num_classes == other.num_classes
+        )
+        if not same:
+            raise ValueError(f"{where}: the counts were made on another map grid or class table")
+
+    def merge(self, other: SemanticMapper) -> None:
+        """Add ``other``'s counts (same grid and classes): the result equals integrating both point sets."""
+        self._check_same_grid(other, "merge")
+        for key, tile in other.tiles.items():
+            mine = self.tiles.get(key)
+            self.tiles[key] = tile.copy() if mine is None else mine + tile
+
+    def save_counts(self, path: str | Path) -> None:
+        """Write the count tiles and the grid they belong to, ``.npz``, atomically."""
+        keys = np.array(sorted(self.tiles), dtype=np.int64)
+        tiles = (
+            np.stack([self.tiles[int(k)] for k in keys])
+            if len(keys)
+            else np.zeros((0, TILE_PX, TILE_PX, self.num_classes), np.uint32)
+        )
+        with atomic_open(path) as fh:
+            np.savez_compressed(
+                fh,
+                keys=keys,
+                tiles=tiles,
+                shape_hw=np.array(self._shape_hw),
+                pixel_from_local=self.pixel_from_local,
+                tile_px=np.array(TILE_PX),
+            )
+
+    def load_counts(self, path: str | Path) -> None:
+        """Replace the counts with those of a file written by :meth:`save_counts` on the same grid."""
+        path = require_file(path, "partial map")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                keys, tiles = z["keys"], z["tiles"]
+                shape_hw, pfl, tile_px = tuple(int(v) for v in z["shape_hw"]), z["pixel_from_local"], int(z["tile_px"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise InputFileError(path, f"not a partial map written by tridentnet ({exc})") from None
+        if (
+            shape_hw != self._shape_hw
+            or tile_px != TILE_PX
+            or not np.allclose(pfl, self.pixel_from_local)
+            or tiles.shape[1:] != (TILE_PX, TILE_PX, self.num_classes)
+            or len(keys) != len(tiles)
+        ):
+            raise InputFileError(path, "partial map was made on another map grid or class table")
+        self.tiles = {int(k): t.astype(np.uint32) for k, t in zip(keys, tiles, strict=True)}

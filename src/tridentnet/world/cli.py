@@ -54,6 +54,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="LAT,LON",
         help="lat/lon of the local frame's origin (default near UC San Diego, 32.8801,-117.2340)",
     )
+    s.add_argument(
+        "--map-source",
+        choices=("drawn", "sensors"),
+        default="drawn",
+        help="drawn: the semantic map drawn from the true geometry (default); sensors: built by a simulated "
+        "camera + LiDAR along the drives (docs/mapping.md)",
+    )
     s.set_defaults(func=_synth)
     try:
         importers = importlib.import_module("tridentnet.world.importers.cli")
@@ -91,7 +98,7 @@ def _synth(args: argparse.Namespace) -> int:
     origin = _parse_origin(args.origin)
     if args.out.exists() and not args.out.is_dir():
         raise TridentnetError(f"{args.out}: exists and is not a folder")
-    root = synthesize_world(args.out, args.preset, args.seed, origin)
+    root = synthesize_world(args.out, args.preset, args.seed, origin, map_source=args.map_source)
     manifest = json.loads((root / "manifest.json").read_text())
     st = manifest["extra"]["stats"]
     print(

@@ -117,19 +117,47 @@ def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar
     return SynthWorld(p, int(seed), net, planner, planned, drives, smap, xml, manifest)
 
 
+MAP_SOURCES = ("drawn", "sensors")
+
+
 def synthesize_world(
     out_dir: str | Path,
     preset: str = "small",
     seed: int = 0,
     origin_latlon: tuple[float, float] = DEFAULT_ORIGIN_LATLON,
     progress: bool | None = None,
+    map_source: str = "drawn",
 ) -> Path:
-    """Generate a synthetic world and write it to ``out_dir`` (world format v1). Returns the folder."""
+    """Generate a synthetic world and write it to ``out_dir`` (world format v1). Returns the folder.
+
+    ``map_source`` "sensors" replaces the drawn semantic map by the one a simulated camera + LiDAR build along
+    the world's drives (``tridentnet.sensors``), from the true geometry drawn without map noise: holes where no
+    beam landed, labels bleeding across borders.
+    """
+    if map_source not in MAP_SOURCES:
+        raise ValueError(f"map_source must be one of {MAP_SOURCES}, got {map_source!r}")
     p = get_preset(preset)
     show = (p.name == "campus") if progress is None else progress
     with tqdm(total=4, desc=f"world synth {p.name}", unit="step", disable=not show) as bar:
         world = _generate(p, seed, origin_latlon, bar)
+        if map_source == "sensors":
+            bar.set_postfix_str("sensor map")
+            _use_sensor_map(world, show)
         bar.set_postfix_str("writing")
         root = write_world(out_dir, world.manifest, world.semantic_map, world.drives, osm_xml=world.osm_xml)
         bar.update(1)
     return root
+
+
+def _use_sensor_map(world: SynthWorld, progress: bool) -> None:
+    """Replace ``world``'s drawn map by the sensor-built one (a separate world id: datasets keep them apart)."""
+    from tridentnet.sensors.build import MappingConfig, sensor_map
+
+    truth = rasterize(world.network, world.preset, _rng(world.seed, 2), world.manifest.world_id, noise=False)
+    smap, _, stats = sensor_map(truth, world.drives, MappingConfig(seed=world.seed), progress=progress)
+    world.manifest.world_id += "-sensors"
+    smap.world_id = world.manifest.world_id
+    world.semantic_map = smap
+    world.manifest.notes += " Semantic map built by the simulated camera + LiDAR pipeline (tridentnet.sensors)."
+    world.manifest.extra["map_source"] = "sensors"
+    world.manifest.extra["sensor_scans"] = stats.scans
