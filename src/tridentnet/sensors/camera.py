@@ -2,7 +2,7 @@
 
 Pixels (u, v) = (column, row) have their centres at integer coordinates. Camera points are in the optical
 frame (x right, y down, z forward, metres). With distortion (radial k1, k2, k3), projection and undistortion
-go through OpenCV (``cv2.projectPoints``, ``cv2.undistortPoints``).
+go through OpenCV (the radial polynomial; ``cv2.undistortPoints``, iterated to convergence, inverts it).
 
 :meth:`PinholeCamera.render_classes` draws what the camera sees in a world whose ground (z = ``ground_z_m``)
 carries a semantic map and on which boxes stand: each pixel's ray meets the ground plane and reads the map
@@ -48,7 +48,11 @@ class PinholeCamera:
         k = self.intrinsics
         if not k.has_distortion:
             return np.column_stack([(uv[:, 0] - k.cx_px) / k.fx_px, (uv[:, 1] - k.cy_px) / k.fy_px])
-        return cv2.undistortPoints(uv.reshape(-1, 1, 2), k.camera_matrix, k.opencv_distortion).reshape(-1, 2)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+        out = cv2.undistortPoints(
+            uv.reshape(-1, 1, 2), k.camera_matrix, k.opencv_distortion, None, None, None, criteria
+        )
+        return out.reshape(-1, 2)
 
     def project(self, points_camera_m: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
         """Camera-frame points (N, 3), metres → pixels (N, 2) and whether each lands in the image in front of

@@ -8,8 +8,8 @@
   bleed across class borders (a Gaussian blur of the one-hot image, ``blur_sigma_px``), then each pixel's label
   is drawn from ``P(observed | true)`` = the confusion matrix's row, with errors in spatially coherent blobs
   (one random draw per ``error_blob_px`` square), as a network's mistakes are.
-- :class:`TorchSegmenter` runs any torch module (a TorchScript file, or a module built by the caller with its
-  weights from a local state-dict file) — torch is imported only here, and only when it is used.
+- :class:`TorchSegmenter` runs any torch module (a ``torch.export`` or TorchScript file, or a module built by the
+  caller with its weights from a local state-dict file) — torch is imported only here, and only when it is used.
 
 The class ids are ``tridentnet.scene.classes``; ``UNKNOWN`` (0) means "other" (cars, buildings, sky).
 """
@@ -158,6 +158,22 @@ class NoisyOracleSegmenter(Segmenter):
         return np.eye(self.num_classes, dtype=np.float32)[self.label_image(image)]
 
 
+class _Exported:
+    """An exported program's module (which refuses ``.eval()``/``.to()``) behind the module interface."""
+
+    def __init__(self, module: Any) -> None:
+        self.module = module
+
+    def eval(self) -> _Exported:
+        return self
+
+    def to(self, device: str) -> _Exported:
+        return self
+
+    def __call__(self, x: Any) -> Any:
+        return self.module(x)
+
+
 class TorchSegmenter(Segmenter):
     """A torch module as segmenter: RGB (H, W, 3) uint8 → logits (1, C, H', W') → softmax, resized to (H, W).
 
@@ -182,15 +198,20 @@ class TorchSegmenter(Segmenter):
         self.device = device
 
     @classmethod
-    def from_torchscript(cls, path: str | Path, **kwargs: Any) -> TorchSegmenter:
-        """Load a TorchScript module saved with ``torch.jit.save`` (weights inside the file)."""
+    def from_file(cls, path: str | Path, **kwargs: Any) -> TorchSegmenter:
+        """Load a whole model, weights inside: a ``torch.export`` program (``.pt2``, ``torch.export.save``) or a
+        TorchScript module (any other name, ``torch.jit.save``)."""
         import torch
 
         path = require_file(path, "segmenter model")
         try:
+            if path.suffix == ".pt2":
+                module = torch.export.load(str(path)).module()
+                return cls(_Exported(module), **kwargs)
             module = torch.jit.load(str(path), map_location="cpu")
-        except (RuntimeError, ValueError) as exc:
-            raise InputFileError(path, f"not a TorchScript model ({str(exc).splitlines()[0]})") from None
+        except Exception as exc:  # torch raises many types (zip, pickle, runtime) for a file that is not a model
+            what = "torch.export program" if path.suffix == ".pt2" else "TorchScript model"
+            raise InputFileError(path, f"not a {what} ({str(exc).splitlines()[0] if str(exc) else exc})") from None
         return cls(module, **kwargs)
 
     @classmethod
