@@ -20,6 +20,7 @@ import argparse
 import os
 import resource
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -75,7 +76,7 @@ def corridor(smap: SemanticMap, drives: list[DriveLog], radius_m: float) -> np.n
     return cv2.distanceTransform(mask, cv2.DIST_L2, 5) * smap.resolution_m_per_px <= radius_m
 
 
-def campus(crop_m: float) -> dict:
+def campus(crop_m: float, config: MappingConfig) -> dict:
     from tridentnet.world.synth import _rng, generate_world
     from tridentnet.world.synth.semantic_raster import rasterize
 
@@ -90,7 +91,6 @@ def campus(crop_m: float) -> dict:
     box = (bx0 + 25.0, by0 + 25.0, bx1 - 25.0, by1 - 25.0)  # poses whose 20 m range stays on the crop
     drives = [c for c in (clip_drive(d, box) for d in world.drives) if c is not None]
     setup_s = time.perf_counter() - t0
-    config = MappingConfig()
     t0 = time.perf_counter()
     built, mapper, stats = sensor_map(truth, drives, config, progress=True)
     wall_s = time.perf_counter() - t0
@@ -155,19 +155,18 @@ def _figure_campus(truth: SemanticMap, built: SemanticMap, mapper, drives: list[
         a.set_xticks([])
         a.set_yticks([])
     fig.suptitle("tridentnet map build: 120 m of the campus at 0.2 m/px")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(FIGURES / "mapping_campus.png", dpi=90)
     plt.close(fig)
 
 
-def av2() -> dict | None:
+def av2(config: MappingConfig) -> dict | None:
     if not (AV2_LOG / "sensors" / "lidar").is_dir():
         print(f"skipping AV2: {AV2_LOG} is absent")
         return None
     from tridentnet.sensors.av2_lidar import map_av2_log
 
-    config = MappingConfig()
     r = map_av2_log(AV2_LOG, config)
     built = r.mapper.to_semantic_map()
     observed = r.mapper.counts.sum(axis=-1) > 0
@@ -199,7 +198,7 @@ def _figure_av2(r, built: SemanticMap) -> None:
     from tridentnet.scene.classes import PALETTE_RGB
 
     c = r.ego_xy_city_m.mean(axis=0)
-    half = 28.0
+    half = 20.0
     vm = json.loads(next((AV2_LOG / "map").glob("log_map_archive_*.json")).read_text())
     fig, ax = plt.subplots(1, 3, figsize=(16, 5.6))
     a = ax[0]
@@ -221,17 +220,17 @@ def _figure_av2(r, built: SemanticMap) -> None:
                 lw=1.0 if painted else 0.5,
                 ls="-" if painted else ":",
             )
-    a.set_title("AV2 vector map (drivable area, painted / virtual lane boundaries, crossings)")
+    a.set_title("AV2 vector map (painted / virtual lane lines, crossings)", fontsize=10)
     a = ax[1]
     lut = np.array([PALETTE_RGB[i] for i in range(NUM_CLASSES)]) / 255.0
     lut[UNKNOWN] = (0.35, 0.35, 0.35)
     a.scatter(r.labelled_xy_city_m[:, 0], r.labelled_xy_city_m[:, 1], s=0.3, c=lut[r.labels])
     a.set_facecolor("black")
-    a.set_title(f"{len(r.labels)} real ground points, labelled by the oracle via 7 cameras")
+    a.set_title(f"{len(r.labels)} real ground points, oracle labels via 7 cameras", fontsize=10)
     a = ax[2]
     x_min, y_min, x_max, y_max = built.extent_local_m()
     a.imshow(colorize(built.class_ids), extent=(x_min, x_max, y_min, y_max))
-    a.set_title("built patch (0.2 m/px; black: unseen or other)")
+    a.set_title("built patch, 0.2 m/px (black: unseen or other)", fontsize=10)
     for a in ax:
         a.plot(*r.ego_xy_city_m.T, "r^", ms=6)
         a.set_xlim(c[0] - half, c[0] + half)
@@ -239,7 +238,7 @@ def _figure_av2(r, built: SemanticMap) -> None:
         a.set_aspect("equal")
         a.tick_params(labelsize=7)
     fig.suptitle(f"Real LiDAR (AV2 log {AV2_LOG.name[:8]}, {r.stats.scans} sweeps), city frame, metres")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(FIGURES / "mapping_av2_lidar.png", dpi=90)
     plt.close(fig)
@@ -248,18 +247,27 @@ def _figure_av2(r, built: SemanticMap) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--crop-m", type=float, default=500.0, help="side of the campus crop, metres")
+    ap.add_argument("--max-range", type=float, default=None, help="mapping range, metres (default: the pipeline's)")
+    ap.add_argument("--blur", type=float, default=None, help="segmenter border blur, pixels (default: the pipeline's)")
+    ap.add_argument("--no-av2", action="store_true", help="skip the real-LiDAR part")
+    ap.add_argument("--name", default="mapping", help="result name (benchmarks/results/NAME.json)")
     args = ap.parse_args()
+    config = MappingConfig()
+    if args.max_range is not None:
+        config = replace(config, max_range_m=args.max_range)
+    if args.blur is not None:
+        config = replace(config, blur_sigma_px=args.blur)
     load_before = os.getloadavg()
     figures = {"load_average_1_5_15_before": [round(v, 2) for v in load_before]}
-    figures["campus"] = campus(args.crop_m)
-    figures["av2_real_lidar"] = av2()
+    figures["campus"] = campus(args.crop_m, config)
+    figures["av2_real_lidar"] = None if args.no_av2 else av2(config)
     figures["load_average_1_5_15_after"] = [round(v, 2) for v in os.getloadavg()]
     figures["peak_rss_mib"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     figures["note"] = (
         "Measured on the shared 2-core development machine under the load average recorded here; "
         "throughput on a quiet machine is higher."
     )
-    write_result("mapping", figures)
+    write_result(args.name, figures)
 
 
 if __name__ == "__main__":

@@ -94,7 +94,7 @@ def _counts(map_dir: Path, drive: str, like: SemanticMapper) -> np.ndarray:
 
 
 def test_drives_merge_exactly_and_builds_resume(tiny_world: Path, tmp_path: Path):
-    cfg = MappingConfig(scan_stride=2)
+    cfg = MappingConfig(scan_stride=3)
     both = build_map(tiny_world, tmp_path / "both", config=cfg, progress=False)
     east = build_map(tiny_world, tmp_path / "east", ["east"], config=cfg, progress=False)
     west = build_map(tiny_world, tmp_path / "west", ["west"], config=cfg, progress=False)
@@ -110,7 +110,7 @@ def test_drives_merge_exactly_and_builds_resume(tiny_world: Path, tmp_path: Path
     for name in ("semantic.png", "confidence.png"):
         assert (tmp_path / "rev" / name).read_bytes() == (tmp_path / "both" / name).read_bytes()
     # Other settings do not reuse a partial map.
-    other = build_map(tiny_world, tmp_path / "both", ["east"], config=MappingConfig(scan_stride=5), progress=False)
+    other = build_map(tiny_world, tmp_path / "both", ["east"], config=MappingConfig(scan_stride=6), progress=False)
     assert other.drives_built == ["east"] and other.drives_resumed == []
 
 

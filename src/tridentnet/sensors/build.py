@@ -69,7 +69,7 @@ class MappingConfig:
         seed: randomness of objects, LiDAR noise and segmenter errors.
     """
 
-    max_range_m: float = 20.0
+    max_range_m: float = 15.0
     ground_tolerance_m: float = 0.25
     min_travel_m: float = 0.5
     scan_stride: int = 1

@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--out", required=True, type=Path, metavar="MAP", help="map folder to write")
     b.add_argument("--drives", default=None, metavar="ID,ID", help="drives to map (default: all)")
     b.add_argument("--rig", type=Path, default=None, metavar="YAML", help="rig calibration (default: built-in)")
-    b.add_argument("--max-range", type=float, default=None, metavar="M", help="mapping range, metres (default 20)")
+    b.add_argument("--max-range", type=float, default=None, metavar="M", help="mapping range, metres (default 15)")
     b.add_argument("--stride", type=int, default=1, metavar="N", help="scan at most every N-th frame (default 1)")
     b.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     b.set_defaults(func=_build)

@@ -37,7 +37,7 @@ def segmenter_confusion() -> np.ndarray:
     swapped.
     """
     c = np.zeros((NUM_CLASSES, NUM_CLASSES))
-    c[UNKNOWN] = [0.80, 0.04, 0.04, 0.04, 0.04, 0.04]
+    c[UNKNOWN] = [0.93, 0.03, 0.005, 0.005, 0.02, 0.01]
     c[ROAD] = [0.004, 0.970, 0.010, 0.004, 0.010, 0.002]
     c[LANE_MARKING] = [0.01, 0.17, 0.80, 0.01, 0.01, 0.00]
     c[CROSSWALK] = [0.01, 0.11, 0.02, 0.85, 0.01, 0.00]
