@@ -134,8 +134,11 @@ def place_objects(
     car_w = CAR_SIZE_M[1]
     cand = (np.abs(to_edge_m - 1.1) < 0.15) & (to_path_m > clearance_m + 0.5 * car_w)
     uv = pick(cand, car_spacing_m)
-    gy, gx = np.gradient(to_edge_m)
-    normal_uv = np.column_stack([gx[uv[:, 1], uv[:, 0]], gy[uv[:, 1], uv[:, 0]]])
+    h, w = ids.shape
+    uu, vv = np.clip(uv[:, 0], 1, w - 2), np.clip(uv[:, 1], 1, h - 2)  # central differences at the picks only
+    normal_uv = np.column_stack(
+        [to_edge_m[vv, uu + 1] - to_edge_m[vv, uu - 1], to_edge_m[vv + 1, uu] - to_edge_m[vv - 1, uu]]
+    )
     # The normal is (gx, -gy) in local metres (v grows south); the edge runs along (gy, gx).
     yaw = np.arctan2(normal_uv[:, 0], normal_uv[:, 1]) if len(uv) else np.zeros(0)
     cars = Boxes(
