@@ -161,3 +161,14 @@ def test_world_synth_with_sensor_map(tmp_path: Path, monkeypatch):
     assert world.semantic_map.lookup(
         drive.xy_m[5] + 8.0 * np.array([np.cos(drive.yaw_rad[5]), np.sin(drive.yaw_rad[5])])
     ) in (ROAD, LANE_MARKING, CROSSWALK)
+
+
+def test_ground_plane_fit_ignores_obstacles():
+    from tridentnet.sensors.build import fit_ground_plane
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-20, 20, (3000, 2))
+    z = 0.02 * xy[:, 0] - 0.01 * xy[:, 1] - 1.9 + rng.normal(0, 0.02, 3000)  # a gently sloped road, LiDAR frame
+    cars = np.column_stack([rng.uniform(-20, 20, (800, 2)), rng.uniform(-1.5, 0.0, 800)])
+    a, b, c, d = fit_ground_plane(np.vstack([np.column_stack([xy, z]), cars]), rng)
+    np.testing.assert_allclose([-a / c, -b / c, -d / c], [0.02, -0.01, -1.9], atol=0.01)
