@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tridentnet.train.cli",
     "tridentnet.evaluation.cli",
     "tridentnet.viz.cli",
+    "tridentnet.closedloop.cli",
     "tridentnet.demo",
 )
 
