@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -42,7 +43,7 @@ EXTRA_MEAN_KEYS = (
     "lateral_p95_m",
 )
 #: Episode fields that depend on the wall clock (everything else is deterministic for a seed).
-TIMING_KEYS = ("latency_ms", "deadlines_missed", "wall_s", "realtime_factor")
+TIMING_KEYS = ("latency_ms", "deadlines_missed", "wall_s", "cpu_s", "realtime_factor")
 
 
 def _test_drive_ids(world, run: Path | None, data: Path | None) -> list[str]:
@@ -98,7 +99,9 @@ def _mean(values) -> float | None:
     return float(np.mean(v)) if v else None
 
 
-def summarise(episodes: list[dict], latencies_ms: np.ndarray, sim_s: float, wall_s: float, dt_s: float) -> dict:
+def summarise(
+    episodes: list[dict], latencies_ms: np.ndarray, sim_s: float, wall_s: float, dt_s: float, cpu_s: float = 0.0
+) -> dict:
     """A planner's summary over its episode records."""
     out = {k: _mean(e[k] for e in episodes) for k in SUMMARY_KEYS}
     out.update({k: _mean(e[k] for e in episodes) for k in EXTRA_MEAN_KEYS})
@@ -126,7 +129,9 @@ def summarise(episodes: list[dict], latencies_ms: np.ndarray, sim_s: float, wall
     }
     out["simulated_s"] = round(sim_s, 1)
     out["wall_s"] = round(wall_s, 2)
+    out["cpu_s"] = round(cpu_s, 2)
     out["realtime_factor"] = sim_s / wall_s if wall_s > 0 else None
+    out["realtime_factor_per_cpu_s"] = sim_s / cpu_s if cpu_s > 0 else None
     return out
 
 
@@ -172,7 +177,8 @@ def run_drive(
         planners: which planners (see :data:`PLANNERS`).
         sim: a :class:`tridentnet.closedloop.harness.SimConfig` (None: defaults).
         gifs: how many episodes get a GIF (the first ones, for the first model planner, else the first planner).
-        threads: torch CPU threads (0: leave as is).
+        threads: torch CPU threads (0: leave as is; ``tridentnet drive`` uses 1: one model call at a time gains
+            little from a second thread, and on a loaded machine two threads made each call ~20× slower).
         progress: show a progress bar on stderr.
 
     Returns:
@@ -251,7 +257,9 @@ def run_drive(
         lat = np.concatenate([r.latency_ms for r in results[p_name]]) if results[p_name] else np.zeros(0)
         sim_s = sum(float(r.t_s[-1]) + sim.dt_s for r in results[p_name])
         wall = sum(r.wall_s for r in results[p_name])
-        planners_out[p_name] = {"summary": summarise(eps_rec, lat, sim_s, wall, sim.dt_s), "episodes": eps_rec}
+        cpu = sum(r.cpu_s for r in results[p_name])
+        summary = summarise(eps_rec, lat, sim_s, wall, sim.dt_s, cpu)
+        planners_out[p_name] = {"summary": summary, "episodes": eps_rec}
     lat_planner = next((p for p in planners if p == "tridentnet"), planners[0])
     metrics = {
         "format": "tridentnet-closedloop",
@@ -278,6 +286,7 @@ def run_drive(
             "vehicle": "nuPlan Pacifica (wheelbase 3.089 m, 2.297 x 5.176 m)",
             "tracker": "pure pursuit",
         },
+        "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min": [round(v, 2) for v in os.getloadavg()]},
         "expert_log_drivable_area_compliance": _mean(log_dac),
         "planners": planners_out,
         "planner_latency_ms": {"planner": lat_planner, **planners_out[lat_planner]["summary"]["latency_ms"]},
@@ -298,7 +307,8 @@ def run_drive(
 _COLUMNS = (
     "planner", "route completion", "reached", "DAC (episodes)", "off drivable (time)", "DDC", "EP",
     "comfort (episodes)", "comfort (time)", "composite (agent-free)", "outside route lanes", "routed exit",
-    "lateral to expert mean / p95 (m)", "plan consistency (m)", "mode switches / min", "× real time",
+    "lateral to expert mean / p95 (m)", "plan consistency (m)", "mode switches / min", "× real time (wall)",
+    "× real time (per CPU s)",
 )  # fmt: skip
 _TABLE_HEADER = "| " + " | ".join(_COLUMNS) + " |\n|" + "---|" * len(_COLUMNS)
 
@@ -321,7 +331,8 @@ def report_markdown(metrics: dict, figures_paths: list[Path], out: Path) -> str:
             f"{_fmt(s['comfort_time_share'], True)} | {_fmt(s['composite'])} | "
             f"{_fmt(s['outside_route_lanes_share'], True)} | {_fmt(s['routed_exit_rate'], True)} | "
             f"{_fmt(s['lateral_mean_m'])} / {_fmt(s['lateral_p95_m'])} | {_fmt(s['plan_consistency_m'])} | "
-            f"{_fmt(s['mode_switches_per_min'])} | {s['realtime_factor']:.1f}× |"
+            f"{_fmt(s['mode_switches_per_min'])} | {s['realtime_factor']:.1f}× | "
+            f"{s['realtime_factor_per_cpu_s']:.1f}× |"
         )
     ends = "\n".join(
         f"- {n}: " + ", ".join(f"{k} {v}" for k, v in p["summary"]["end_reasons"].items())
@@ -349,7 +360,9 @@ End reasons:
 {ends}
 
 Planner latency ({lat["planner"]}, wall clock per call): p50 {_fmt(lat["p50"])} ms, p99 {_fmt(lat["p99"])} ms,
-{lat["deadlines_missed"]} of {lat["calls"]} calls over the {lat["deadline_ms"]:.0f} ms deadline.
+{lat["deadlines_missed"]} of {lat["calls"]} calls over the {lat["deadline_ms"]:.0f} ms deadline. Machine:
+{metrics["machine"]["cpus"]} CPUs, load average {metrics["machine"]["load_average_1_5_15_min"]} (1/5/15 min) at the end
+of the run; wall-clock figures are slower under load, "per CPU s" divides by the process's CPU time instead.
 
 {figs}
 """
@@ -374,7 +387,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speed-limit", type=float, default=None, help="road limit, m/s (default: the expert's top speed)")
     p.add_argument("--seed", type=int, default=0, help="seeds the GPS errors (default 0)")
     p.add_argument("--gifs", type=int, default=1, help="episodes animated as GIFs (default 1)")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: the loop is sequential, and on a busy machine more threads are slower)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 

@@ -164,7 +164,8 @@ class EpisodeResult:
 
     Arrays over the N recorded steps: ``t_s``, ``xy_m`` (N, 2), ``yaw_rad``, ``speed_mps``, ``accel_mps2``,
     ``steer_rad``, ``progress_m`` / ``lateral_m`` (along / from the expert path), ``plans_xy_m`` (N, H, 2),
-    ``modes`` (N,) (-1 without), ``latency_ms`` (N,); and ``modes_xy_m`` (N, K, H, 2) / ``mode_probs``
+    ``modes`` (N,) (-1 without), ``latency_ms`` (N,); ``wall_s`` / ``cpu_s`` the loop's wall-clock and process CPU
+    seconds; and ``modes_xy_m`` (N, K, H, 2) / ``mode_probs``
     (N, K) for the model planners.
     """
 
@@ -185,6 +186,7 @@ class EpisodeResult:
     modes_xy_m: FloatArray | None = None
     mode_probs: FloatArray | None = None
     wall_s: float = 0.0
+    cpu_s: float = 0.0
     metrics: dict = field(default_factory=dict)
 
 
@@ -222,7 +224,7 @@ def run_episode(
     modes_rec, probs_rec = [], []
     best_s, best_s_step = s0, 0
     end = "timeout"
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     for k in range(n_max):
         t = k * cfg.dt_s
         pose = Pose2(float(state.x_m), float(state.y_m), float(state.yaw_rad))
@@ -272,7 +274,7 @@ def run_episode(
         accel, steer = controller.command(state, path_xy, speeds, params)
         state = step(state, accel, steer, cfg.dt_s, params, cfg.substeps)
         tracker.update(state.xy_m)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     arr = lambda key: np.asarray(rec[key], dtype=np.float64)  # noqa: E731
     return EpisodeResult(
         planner=planner.name,
@@ -292,6 +294,7 @@ def run_episode(
         modes_xy_m=np.stack(modes_rec) if modes_rec else None,
         mode_probs=np.stack(probs_rec) if probs_rec else None,
         wall_s=wall,
+        cpu_s=cpu,
     )
 
 
@@ -369,6 +372,7 @@ def score_episode(
         },
         "deadlines_missed": int(np.sum(result.latency_ms > cfg.dt_s * 1e3)),
         "wall_s": round(result.wall_s, 3),
+        "cpu_s": round(result.cpu_s, 3),
         "realtime_factor": duration / result.wall_s if result.wall_s > 0 else None,
         "collisions": "N/A (no other traffic)",
         "ttc": "N/A (no other traffic)",
