@@ -32,6 +32,7 @@ class DemoPlan:
     seed: int = 0
     robustness_samples: int = 1000
     figures_n: int = 8
+    closedloop_episodes: int = 3
 
     @classmethod
     def make(cls, quick: bool, seed: int = 0) -> DemoPlan:
@@ -42,6 +43,7 @@ class DemoPlan:
                 seed=seed,
                 robustness_samples=200,
                 figures_n=4,
+                closedloop_episodes=2,
             )
         return cls(seed=seed)
 
@@ -143,6 +145,37 @@ def _visualize(out: Path, data_dir: Path, plan: DemoPlan, evaluation) -> dict:
     )
 
 
+def _closed_loop(out: Path, plan: DemoPlan) -> dict:
+    """Closed-loop driving on the first test drives (``tridentnet drive``) into ``out/closedloop``, one GIF."""
+    from tridentnet.closedloop.cli import run_drive
+
+    return run_drive(
+        out / "world", out / "closedloop", run=out / "run", episodes=plan.closedloop_episodes, data=out / "dataset"
+    )
+
+
+def _closed_loop_section(closed: dict) -> str:
+    """The report's closed-loop section: the summary per planner and the GIF."""
+    rows = []
+    for name, p in closed["planners"].items():
+        s = p["summary"]
+        cells = [s["route_completion"], s["drivable_area_compliance"], s["comfort_time_share"], s["composite"]]
+        rows.append(f"| {name} | " + " | ".join(f"{v:.3f}" for v in cells) + f" | {s['realtime_factor']:.1f}× |")
+    gif = next(iter(sorted(Path(closed["out"]).glob("*.gif"))), None) if "out" in closed else None
+    return f"""
+## Closed loop ({len(closed["episodes"])} test drives, `tridentnet drive`)
+
+Each planner drives the vehicle (kinematic bicycle, pure pursuit) from the drive's start to its destination at 10 Hz;
+see [`closedloop/report.md`](closedloop/report.md) for every metric and `docs/closed-loop.md` for their definitions.
+
+| planner | route completion | DAC | comfort (time) | composite (agent-free) | × real time |
+|---|---|---|---|---|---|
+{chr(10).join(rows)}
+
+{f"![closed loop]({gif.parent.name}/{gif.name})" if gif else ""}
+"""
+
+
 def _verdict(metrics: dict) -> list[str]:
     """Plain statements comparing the model to the baselines and to the paper (computed, not assumed)."""
     lines = []
@@ -227,8 +260,11 @@ def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
     summary = clock.run("train", _train, out, data_dir, plan)
     evaluation = clock.run("evaluate", _evaluate, out, data_dir, plan)
     figures = clock.run("draw the figures", _visualize, out, data_dir, plan, evaluation)
+    closed = clock.run("drive closed loop", _closed_loop, out, plan)
     clock.seconds["total"] = round(time.perf_counter() - t0, 1)
     report = _report(out, plan, clock, summary, evaluation, figures)
+    closed["out"] = str(out / "closedloop")
+    atomic_write_text(report, report.read_text() + _closed_loop_section(closed))
     m = evaluation.metrics
     print(json.dumps({k: round(m[k], 3) for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m")}))
     print(f"demo: report written to {report} ({clock.seconds['total']:.0f} s in all)", file=sys.stderr)

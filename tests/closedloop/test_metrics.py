@@ -112,3 +112,19 @@ def test_plan_consistency_and_mode_switches():
     assert cm.plan_consistency_m([p0, p0]) == 0.0
     assert cm.plan_consistency_m([p0]) is None
     assert cm.mode_switches_per_min(np.array([0, 0, 3, 3, 1, 1]), 30.0) == 4.0
+
+
+def test_lane_progress_falls_when_driving_against_the_path_and_ignores_leg_jumps():
+    path = np.array([[0.0, 0.0], [50.0, 0.0], [50.0, 4.0], [0.0, 4.0]])
+    fwd = np.stack([np.arange(0.0, 20.0, 1.0), np.zeros(20)], -1)
+    s, _ = cm.track_along_path(fwd, path)
+    assert np.allclose(cm.lane_progress_m(fwd, s, path), np.arange(20.0))
+    # Driving west on the outbound leg (against it): progress falls by 1 m a step.
+    back = fwd[::-1]
+    s_back, _ = cm.track_along_path(back, path)
+    assert np.allclose(cm.lane_progress_m(back, s_back, path), -np.arange(20.0))
+    # Projections that jump to the other leg (arc length +60 m) while driving east along y = 4 count as backward
+    # motion along that leg, not as a 60 m jump.
+    s_jump = np.where(np.arange(20) < 10, fwd[:, 0], 104.0 - fwd[:, 0])
+    lp = cm.lane_progress_m(fwd + [0.0, 2.0], s_jump, path)
+    assert np.allclose(np.diff(lp)[:9], 1.0) and np.allclose(np.diff(lp)[10:], -1.0)

@@ -301,8 +301,8 @@ def run_episode(
 class _PathTracker:
     """Incremental :func:`tridentnet.closedloop.metrics.track_along_path` (one point at a time)."""
 
-    def __init__(self, path_xy_m: FloatArray, window_m: float = 30.0) -> None:
-        self.projector = cm.PathProjector(path_xy_m, window_m)
+    def __init__(self, path_xy_m: FloatArray, window_m: float = 30.0, ahead_m: float = 100.0) -> None:
+        self.projector = cm.PathProjector(path_xy_m, window_m, ahead_m)
         self.s, self.d = 0.0, 0.0
         self._first = True
 
@@ -323,7 +323,8 @@ def score_episode(
     reached = result.end_reason == "reached"
     corners = footprint_corners_local_m(result.xy_m, result.yaw_rad, params)
     dac, off = cm.drivable_area_compliance(corners, drivable)
-    ddc, back_m = cm.driving_direction_compliance(result.progress_m, cfg.dt_s)
+    lane_s = cm.lane_progress_m(result.xy_m, result.progress_m, episode.spec.expert_path_xy_m)
+    ddc, back_m = cm.driving_direction_compliance(lane_s, cfg.dt_s)
     t_exp = episode.expert_duration_s
     within = result.t_s <= t_exp + 1e-9
     ego_m = float(np.max(result.progress_m[within])) if within.any() else 0.0

@@ -9,8 +9,9 @@ expert's path and its direction of travel.
 - ``drivable_area_compliance`` (nuPlan DAC): 0 if any footprint corner is ever 0.3 m or more from the nearest
   drivable pixel (road, lane marking, crosswalk, and the map's unknown holes inside them: see
   :class:`DrivableArea`) of the semantic map, else 1.
-- ``driving_direction_compliance`` (nuPlan DDC): the largest backward progress along the lane over 1 s windows;
-  < 2 m → 1, < 6 m → 0.5, else 0.
+- ``driving_direction_compliance`` (nuPlan DDC): the largest backward progress along the lane over 1 s windows
+  (each step's displacement along the path's local direction, :func:`lane_progress_m`); < 2 m → 1, < 6 m → 0.5,
+  else 0.
 - ``ego_progress`` (nuPlan EP, floor 2 m): progress along the expert path made within the expert's duration,
   over the expert's: ``min(1, max(ego, 2) / max(expert, 2))``; ``making_progress`` (MP) is 1 if EP ≥ 0.2.
 - ``comfort`` (nuPlan C): 1 if longitudinal acceleration, lateral acceleration, yaw rate, yaw acceleration,
@@ -74,18 +75,29 @@ NUPLAN_COMFORT = ComfortBounds()
 class PathProjector:
     """Projections onto one polyline (M ≥ 2, 2), searched within a window along it (segments precomputed).
 
+    The window reaches ``window_m`` back and ``ahead_m`` ahead of ``near_s_m``, far enough ahead to pick the path
+    up again after a detour. Within it the point chosen minimises the distance plus ``jump_cost`` per metre of
+    arc length beyond 10 m from ``near_s_m``: continuity wins unless another part of the path is clearly nearer,
+    so an out-and-back path is followed leg by leg and a cut corner does not jump ahead.
+
     Args:
         path_xy_m: (M, 2) the path, metres.
-        window_m: search half-window along the path around ``near_s_m``, metres.
+        window_m: how far back along the path from ``near_s_m`` to search, metres.
+        ahead_m: how far ahead, metres (None: ``window_m``).
+        jump_cost: metres of distance a metre of jump along the path costs.
     """
 
-    def __init__(self, path_xy_m: npt.ArrayLike, window_m: float = 30.0) -> None:
+    def __init__(
+        self, path_xy_m: npt.ArrayLike, window_m: float = 30.0, ahead_m: float | None = None, jump_cost: float = 0.05
+    ) -> None:
         path = np.asarray(path_xy_m, dtype=np.float64)
         self.a = path[:-1]
         self.ab = np.diff(path, axis=0)
         self.l2 = np.maximum(np.einsum("ij,ij->i", self.ab, self.ab), 1e-18)
         self.cum = np.concatenate([[0.0], np.cumsum(np.sqrt(self.l2))])
         self.window_m = window_m
+        self.ahead_m = window_m if ahead_m is None else ahead_m
+        self.jump_cost = jump_cost
 
     def project(self, xy_m: npt.ArrayLike, near_s_m: float | None = None) -> tuple[float, float]:
         """(arc length, distance) of the nearest point to ``xy_m`` (2,) within the window around ``near_s_m``
@@ -94,13 +106,35 @@ class PathProjector:
         lo, hi = 0, len(self.ab)
         if near_s_m is not None:
             lo = max(0, int(np.searchsorted(self.cum, near_s_m - self.window_m, side="right")) - 1)
-            hi = min(len(self.ab), int(np.searchsorted(self.cum, near_s_m + self.window_m, side="left")) + 1)
+            hi = min(len(self.ab), int(np.searchsorted(self.cum, near_s_m + self.ahead_m, side="left")) + 1)
             hi = max(hi, lo + 1)
         a, ab = self.a[lo:hi], self.ab[lo:hi]
         t = np.clip(((q[0] - a[:, 0]) * ab[:, 0] + (q[1] - a[:, 1]) * ab[:, 1]) / self.l2[lo:hi], 0.0, 1.0)
         d = np.hypot(a[:, 0] + t * ab[:, 0] - q[0], a[:, 1] + t * ab[:, 1] - q[1])
-        k = int(np.argmin(d))
-        return float(self.cum[lo + k] + t[k] * np.sqrt(self.l2[lo + k])), float(d[k])
+        s = self.cum[lo:hi] + t * np.sqrt(self.l2[lo:hi])
+        cost = d if near_s_m is None else d + self.jump_cost * np.maximum(np.abs(s - near_s_m) - 10.0, 0.0)
+        k = int(np.argmin(cost))
+        return float(s[k]), float(d[k])
+
+    def tangent_at(self, s_m: npt.ArrayLike) -> FloatArray:
+        """Unit tangents (..., 2) of the path at arc lengths ``s_m`` (...,)."""
+        j = np.clip(np.searchsorted(self.cum, np.asarray(s_m, dtype=np.float64), side="right") - 1, 0, len(self.ab) - 1)
+        return self.ab[j] / np.sqrt(self.l2[j])[..., None]
+
+
+def lane_progress_m(xy_m: npt.ArrayLike, progress_m: npt.ArrayLike, path_xy_m: npt.ArrayLike) -> FloatArray:
+    """Cumulative progress (N,) along the lane's direction: each step's displacement projected on the path's
+    tangent where the vehicle is (nuPlan's DDC measures progress along the lane the ego is in), metres.
+
+    Unlike the arc length of the projection, this does not jump when the projection moves between parts of the
+    path (e.g. the legs of a turning circle); driving against the path's direction makes it fall.
+    """
+    xy = np.asarray(xy_m, dtype=np.float64)
+    if len(xy) < 2:
+        return np.zeros(len(xy))
+    tangent = PathProjector(path_xy_m).tangent_at(np.asarray(progress_m, dtype=np.float64)[1:])
+    step = np.sum(np.diff(xy, axis=0) * tangent, axis=1)
+    return np.concatenate([[0.0], np.cumsum(step)])
 
 
 def track_along_path(
