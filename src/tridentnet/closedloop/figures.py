@@ -131,16 +131,23 @@ def summary_png(
     pts = np.concatenate([r for r in routes_xy_m] + [e.xy_m for rs in results_by_planner.values() for e in rs])
     x0, y0 = pts.min(axis=0) - margin_m
     x1, y1 = pts.max(axis=0) + margin_m
-    res = max((x1 - x0), (y1 - y0)) / max_px
-    res = max(res, semantic_map.resolution_m_per_px)
-    w, h = int(np.ceil((x1 - x0) / res)), int(np.ceil((y1 - y0) / res))
+    # Sample the map finely (thin roads survive), then average down to the panel's size.
+    fine = max(max(x1 - x0, y1 - y0) / (3 * max_px), semantic_map.resolution_m_per_px)
+    w, h = int(np.ceil((x1 - x0) / fine)), int(np.ceil((y1 - y0) / fine))
     centre = Pose2(0.5 * (x0 + x1), 0.5 * (y0 + y1), np.pi / 2.0)
-    ids = crop_ego_centric(semantic_map, centre, (h, w), res)
-    rgb = colorize(ids)
+    rgb = colorize(crop_ego_centric(semantic_map, centre, (h, w), fine))
+    scale = min(1.0, max_px / max(w, h))
+    if scale < 1.0:
+        rgb = cv2.resize(rgb, (max(int(w * scale), 1), max(int(h * scale), 1)), interpolation=cv2.INTER_AREA)
     names = list(results_by_planner)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False)
-    extent = (x0, x0 + w * res, y0, y0 + h * res)
-    for ax, name in zip(axes[0], names, strict=True):
+    ncols = min(3, len(names))
+    nrows = int(np.ceil(len(names) / ncols))
+    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.5 * ncols, 5.5 * aspect * nrows + 0.6), squeeze=False)
+    extent = (x0, x0 + w * fine, y0, y0 + h * fine)
+    for ax in axes.ravel()[len(names) :]:
+        ax.axis("off")
+    for ax, name in zip(axes.ravel(), names, strict=False):
         ax.imshow(rgb, extent=extent, origin="upper", interpolation="nearest")
         for r in routes_xy_m:
             ax.plot(r[:, 0], r[:, 1], color="#87ceeb", lw=2.5, alpha=0.8)
