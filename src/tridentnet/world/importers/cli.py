@@ -1,4 +1,5 @@
-"""``tridentnet world import av2|lanelet2``: registered by ``tridentnet.world.cli`` via :func:`register_import`."""
+"""``tridentnet world import av2|lanelet2|commonroad|interaction``: registered by ``tridentnet.world.cli`` via
+:func:`register_import`."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ from tridentnet.world.cli import non_negative_int
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
-    """Add ``import av2`` and ``import lanelet2`` under the ``world`` command group."""
-    p = world_subparsers.add_parser("import", help="import a real map and drives (Argoverse 2, Lanelet2) as a world")
+    """Add ``import av2|lanelet2|commonroad|interaction`` under the ``world`` command group."""
+    p = world_subparsers.add_parser(
+        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION) as a world"
+    )
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
 
@@ -25,10 +28,17 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--out", required=True, help="output world folder")
     a.add_argument("--osm", default=None, help="use this real OSM extract as roads.osm instead of the lane graph")
     a.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: the AV and every moving vehicle/bus track of a scenario; ego: the AV only (default "
+        "vehicles; sensor logs hold the AV only)",
+    )
+    a.add_argument(
         "--tracks",
         choices=("ego", "all"),
-        default="ego",
-        help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)",
+        default=None,
+        help="older spelling of --agents (all = vehicles); overrides it when given",
     )
     a.add_argument(
         "--min-track-m",
@@ -46,6 +56,68 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     ll.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     ll.set_defaults(func=_run_lanelet2)
 
+    cr = sub.add_parser(
+        "commonroad",
+        help="CommonRoad 2020a XML recordings (MONA, SinD, ...): every recorded vehicle a drive",
+        description="One world per recording (files <recording>_<first>_T-<last>.xml are its windows, stitched): "
+        "a single world is written to --out, several to --out/<recording>.",
+    )
+    cr.add_argument("paths", nargs="+", metavar="PATH", help="CommonRoad .xml files or folders holding them")
+    cr.add_argument("--out", required=True, help="output world folder")
+    _recording_options(cr)
+    cr.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help="time step in seconds, overriding the declared one and the one measured from the data",
+    )
+    cr.add_argument(
+        "--lanelet2-map",
+        default=None,
+        metavar="MAP.osm",
+        help="a Lanelet2 map of the same place to use instead of the scenarios' lanelets (e.g. SinD's own map, "
+        "with crosswalks and painted lines)",
+    )
+    cr.set_defaults(func=_run_commonroad)
+
+    ia = sub.add_parser(
+        "interaction",
+        help="INTERACTION track CSVs with their scene's Lanelet2 map: every recorded vehicle a drive",
+        description="One world from the track files of one scene (not georeferenced: the scene's x/y are the "
+        "world's local frame).",
+    )
+    ia.add_argument("tracks", nargs="+", metavar="TRACKS.csv", help="vehicle_tracks_*.csv files of the scene")
+    ia.add_argument("--map", required=True, help="the scene's Lanelet2 map (.osm)")
+    ia.add_argument("--out", required=True, help="output world folder")
+    _recording_options(ia)
+    ia.set_defaults(func=_run_interaction)
+
+
+def _recording_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by the recording importers (see importers/recording.py)."""
+    p.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: every moving car/truck/bus track (and the ego); ego: the recording vehicle only "
+        "(default vehicles)",
+    )
+    p.add_argument(
+        "--min-track-m",
+        type=float,
+        default=20.0,
+        help="minimum path length of a track to become a drive, metres (default 20)",
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the GPS noise and OSM offsets (default 0)")
+
+
+def _print_recording_results(results: list, source: str) -> None:
+    for r in results:
+        print(
+            f"{r.path}: {source} world {r.name}, {r.n_drives} drive(s), {r.km:.1f} km, {r.hours:.2f} h; "
+            f"classes mapped: {', '.join(r.classes_mapped)}"
+        )
+
 
 def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
     for w in caught:
@@ -59,13 +131,54 @@ def _run_av2(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_av2(
-                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
+                args.path,
+                args.out,
+                osm=args.osm,
+                tracks=args.tracks or ("ego" if args.agents == "ego" else "all"),
+                seed=args.seed,
+                min_track_m=args.min_track_m,
             )
         finally:
             _print_warnings(caught)
     for r in results:
         lengths = ", ".join(f"{x:.0f}" for x in r.drive_lengths_m)
         print(f"{r.path}: AV2 {r.city} world, {r.n_drives} drive(s), lengths {lengths} m")
+    return 0
+
+
+def _run_commonroad(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.commonroad import import_commonroad
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            results = import_commonroad(
+                args.paths,
+                args.out,
+                agents=args.agents,
+                min_track_m=args.min_track_m,
+                dt_s=args.dt,
+                seed=args.seed,
+                lanelet2_map=args.lanelet2_map,
+            )
+        finally:
+            _print_warnings(caught)
+    _print_recording_results(results, "CommonRoad")
+    return 0
+
+
+def _run_interaction(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.interaction import import_interaction
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = import_interaction(
+                args.tracks, args.map, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+            )
+        finally:
+            _print_warnings(caught)
+    _print_recording_results([result], "INTERACTION")
     return 0
 
 
