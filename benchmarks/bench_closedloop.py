@@ -21,6 +21,7 @@ from tridentnet.closedloop.harness import SimConfig, episode_from_drive, junctio
 from tridentnet.closedloop.metrics import DrivableArea
 from tridentnet.globalplan import Router, load_road_graph
 from tridentnet.inference import OnlinePlanner, TrajectoryGenerator
+from tridentnet.input_spec import InputSpec
 from tridentnet.model.cvae import TridentNet
 from tridentnet.train.config import resolve_config
 from tridentnet.world.format import World
@@ -37,7 +38,7 @@ def main() -> None:
         synthesize_world(world_dir, preset="small", seed=0)
         world = World(world_dir)
         graph = load_road_graph(world.osm_path, projection=world.projection)
-        gen = TrajectoryGenerator(TridentNet(resolve_config("default").model), device="cpu")
+        gen = TrajectoryGenerator(TridentNet(resolve_config("default").model), InputSpec(), device="cpu")
         online = OnlinePlanner(gen, world.semantic_map, world.osm_path, world.projection)
         model = cp.TridentNetPlanner(online)
         drivable = DrivableArea.from_semantic_map(world.semantic_map)

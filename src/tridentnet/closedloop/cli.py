@@ -53,10 +53,9 @@ def _test_drive_ids(world, run: Path | None, data: Path | None) -> list[str]:
     if data is None:
         if run is None:
             raise TridentnetError("--drives test needs --run (its training dataset) or --data; or use --drives all")
-        from tridentnet.train.checkpoint import load_checkpoint
+        from tridentnet.model.checkpoint import read_checkpoint
 
-        _, _, meta = load_checkpoint(run)
-        d = meta.get("data_dir")
+        d = read_checkpoint(run).get("meta", {}).get("data_dir")
         if not d or not Path(d).is_dir():
             raise TridentnetError(
                 f"{run}: its training dataset ({d}) is not here to name the test drives; pass --data or --drives all"
@@ -218,8 +217,9 @@ def run_drive(
     ctx: dict = {"router": Router(graph), "horizon": 10, "spacing_m": 3.0}
     if run is not None:
         model = TridentNetPlanner.from_run(run, world.root, threads=threads)
-        spec = model.online.generator.meta.get("data_spec", {})
-        ctx.update(model=model, horizon=model.horizon, spacing_m=float(spec.get("spacing_m", 3.0)))
+        meta = model.online.generator.meta
+        spacing = meta.get("dataset", {}).get("spacing_m", meta.get("data_spec", {}).get("spacing_m", 3.0))
+        ctx.update(model=model, horizon=model.horizon, spacing_m=float(spacing))
     smap = world.semantic_map
     drivable = DrivableArea.from_semantic_map(smap)
     ctx["drivable"] = drivable
