@@ -149,7 +149,12 @@ def _closed_loop(out: Path, plan: DemoPlan) -> dict:
     from tridentnet.closedloop.cli import run_drive
 
     return run_drive(
-        out / "world", out / "closedloop", run=out / "run", episodes=plan.closedloop_episodes, data=out / "dataset"
+        out / "world",
+        out / "closedloop",
+        run=out / "run",
+        episodes=plan.closedloop_episodes,
+        data=out / "dataset",
+        threads=1,
     )
 
 
