@@ -141,7 +141,7 @@ def _make_planner(name: str, ctx: dict):
     if name == "expert":
         return cp.ExpertPlanner(h, s)
     if name == "route_following":
-        return cp.RouteFollowingPlanner(ctx["router"], h, s)
+        return cp.RouteFollowingPlanner(ctx["router"], h, s, ctx.get("input_spec"))
     if name == "constant_heading":
         return cp.ConstantHeadingPlanner(h, s)
     if name == "tridentnet":
@@ -219,7 +219,7 @@ def run_drive(
         model = TridentNetPlanner.from_run(run, world.root, threads=threads)
         meta = model.online.generator.meta
         spacing = meta.get("dataset", {}).get("spacing_m", meta.get("data_spec", {}).get("spacing_m", 3.0))
-        ctx.update(model=model, horizon=model.horizon, spacing_m=float(spacing))
+        ctx.update(model=model, horizon=model.horizon, spacing_m=float(spacing), input_spec=model.online.spec)
     smap = world.semantic_map
     drivable = DrivableArea.from_semantic_map(smap)
     ctx["drivable"] = drivable

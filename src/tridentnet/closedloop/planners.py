@@ -149,23 +149,28 @@ class RouteFollowingPlanner:
     """The OSM route from the GPS pose, half a lane right of the centre line, resampled every S metres.
 
     The route is kept up to date from the GPS pose as the model's is (:class:`tridentnet.globalplan.Replanner`,
-    route points every 2 m); the waypoints, in the GPS ego frame, are taken as the vehicle's own ego frame
-    (all the vehicle knows), as in the open-loop baseline. Without a route: straight ahead.
+    route points laid out by ``input_spec``, the model's when there is one); the waypoints, in the GPS ego frame,
+    are taken as the vehicle's own ego frame (all the vehicle knows), as in the open-loop baseline. Without a
+    route: straight ahead.
     """
 
     name = "route_following"
 
-    def __init__(self, router, horizon: int = 10, spacing_m: float = 3.0, reroute_distance_m: float = 15.0) -> None:
+    def __init__(self, router, horizon: int = 10, spacing_m: float = 3.0, input_spec=None) -> None:
+        from tridentnet.input_spec import InputSpec
+
+        self.input_spec = input_spec or InputSpec()
         self.router = router
         self.horizon = horizon
         self.spacing_m = spacing_m
-        self.reroute_distance_m = reroute_distance_m
         self._replanner = None
 
     def reset(self, episode: EpisodeSpec) -> None:
         from tridentnet.globalplan import Replanner
 
-        self._replanner = Replanner(self.router, episode.destination_xy_m, max_deviation_m=self.reroute_distance_m)
+        self._replanner = Replanner(
+            self.router, episode.destination_xy_m, max_deviation_m=self.input_spec.reroute_distance_m
+        )
 
     def plan(self, state: VehicleState, pose: Pose2, gps_pose: Pose2, t_s: float) -> Plan:
         from tridentnet.errors import TridentnetError
@@ -175,7 +180,14 @@ class RouteFollowingPlanner:
         xy = None
         try:
             route = self._replanner.update(gps_pose)
-            points = route_points_ego(route, gps_pose, progress_m=self._replanner.progress_m)
+            spec = self.input_spec
+            points = route_points_ego(
+                route,
+                gps_pose,
+                spec.route_points_each,
+                spec.route_points_spacing_m,
+                progress_m=self._replanner.progress_m,
+            )
             xy = route_following_one(points, self.horizon, self.spacing_m)
         except TridentnetError:  # no road within the snap radius of the GPS pose
             xy = None
