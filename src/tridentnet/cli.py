@@ -25,7 +25,9 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tridentnet.evaluation.cli",
     "tridentnet.viz.cli",
     "tridentnet.closedloop.cli",
+    "tridentnet.deploy.cli",
     "tridentnet.demo",
+    "tridentnet.benchmark_real",
 )
 
 
