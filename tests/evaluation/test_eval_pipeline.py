@@ -110,11 +110,21 @@ def test_metrics_document_has_exactly_the_issue_keys(result):
         "baselines",
         "inference_ms_per_frame",
         "robustness",
+        "multimodality",
     ]
     assert set(result.metrics["baselines"]) == {"route_following", "constant_heading", "posterior_best_mode"}
     assert set(result.metrics["per_manoeuvre"]) == {"straight", "left", "right", "u_turn", "curve"}
     json.dumps(result.metrics)  # serialisable
     assert result.metrics["inference_ms_per_frame"] > 0
+
+
+def test_multimodality_section_matches_the_module(result):
+    from tridentnet.evaluation.multimodality import multimodality_metrics
+
+    a = result.arrays
+    expected = multimodality_metrics(a["gt_xy_m"], a["modes_xy_m"], a["mode_probs"])
+    assert result.metrics["multimodality"] == pytest.approx(expected)
+    assert "minADE_K" in result.markdown
 
 
 def test_model_metrics_in_closed_form(result):

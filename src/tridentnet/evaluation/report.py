@@ -139,11 +139,33 @@ def robustness_markdown(robustness: Mapping[str, Mapping]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def multimodality_markdown(mm: Mapping[str, float]) -> str:
+    """The mixture's modes (``metrics.json["multimodality"]``, :mod:`tridentnet.evaluation.multimodality`):
+    minADE/minFDE, miss rate and brier-minFDE for each K, then diversity and distinct endpoints."""
+    ks = sorted(int(k[len("min_ade_at_") : -2]) for k in mm if k.startswith("min_ade_at_"))
+    lines = [
+        "| K (most likely modes) | minADE_K (m) | minFDE_K (m) | miss rate @ 2 m | brier-minFDE (m) |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for k in ks:
+        lines.append(
+            f"| {k} | {_fmt(mm[f'min_ade_at_{k}_m'])} | {_fmt(mm[f'min_fde_at_{k}_m'])} | "
+            f"{100 * mm[f'miss_rate_at_{k}']:.1f} % | {_fmt(mm[f'brier_min_fde_at_{k}_m'])} |"
+        )
+    lines.append(
+        f"\nModes with p ≥ 0.05: mean pairwise end-point distance {_fmt(mm['mode_diversity_m'])} m; "
+        f"{mm['distinct_endpoints']:.2f} distinct end points after 2.5 m NMS (mean per sample)."
+    )
+    return "\n".join(lines) + "\n"
+
+
 def report_markdown(doc: Mapping, model_name: str, title: str = "", gt_compliance: float | None = None) -> str:
     """All tables of an evaluation: Table 1 (+ other metrics), per manoeuvre, robustness, latency; with
     ``gt_compliance`` (share of ground-truth waypoints on drivable classes) a line giving the map's noise floor."""
     rows = [(model_name, doc)] + [(BASELINE_LABELS.get(k, k), v) for k, v in doc["baselines"].items()]
     parts = [table1_markdown(rows, title), per_manoeuvre_markdown(model_name, doc["per_manoeuvre"])]
+    if doc.get("multimodality"):
+        parts.append(multimodality_markdown(doc["multimodality"]))
     if doc.get("robustness"):
         parts.append(robustness_markdown(doc["robustness"]))
     if gt_compliance is not None:

@@ -26,6 +26,7 @@ from tridentnet.errors import TridentnetError
 from tridentnet.evaluation import baselines as bl
 from tridentnet.evaluation import metrics as mt
 from tridentnet.evaluation.config import EvalConfig
+from tridentnet.evaluation.multimodality import multimodality_metrics
 from tridentnet.evaluation.predict import (
     batch_indices,
     predict_numpy,
@@ -330,6 +331,7 @@ def evaluate_model(
         None if timing is None else timing["median_ms"],
         robustness,
     )
+    doc["multimodality"] = multimodality_metrics(a["gt_xy_m"], a["modes_xy_m"], a["mode_probs"])
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}
     arrays["manoeuvre"] = arrays["manoeuvre"].astype(np.uint8)
     arrays["sample_id"] = arrays["sample_id"].astype(np.int64)
