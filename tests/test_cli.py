@@ -60,6 +60,8 @@ COMMANDS = {
     "train",
     "evaluate",
     "visualize",
+    "map",
+    "drive",
     "export",
     "plan-bag",
     "demo",

@@ -19,11 +19,13 @@ from typing import NoReturn
 
 from tridentnet import __version__, benchmark_real, demo, progress
 from tridentnet.cli_args import join_negative_coordinates
+from tridentnet.closedloop import cli as closedloop_cli
 from tridentnet.data import cli as data_cli
 from tridentnet.deploy import cli as deploy_cli
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation import cli as evaluation_cli
 from tridentnet.globalplan import cli as globalplan_cli
+from tridentnet.sensors import cli as sensors_cli
 from tridentnet.train import cli as train_cli
 from tridentnet.viz import cli as viz_cli
 from tridentnet.world import cli as world_cli
@@ -36,6 +38,8 @@ COMMAND_MODULES = (
     train_cli,
     evaluation_cli,
     viz_cli,
+    sensors_cli,
+    closedloop_cli,
     deploy_cli,
     demo,
     benchmark_real,
