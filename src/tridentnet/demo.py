@@ -236,6 +236,8 @@ def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from tridentnet.world.cli import non_negative_int
+
     p = subparsers.add_parser(
         "demo",
         help="the main job: synthesize the campus, build H10-S3, train, evaluate, draw, write report.md",
@@ -243,5 +245,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("demo"), help="output folder (default: demo)")
     p.add_argument("--quick", action="store_true", help="a small world and a short training run (a few minutes)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic world (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic world (default 0)")
     p.set_defaults(func=lambda a: (run_demo(a.out, quick=a.quick, seed=a.seed), 0)[1])

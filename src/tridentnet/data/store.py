@@ -272,6 +272,22 @@ class DatasetReader:
             raise InputFileError(
                 sdir / "waypoints.npy", f"shape {arrays['waypoints'].shape} does not match horizon {self.horizon}"
             )
+        for key in ("waypoints", "route_points"):  # small arrays: a NaN here would surface as a NaN loss
+            arr = arrays[key]
+            if arr.dtype.kind != "f" or arr.ndim != 3:
+                raise InputFileError(sdir / f"{key}.npy", f"expected a 3-d float array, got {arr.dtype} {arr.shape}")
+            bad = ~np.isfinite(np.asarray(arr)).all(axis=(1, 2))
+            if bad.any():
+                raise InputFileError(
+                    sdir / f"{key}.npy",
+                    f"sample {int(np.flatnonzero(bad)[0])} holds NaN or infinite values (corrupt shard; rebuild it "
+                    "with tridentnet dataset build)",
+                )
+        for key in ("semantic", "plan"):
+            if arrays[key].dtype != np.uint8 or arrays[key].ndim != 3:
+                raise InputFileError(
+                    sdir / f"{key}.npy", f"expected (n, H, W) uint8, got {arrays[key].dtype} {arrays[key].shape}"
+                )
         return _Shard(drive_id, self._drive_index[drive_id], arrays, frames)
 
     def split(self, name: str) -> SplitView:

@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda, ...")
     p.add_argument(
         "--lane-offset-m",
-        type=float,
+        type=_lane_offset_m,
         default=DEFAULT_LANE_OFFSET_M,
         help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})",
     )
@@ -40,6 +40,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--timing-frames", type=int, default=20, help="frames timed at batch 1 (0: skip)")
     p.set_defaults(func=_run)
+
+
+#: the largest |lane offset| accepted, metres: a lane is a few metres wide; beyond this the baseline is not one.
+MAX_LANE_OFFSET_M = 10.0
+
+
+def _lane_offset_m(text: str) -> float:
+    """argparse type of ``--lane-offset-m``: a finite number of metres in [-10, 10] (sizes derive from it)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of metres, got {text!r}") from None
+    if not abs(value) <= MAX_LANE_OFFSET_M:
+        limit = f"{MAX_LANE_OFFSET_M:g}"
+        raise argparse.ArgumentTypeError(f"must be a finite number in [-{limit}, {limit}] m")
+    return value
 
 
 def _run(args: argparse.Namespace) -> int:

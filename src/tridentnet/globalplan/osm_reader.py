@@ -145,6 +145,9 @@ def read_drivable_ways(path: str | Path) -> OsmDrivableData:
             if direction < 0:
                 ids, lat, lon = ids[::-1].copy(), lat[::-1].copy(), lon[::-1].copy()
             data.ways.append(DrivableWay(obj.id, ids, lat, lon, direction != 0, obj.tags.get("highway")))
+    except osmium.InvalidLocationError as exc:  # e.g. lat="NaN": a node coordinate libosmium cannot parse
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputFileError(path, f"invalid node coordinate ({reason})") from None
     except RuntimeError as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputFileError(path, f"not a readable OSM file ({reason})") from exc

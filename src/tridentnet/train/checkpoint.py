@@ -88,6 +88,48 @@ def read_checkpoint(path_or_run_dir: str | Path, which: str = "best") -> dict[st
     return payload
 
 
+def load_model_state(model: nn.Module, state: Any, path: str | Path) -> None:
+    """Load ``state`` into ``model``; any missing, unexpected or wrongly shaped tensor is one line naming ``path``."""
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise InputFileError(path, "checkpoint has no model_state of tensors")
+    expected = model.state_dict()
+    wrong = [k for k, v in state.items() if k in expected and tuple(v.shape) != tuple(expected[k].shape)]
+    if wrong:
+        k = wrong[0]
+        raise InputFileError(
+            path,
+            f"tensor {k} has shape {tuple(state[k].shape)}, the model needs {tuple(expected[k].shape)} "
+            f"({len(wrong)} tensor(s) do not fit the stored model arguments)",
+        )
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise InputFileError(
+            path,
+            f"weights do not fit the stored model arguments (missing {missing[:3]}, unexpected {unexpected[:3]})",
+        )
+
+
+def check_resume_model(stored_config: dict[str, Any], cfg: Any, path: str | Path) -> None:
+    """Refuse overrides that change the model of a run being resumed (its weights would not fit).
+
+    Args:
+        stored_config: the checkpoint's ``config`` dict.
+        cfg: the resolved :class:`TrainConfig` (stored config plus overrides).
+        path: the checkpoint (named in the error).
+    """
+    from tridentnet.config import to_dict
+
+    before, after = stored_config.get("model", {}), to_dict(cfg.model)
+    changed = [k for k in after if k in before and before[k] != after[k]]
+    if changed:
+        k = changed[0]
+        raise InputFileError(
+            path,
+            f"cannot resume with model.{k} changed ({before[k]!r} → {after[k]!r}): the run's weights are for the "
+            "stored model; resume without changing model settings, or train a new run into another folder",
+        )
+
+
 def load_checkpoint(
     path_or_run_dir: str | Path, which: str = "best", device: str | torch.device = "cpu"
 ) -> tuple[TridentNet, TrainConfig, dict[str, Any]]:
@@ -102,12 +144,7 @@ def load_checkpoint(
     except ConfigError as exc:
         raise InputFileError(payload["path"], f"stored config is invalid ({exc})") from None
     model = TridentNet(cfg.model)
-    missing, unexpected = model.load_state_dict(payload["model_state"], strict=False)
-    if missing or unexpected:
-        raise InputFileError(
-            payload["path"],
-            f"weights do not fit the stored model arguments (missing {missing[:3]}, unexpected {unexpected[:3]})",
-        )
+    load_model_state(model, payload.get("model_state"), payload["path"])
     model.to(device).eval()
     meta = dict(payload["meta"])
     meta["path"] = payload["path"]

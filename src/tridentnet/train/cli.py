@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -40,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tridentnet.io import OutputLock
     from tridentnet.train.config import resolve_config
     from tridentnet.train.loop import main
 
@@ -50,7 +52,10 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     cfg = resolve_config(args.config, tuple(args.overrides))
-    summary = main(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
+    # One writer per run folder; under torchrun rank 0 holds the lock for all ranks.
+    lock = OutputLock(args.out, "train") if int(os.environ.get("RANK", "0")) == 0 else contextlib.nullcontext()
+    with lock:
+        summary = main(cfg, args.data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
         brief = {k: round(summary["val"][k], 4) for k in ("ade", "fde", "min_ade", "nll") if k in summary["val"]}
         print(

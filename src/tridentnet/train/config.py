@@ -94,6 +94,14 @@ class OptimConfig:
             raise ConfigError(f"device: {self.device!r} is not 'auto', 'cpu', 'cuda' or 'cuda:N'")
         if self.threads < 0:
             raise ConfigError(f"threads: must be ≥ 0, got {self.threads}")
+        if not 0 <= self.seed < 2**32:
+            raise ConfigError(f"seed: must be an integer in [0, 2**32), got {self.seed}")
+        if self.max_steps_per_epoch is not None and self.max_steps_per_epoch < 1:
+            raise ConfigError(f"max_steps_per_epoch: must be ≥ 1 or null, got {self.max_steps_per_epoch}")
+        if self.grad_clip_norm is not None and self.grad_clip_norm <= 0:
+            raise ConfigError(f"grad_clip_norm: must be > 0 or null, got {self.grad_clip_norm}")
+        if self.weight_decay < 0:
+            raise ConfigError(f"weight_decay: must be ≥ 0, got {self.weight_decay}")
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,14 @@ from tridentnet.errors import TridentnetError
 from tridentnet.io import atomic_write_bytes, atomic_write_json
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
-from tridentnet.train.checkpoint import check_compatible, read_checkpoint, save_checkpoint, unwrap
+from tridentnet.train.checkpoint import (
+    check_compatible,
+    check_resume_model,
+    load_model_state,
+    read_checkpoint,
+    save_checkpoint,
+    unwrap,
+)
 from tridentnet.train.config import OptimConfig, TrainConfig
 from tridentnet.train.distributed import DistContext, all_reduce_sum, barrier, init_distributed, shutdown
 from tridentnet.train.torch_data import dataset_spec, eval_loader, train_loader, train_val_datasets
@@ -326,6 +333,7 @@ def main(
             raise TridentnetError(f"{out_dir}: nothing to resume (no checkpoints/last.pt)")
         stored = read_checkpoint(last_path)
         cfg = apply_overrides(from_dict(TrainConfig, stored["config"]), overrides)
+        check_resume_model(stored["config"], cfg, last_path)
         check_compatible({**stored["meta"], "path": str(last_path)}, spec, str(data_dir))
     elif last_path.exists():
         raise TridentnetError(f"{out_dir}: already holds a run; pass --resume to continue it or choose another --out")
@@ -354,9 +362,12 @@ def main(
 
     start_epoch, step, history, best_ade = 0, 0, [], math.inf
     if stored is not None:
-        unwrap(model).load_state_dict(stored["model_state"])
+        load_model_state(unwrap(model), stored["model_state"], last_path)
         tr = stored["training"]
-        optimizer.load_state_dict(tr["optimizer"])
+        try:
+            optimizer.load_state_dict(tr["optimizer"])
+        except (ValueError, KeyError, RuntimeError) as exc:
+            raise TridentnetError(f"{last_path}: optimizer state does not fit the model ({exc})") from None
         scheduler.load_state_dict(tr["scheduler"])
         if scaler is not None and tr.get("scaler"):
             scaler.load_state_dict(tr["scaler"])

@@ -85,13 +85,15 @@ def _parse_origin(text: str | None) -> tuple[float, float]:
 
 
 def _synth(args: argparse.Namespace) -> int:
+    from tridentnet.io import OutputLock
     from tridentnet.world.synth import get_preset, synthesize_world
 
     get_preset(args.preset)  # unknown preset: one line, exit 2, before any work
     origin = _parse_origin(args.origin)
     if args.out.exists() and not args.out.is_dir():
         raise TridentnetError(f"{args.out}: exists and is not a folder")
-    root = synthesize_world(args.out, args.preset, args.seed, origin)
+    with OutputLock(args.out, "world synth"):
+        root = synthesize_world(args.out, args.preset, args.seed, origin)
     manifest = json.loads((root / "manifest.json").read_text())
     st = manifest["extra"]["stats"]
     print(

@@ -31,7 +31,14 @@ import numpy as np
 from tridentnet.errors import InputFileError, TridentnetError, require_file
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.geometry.se2 import wrap_angle
-from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name, safe_relative_path
+from tridentnet.io import (
+    OutputLock,
+    atomic_write_json,
+    atomic_write_text,
+    read_format_json,
+    safe_name,
+    safe_relative_path,
+)
 from tridentnet.scene.semantic_map import SemanticMap
 
 FORMAT_NAME = "tridentnet-world"
@@ -424,7 +431,14 @@ def write_world(
     never has a manifest). ``osm_xml`` is the OSM text; if None, ``root/manifest.osm_file`` must exist."""
     root = Path(root)
     refuse_foreign_folder(root, FORMAT_NAME)
-    root.mkdir(parents=True, exist_ok=True)
+    with OutputLock(root, "world write"):
+        refuse_foreign_folder(root, FORMAT_NAME)
+        return _write_world_locked(root, manifest, semantic_map, drives, osm_xml)
+
+
+def _write_world_locked(
+    root: Path, manifest: WorldManifest, semantic_map: SemanticMap, drives: list[DriveLog], osm_xml: str | None
+) -> Path:
     if osm_xml is not None:
         atomic_write_text(root / manifest.osm_file, osm_xml)
     semantic_map.world_id = manifest.world_id

@@ -146,9 +146,27 @@ class Av2Log:
 
 def _xy(points: list[dict], where: Path) -> FloatArray:
     try:
-        return np.array([[float(p["x"]), float(p["y"])] for p in points], dtype=np.float64).reshape(-1, 2)
+        xy = np.array([[float(p["x"]), float(p["y"])] for p in points], dtype=np.float64).reshape(-1, 2)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputFileError(where, f"malformed point list in the vector map ({exc})") from exc
+    _check_city_xy(xy, where, "vector map point")
+    return xy
+
+
+#: the largest |x| or |y| of an AV2 city-frame coordinate we accept, metres (city frames span tens of km).
+MAX_CITY_M = 1_000_000.0
+
+
+def _check_city_xy(xy: FloatArray, where: Path, what: str, *extra: FloatArray) -> None:
+    """Refuse NaN, infinite or absurd (> 1000 km) city-frame values in ``xy`` (N, 2) and ``extra`` (N,)."""
+    bad = ~(np.abs(xy) <= MAX_CITY_M).all(axis=1)
+    for e in extra:
+        bad |= ~np.isfinite(e)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputFileError(
+            where, f"{what} {i}: ({xy[i, 0]:.6g}, {xy[i, 1]:.6g}) m is NaN, infinite or over {MAX_CITY_M:g} m"
+        )
 
 
 def read_map(path: Path) -> Av2Map:
@@ -226,7 +244,9 @@ def _read_sensor_log(folder: Path) -> Av2Log:
     ts = col["timestamp_ns"][order]
     t_s = (ts - ts[0]).astype(np.float64) * 1e-9
     xy = np.column_stack([col["tx_m"][order], col["ty_m"][order]])
-    yaw = yaw_from_quaternion(col["qw"][order], col["qx"][order], col["qy"][order], col["qz"][order])
+    quat = [col[c][order] for c in ("qw", "qx", "qy", "qz")]
+    _check_city_xy(xy, pose_path, "pose (sorted by time)", *quat)
+    yaw = yaw_from_quaternion(*quat)
     return Av2Log(folder.name, "sensor", folder, maps[0], city, [Av2Track("AV", t_s, xy, yaw)])
 
 
@@ -255,6 +275,7 @@ def _read_scenario(folder: Path, parquet_path: Path, tracks: str, min_track_m: f
     x = np.asarray(table.column("position_x").to_numpy(), dtype=np.float64)
     y = np.asarray(table.column("position_y").to_numpy(), dtype=np.float64)
     heading = np.asarray(table.column("heading").to_numpy(), dtype=np.float64)
+    _check_city_xy(np.column_stack([x, y]), parquet_path, "row", heading)
     out: list[Av2Track] = []
     for tid in sorted(set(track_id.tolist()), key=lambda t: (t != "AV", str(t))):
         sel = track_id == tid

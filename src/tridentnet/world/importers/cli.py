@@ -6,6 +6,7 @@ import argparse
 import sys
 import warnings
 
+from tridentnet.io import OutputLock
 from tridentnet.world.cli import non_negative_int
 
 
@@ -58,9 +59,10 @@ def _run_av2(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            results = import_av2(
-                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
-            )
+            with OutputLock(args.out, "world import av2"):
+                results = import_av2(
+                    args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
+                )
         finally:
             _print_warnings(caught)
     for r in results:
@@ -75,7 +77,8 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            path, lengths = import_lanelet2(args.file, args.out, n_drives=args.drives, seed=args.seed)
+            with OutputLock(args.out, "world import lanelet2"):
+                path, lengths = import_lanelet2(args.file, args.out, n_drives=args.drives, seed=args.seed)
         finally:
             _print_warnings(caught)
     print(

@@ -68,7 +68,12 @@ def read_osm_xml(path: Path) -> OsmData:
         for _, el in ET.iterparse(path, events=("end",)):
             tag = el.tag
             if tag == "node":
-                data.nodes[int(el.get("id"))] = (float(el.get("lat")), float(el.get("lon")))
+                lat, lon = float(el.get("lat")), float(el.get("lon"))
+                if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):  # also False for NaN
+                    raise InputFileError(
+                        path, f"node {el.get('id')}: lat={el.get('lat')!r} lon={el.get('lon')!r} is not a coordinate"
+                    )
+                data.nodes[int(el.get("id"))] = (lat, lon)
                 el.clear()
             elif tag == "way":
                 tags = {t.get("k"): t.get("v") for t in el.findall("tag")}
