@@ -341,6 +341,7 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
     graph = load_road_graph(world.osm_path, projection=world.projection)
     router = Router(graph)
     check_world_extents(world, graph, router.snap_radius_m, np.concatenate(pose_xy))
+    check_destinations(world, router, [d for d in drive_ids if len(samples[d].frames)])
 
     destinations = {e.id: [float(v) for v in e.destination_local_m] for e in wm.drives}
     fingerprints = {
@@ -424,8 +425,7 @@ def _fraction_inside(xy_m: np.ndarray, box: tuple[float, float, float, float]) -
 
 
 def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarray) -> None:
-    """Refuse a world whose OSM file or semantic map is not of the place its drives are in, or a drive whose
-    destination lies off the roads' extent (it could never be routed to).
+    """Refuse a world whose OSM file or semantic map is not of the place its drives are in.
 
     Args:
         world: the :class:`~tridentnet.world.format.World`.
@@ -470,6 +470,27 @@ def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarra
             f"({_fmt_box(map_box)}; drives {_fmt_box(poses_box)}); is {world.manifest.semantic_map_file} from "
             "another place?",
         )
+
+
+def check_destinations(world, router, drive_ids: list[str]) -> None:
+    """Refuse a drive whose destination no route can reach (farther than the snap radius from every road).
+
+    Raises:
+        InputFileError: naming the world's ``manifest.json``, the drive and the distance to the nearest road
+            (without this, the drive's samples would silently get roads-only plans).
+    """
+    for e in world.manifest.drives:
+        if e.id not in drive_ids:
+            continue
+        try:
+            router.snap(np.asarray(e.destination_local_m, dtype=np.float64), what="destination")
+        except TridentnetError as exc:
+            x, y = e.destination_local_m
+            raise InputFileError(
+                world.root / "manifest.json",
+                f"drive {e.id!r}: destination_local_m ({x:.6g}, {y:.6g}) m cannot be routed to ({exc}); "
+                f"is it in this world's local frame?",
+            ) from None
 
 
 def check_routes_found(world, shard_dirs: dict[str, Path], n_total: int) -> None:

@@ -148,7 +148,7 @@ def read_drivable_ways(path: str | Path) -> OsmDrivableData:
     except osmium.InvalidLocationError as exc:  # e.g. lat="NaN": a node coordinate libosmium cannot parse
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputFileError(path, f"invalid node coordinate ({reason})") from None
-    except RuntimeError as exc:
+    except (RuntimeError, ValueError) as exc:  # libosmium parse errors; ValueError: e.g. id="x"
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputFileError(path, f"not a readable OSM file ({reason})") from exc
+        raise InputFileError(path, f"not a readable OSM file ({reason})") from None
     return data
