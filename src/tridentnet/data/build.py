@@ -473,7 +473,8 @@ def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarra
 
 
 def check_destinations(world, router, drive_ids: list[str]) -> None:
-    """Refuse a drive whose destination no route can reach (farther than the snap radius from every road).
+    """Refuse a drive whose destination no route can reach (farther than the snap radius from every road)
+    although the drive itself starts on a road.
 
     Raises:
         InputFileError: naming the world's ``manifest.json``, the drive and the distance to the nearest road
@@ -485,6 +486,11 @@ def check_destinations(world, router, drive_ids: list[str]) -> None:
         try:
             router.snap(np.asarray(e.destination_local_m, dtype=np.float64), what="destination")
         except TridentnetError as exc:
+            start = world.load_drive(e.id).xy_m[0]
+            try:
+                router.snap(start)
+            except TridentnetError:
+                continue  # the drive itself is off the roads: the roads are at fault (check_routes_found says so)
             x, y = e.destination_local_m
             raise InputFileError(
                 world.root / "manifest.json",
