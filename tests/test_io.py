@@ -61,3 +61,60 @@ def test_read_format_json_header_errors(tmp_path, text, message):
     assert str(info.value).startswith(str(p))
     p.write_text('{"format": "tn-x", "version": 2, "a": 1}')
     assert read_format_json(p, "tn-x", 2, "x manifest")["a"] == 1
+
+
+def test_safe_name_refuses_names_that_are_paths(tmp_path):
+    from tridentnet.errors import InputFileError
+    from tridentnet.io import safe_name, safe_relative_path
+
+    src = tmp_path / "manifest.json"
+    assert safe_name("drive_000", src) == "drive_000"
+    for bad in ("", "..", ".", "../x", "a/b", "a\\b", ".hidden", "x\0y", "a\nb", "x" * 256, 7, None):
+        with pytest.raises(InputFileError) as exc:
+            safe_name(bad, src, "drive id")
+        assert exc.value.path == src
+    assert safe_relative_path("drives/a.csv", src) == "drives/a.csv"
+    for bad in ("/etc/passwd", "../x.csv", "drives/../../x", "drives//a.csv", "./a", "a\\b"):
+        with pytest.raises(InputFileError, match="drive file|must"):
+            safe_relative_path(bad, src, "drive file")
+
+
+def test_output_lock_refuses_a_live_owner_takes_over_a_dead_one_and_nests(tmp_path):
+    import json
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from tridentnet.errors import InputFileError
+    from tridentnet.io import LOCK_NAME, OutputLock
+
+    out = tmp_path / "new" / "out"
+    with OutputLock(out, "one"):
+        owner = json.loads((out / LOCK_NAME).read_text())
+        assert owner == {"pid": os.getpid(), "host": socket.gethostname(), "command": "one"}
+        with OutputLock(out, "nested"):  # the same process: nests
+            pass
+        assert (out / LOCK_NAME).exists()
+    assert not out.exists()  # created by the lock and left empty: removed again
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        out.mkdir(parents=True)
+        (out / LOCK_NAME).write_text(json.dumps({"pid": live.pid, "host": socket.gethostname(), "command": "train"}))
+        with pytest.raises(InputFileError, match=f"in use by train \\(pid {live.pid}"):
+            OutputLock(out, "two").acquire()
+    finally:
+        live.kill()
+        live.wait()
+    with OutputLock(out, "three"):  # the owner is dead now: stale, taken over
+        assert json.loads((out / LOCK_NAME).read_text())["command"] == "three"
+    assert not (out / LOCK_NAME).exists() and out.is_dir()  # a folder we did not create stays
+
+
+def test_atomic_write_names_the_users_file(tmp_path):
+    from tridentnet.errors import InputFileError
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(InputFileError, match="is a file, not a folder") as exc:
+        atomic_write_text(tmp_path / "f" / "sub" / "r.json", "{}")
+    assert exc.value.path == tmp_path / "f" / "sub" / "r.json"

@@ -194,10 +194,11 @@ def _read_lock(path: Path) -> dict[str, Any] | None:
 class OutputLock:
     """An exclusive lock on an output folder: ``<folder>/.tridentnet.lock`` holding the owner's pid and host.
 
-    Taken with ``O_CREAT | O_EXCL`` (atomic on local and NFS v3+ file systems). A lock whose owner is a dead
-    process on this host (a ``kill -9``) is stale and taken over; a lock held by a live process, or by another
-    host, refuses the second writer with one line. The folder is created when missing and removed again on
-    release if the locked command left it empty (a failed first run leaves nothing behind).
+    Created atomically and whole (a complete private file hard-linked onto the name, see :meth:`_create`). A
+    lock whose owner is a dead process on this host (a ``kill -9``) is stale and taken over; a lock held by a
+    live process, or by another host, refuses the second writer with one line. The folder is created when
+    missing and removed again on release if the locked command left it empty (a failed first run leaves
+    nothing behind). Two processes taking over the same stale lock at the same instant is not guarded.
 
     Use as a context manager::
 
@@ -246,43 +247,61 @@ class OutputLock:
         body = json.dumps({**self._owner_doc(), "command": self.command}).encode()
         for _ in range(3):
             try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                owner = _read_lock(self.path)
-                if owner is None:  # unreadable or half-written: a writer may be between open and write
-                    import time
-
-                    time.sleep(0.05)
-                    owner = _read_lock(self.path)
-                stale = (
-                    owner is not None
-                    and owner.get("host") == host
-                    and isinstance(owner.get("pid"), int)
-                    and not _pid_alive(owner["pid"])
-                )
-                if stale or owner is None and not self.path.exists():
-                    with contextlib.suppress(FileNotFoundError):
-                        self.path.unlink()
-                    continue
-                who = (
-                    f"{owner.get('command', 'a tridentnet command')} (pid {owner.get('pid')} on {owner.get('host')})"
-                    if owner
-                    else "another tridentnet command"
-                )
-                raise InputFileError(
-                    self.folder,
-                    f"in use by {who}; wait for it to finish, or delete {LOCK_NAME} there if that process is gone",
-                ) from None
+                created = self._create(body)
             except OSError as exc:
                 problem = f"cannot write into the output folder ({exc.strerror or exc})"
                 raise InputFileError(self.folder, problem) from None
-            else:
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(body)
+            if created:
                 self._held = True
                 OutputLock._held_here[key] = 1
                 return self
+            owner = _read_lock(self.path)
+            if owner is None and not self.path.exists():
+                continue  # released meanwhile
+            stale = (
+                owner is not None
+                and owner.get("host") == host
+                and isinstance(owner.get("pid"), int)
+                and not _pid_alive(owner["pid"])
+            )
+            if stale:
+                with contextlib.suppress(FileNotFoundError):
+                    self.path.unlink()
+                continue
+            who = (
+                f"{owner.get('command', 'a tridentnet command')} (pid {owner.get('pid')} on {owner.get('host')})"
+                if owner
+                else "another tridentnet command (unreadable lock file)"
+            )
+            raise InputFileError(
+                self.folder,
+                f"in use by {who}; wait for it to finish, or delete {LOCK_NAME} there if that process is gone",
+            )
         raise InputFileError(self.folder, f"could not take {LOCK_NAME} (another command keeps taking it)")
+
+    def _create(self, body: bytes) -> bool:
+        """Create the lock file holding ``body`` whole, atomically; False if it exists.
+
+        The body is written to a private file first and hard-linked into place (``link`` fails if the name
+        exists), so a reader never sees a half-written lock; without hard links, ``O_EXCL`` is used.
+        """
+        tmp = self.folder / f"{LOCK_NAME}.{os.getpid()}.tmp"
+        tmp.write_bytes(body)
+        try:
+            os.link(tmp, self.path)
+            return True
+        except FileExistsError:
+            return False
+        except OSError:  # a file system without hard links
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                return False
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(body)
+            return True
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def release(self) -> None:
         """Remove the lock file (if still ours) and the folder if we created it and it is empty."""

@@ -102,7 +102,7 @@ def test_killed_build_is_refused_meanwhile_then_resumes_bit_equal(
     try:
         _wait_for(out / LOCK, proc)
         second = cli(_build_argv(fault_world, out, "--workers", "1"))  # a concurrent second build
-        assert second.rc == 2 and "in use by dataset build" in second.error_line()
+        assert second.rc == 2 and "in use by dataset build" in second.error_line(), second
         _wait_for(out / ".staging", proc)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
@@ -113,7 +113,10 @@ def test_killed_build_is_refused_meanwhile_then_resumes_bit_equal(
     time.sleep(0.2)  # orphaned workers (SIGKILL) get their parent-death signal
     assert "Traceback" not in err and "BrokenPipe" not in err, err
     if sig == signal.SIGINT:
-        assert proc.returncode == 130 and err.strip().splitlines()[-1] == "tridentnet: interrupted"
+        assert proc.returncode == 130 and err.strip().splitlines()[-1] == "tridentnet: interrupted", (
+            proc.returncode,
+            err,
+        )
     res = cli(_build_argv(fault_world, out, "--workers", "1"))
     assert res.rc == 0, res.err
     assert tree_digest(out) == tree_digest(fault_dataset)
