@@ -42,6 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
+#: the largest --batch-size accepted: a batch of 400 × 400 crops this large is already about 1 GB.
+MAX_BATCH_SIZE = 4096
 #: the largest |lane offset| accepted, metres: a lane is a few metres wide; beyond this the baseline is not one.
 MAX_LANE_OFFSET_M = 10.0
 
@@ -63,8 +65,8 @@ def _run(args: argparse.Namespace) -> int:
     from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS
     from tridentnet.evaluation.runner import evaluate_run
 
-    if args.batch_size < 1:
-        raise TridentnetError(f"--batch-size must be at least 1, got {args.batch_size}")
+    if not 1 <= args.batch_size <= MAX_BATCH_SIZE:  # bounded before anything is allocated from it
+        raise TridentnetError(f"--batch-size must be in 1..{MAX_BATCH_SIZE}, got {args.batch_size}")
     if args.max_samples is not None and args.max_samples < 1:
         raise TridentnetError(f"--max-samples must be at least 1, got {args.max_samples}")
     result = evaluate_run(

@@ -84,8 +84,8 @@ class OptimConfig:
     def __post_init__(self) -> None:
         if self.epochs < 1:
             raise ConfigError(f"epochs: must be ≥ 1, got {self.epochs}")
-        if self.batch_size < 1:
-            raise ConfigError(f"batch_size: must be ≥ 1, got {self.batch_size}")
+        if not 1 <= self.batch_size <= 65536:  # bounded: a batch is allocated from it
+            raise ConfigError(f"batch_size: must be ≥ 1 and ≤ 65536, got {self.batch_size}")
         if self.lr <= 0:
             raise ConfigError(f"lr: must be > 0, got {self.lr}")
         if not 0 <= self.warmup_fraction < 1:

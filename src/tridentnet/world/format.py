@@ -379,8 +379,9 @@ class World:
                 if rel in drive_files:
                     raise InputFileError(
                         p,
-                        "drive log changed since manifest.json was written (checksum differs); "
-                        "rewrite the world with write_world",
+                        "drive log changed since manifest.json was written (checksum differs); restore it, "
+                        "write the world again (tridentnet world synth / world import), or, for a log you edited on "
+                        f"purpose, delete its entry {rel!r} from file_sha256 in manifest.json",
                     )
                 raise InputFileError(
                     p, f"does not belong to world {self.manifest.name!r} (checksum differs from manifest.json)"
