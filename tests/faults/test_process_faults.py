@@ -255,9 +255,11 @@ def test_resume_with_another_model_is_one_line(fault_run, fault_dataset, tmp_pat
 @pytest.mark.parametrize(
     "argv, says",
     [
-        (["evaluate", "--run", "R", "--data", "D", "--lane-offset-m", "nan"], "--lane-offset-m"),
-        (["evaluate", "--run", "R", "--data", "D", "--lane-offset-m", "1e9"], "--lane-offset-m"),
+        (["evaluate", "--run", "R", "--data", "D", "--lane-offset-m", "nan"], "lane_offset_m"),
+        (["evaluate", "--run", "R", "--data", "D", "--lane-offset-m", "1e9"], "lane_offset_m"),
+        (["evaluate", "--run", "R", "--data", "D", "--batch-size", "100000000"], "batch_size"),
         (["demo", "--out", "X", "--seed", "-1"], "non-negative integer"),
+        (["train", "--data", "D", "--out", "X", "--set", "train.batch_size=100000000"], "batch_size"),
         (["train", "--data", "D", "--out", "X", "--set", "train.lr=inf"], "finite number"),
         (["train", "--data", "D", "--out", "X", "--set", "train.grad_clip_norm=nan"], "finite number"),
         (["train", "--data", "D", "--out", "X", "--set", "train.seed=-1"], "train.seed"),

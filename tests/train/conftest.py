@@ -13,6 +13,7 @@ import pytest
 
 from tridentnet.data.build import BuildConfig
 from tridentnet.data.store import ShardWriter, write_manifest
+from tridentnet.input_spec import InputSpec
 
 
 def arc_xy_m(kappa: float, s_m: np.ndarray) -> np.ndarray:
@@ -47,14 +48,14 @@ def write_fake_dataset(
     """Write the dataset through the format's own writer (ShardWriter, write_manifest); the last drive is the
     test split."""
     rng = np.random.default_rng(seed)
-    cfg = BuildConfig(horizon, spacing_m, semantic_size_px=semantic_px, plan_size_px=plan_px)
+    cfg = BuildConfig(horizon, spacing_m, input_spec=InputSpec(semantic_size_px=semantic_px, plan_size_px=plan_px))
     dense_s = np.arange(0.0, 60.0, 0.1)
     drives = []
     for d in range(n_drives):
         did = f"drive{d:02d}"
         n = n_per_drive
         kappas = rng.uniform(-0.05, 0.05, n)
-        w = ShardWriter(root / "shards", did, d, n, horizon, semantic_px, plan_px, cfg.route_points_each)
+        w = ShardWriter(root / "shards", did, d, n, horizon, semantic_px, plan_px, cfg.input_spec.route_points_each)
         w.semantic[:] = 5
         for i, k in enumerate(kappas):
             dense = arc_xy_m(k, dense_s)

@@ -38,21 +38,26 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tridentnet import __version__
+from tridentnet.batch import ROUTE_POINT_COLUMNS
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
+from tridentnet.data.packed import CODECS, IMAGE_KEYS, PackedImages, pack_npy_in_place, packed_files
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.input_spec import InputSpec, input_spec_from_legacy
 from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name
 
 if TYPE_CHECKING:
     from tridentnet.data.build import BuildConfig
 
 FORMAT_NAME = "tridentnet-dataset"
-FORMAT_VERSION = 1
+#: 2 stores the input spec whole (``manifest["input_spec"]``); version 1 is read through ``input_spec_from_legacy``.
+FORMAT_VERSION = 2
 SAMPLE_ID_STRIDE = 1_000_000
 SHARD_ARRAYS = ("semantic", "plan", "route_points", "waypoints")
 SHARD_FILES = ("semantic.npy", "plan.npy", "route_points.npy", "waypoints.npy", "frames.npz", "drive.npz", "shard.json")
+#: the files of a shard whose images are packed (``--image-codec zlib``, :mod:`tridentnet.data.packed`).
+PACKED_SHARD_FILES = (*(f for k in IMAGE_KEYS for f in packed_files(k)), *SHARD_FILES[2:])
 FRAME_FIELDS = ("frame", "t_s", "pose_xy_m", "pose_yaw_rad", "gps_xy_m", "gps_yaw_rad", "speed_mps", "manoeuvre")
 SPLITS = ("train", "test")
-ROUTE_POINT_COLUMNS = ("x_m", "y_m", "valid", "crossing", "signal", "stop")
 
 
 def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -76,11 +81,19 @@ def sha256_bytes_of(path: Path) -> str:
     return h.hexdigest()
 
 
+def shard_files_of(shard_dir: Path) -> tuple[str, ...]:
+    """The files of the shard at ``shard_dir``: :data:`PACKED_SHARD_FILES` when its images are packed, else
+    :data:`SHARD_FILES`."""
+    packed = (Path(shard_dir) / packed_files("semantic")[0]).is_file()
+    return PACKED_SHARD_FILES if packed and not (Path(shard_dir) / "semantic.npy").is_file() else SHARD_FILES
+
+
 def shard_complete(shard_dir: Path, fingerprint: dict, verify: bool = True) -> bool:
     """True if ``shard_dir`` holds every file, was built with the parameters in ``fingerprint`` and (``verify``)
     every file still has the SHA-256 recorded in its ``shard.json`` (a truncated or edited shard is not
     complete: the build writes it again)."""
-    if not all((shard_dir / f).is_file() for f in SHARD_FILES):
+    files = shard_files_of(shard_dir)
+    if not all((shard_dir / f).is_file() for f in files):
         return False
     try:
         meta = json.loads((shard_dir / "shard.json").read_text())
@@ -91,7 +104,7 @@ def shard_complete(shard_dir: Path, fingerprint: dict, verify: bool = True) -> b
     if not verify:
         return True
     recorded = meta.get("sha256")
-    if not isinstance(recorded, dict) or set(recorded) != {f for f in SHARD_FILES if f != "shard.json"}:
+    if not isinstance(recorded, dict) or set(recorded) != {f for f in files if f != "shard.json"}:
         return False
     try:
         return all(sha256_bytes_of(shard_dir / f) == h for f, h in recorded.items())
@@ -242,16 +255,36 @@ class DatasetReader:
         self.horizon = int(manifest["horizon"])
         self.spacing_m = float(manifest["spacing_m"])
         self.manoeuvre_names = tuple(manifest.get("manoeuvre_names", MANOEUVRE_NAMES))
+        if "input_spec" in manifest:
+            self._input_spec = InputSpec.from_dict(manifest["input_spec"], str(mpath))
+        else:  # a version-1 manifest: sizes and resolutions in its images / route_points sections
+            self._input_spec = input_spec_from_legacy(manifest, str(mpath))
         self._drive_index = {d["id"]: int(d["index"]) for d in manifest["drives"]}
         self._splits: dict[str, SplitView] = {}
 
+    @property
+    def input_spec(self) -> InputSpec:
+        """The sizes, resolutions and layouts of this dataset's inputs (``manifest["input_spec"]``)."""
+        return self._input_spec
+
     def _open_shard(self, drive_id: str) -> _Shard:
-        sdir = self.root / "shards" / drive_id
-        for f in SHARD_FILES:
+        # a merged dataset (tridentnet.data.multi) says where each drive's shard is
+        sdir = self.root / self.manifest.get("shard_paths", {}).get(drive_id, f"shards/{drive_id}")
+        files = shard_files_of(sdir)
+        for f in files:
             if not (sdir / f).is_file():
                 raise InputFileError(sdir / f, "shard file missing (dataset incomplete; rebuild to resume)")
         arrays = {}
+        if files is PACKED_SHARD_FILES:
+            try:
+                shapes = json.loads((sdir / "shard.json").read_text())["packed"]
+                for key in IMAGE_KEYS:
+                    arrays[key] = PackedImages(sdir, key, tuple(shapes[key]))
+            except (OSError, json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+                raise InputFileError(sdir / "shard.json", f"lacks the packed image shapes ({exc})") from exc
         for key in SHARD_ARRAYS:
+            if key in arrays:
+                continue
             try:
                 arrays[key] = np.load(sdir / f"{key}.npy", mmap_mode="r", allow_pickle=False)
             except ValueError as exc:
@@ -284,7 +317,7 @@ class DatasetReader:
                     "with tridentnet dataset build)",
                 )
         for key in ("semantic", "plan"):
-            if arrays[key].dtype != np.uint8 or arrays[key].ndim != 3:
+            if arrays[key].dtype != np.uint8 or len(arrays[key].shape) != 3:
                 raise InputFileError(
                     sdir / f"{key}.npy", f"expected (n, H, W) uint8, got {arrays[key].dtype} {arrays[key].shape}"
                 )
@@ -341,8 +374,13 @@ class ShardWriter:
         semantic_size_px: int,
         plan_size_px: int,
         route_points_each: int,
+        image_codec: str = "raw",
     ) -> None:
         from numpy.lib.format import open_memmap
+
+        if image_codec not in CODECS:
+            raise ValueError(f"image codec must be one of {', '.join(CODECS)}, got {image_codec!r}")
+        self.image_codec = image_codec
 
         self.shards_dir = Path(shards_dir)
         self.drive_id = safe_name(drive_id, self.shards_dir, "drive id")
@@ -375,6 +413,7 @@ class ShardWriter:
         self.plan.flush()
         self.semantic = self.plan = None
         tmp = self.tmp
+        packed = {k: pack_npy_in_place(tmp, k) for k in IMAGE_KEYS} if self.image_codec == "zlib" else None
         np.save(tmp / "route_points.npy", self.route_points, allow_pickle=False)
         np.save(tmp / "waypoints.npy", self.waypoints.astype(np.float32), allow_pickle=False)
         dtypes = {"frame": np.int32, "speed_mps": np.float32, "manoeuvre": np.uint8}
@@ -388,7 +427,8 @@ class ShardWriter:
             "n": self.n,
             "fingerprint": fingerprint,
             "manoeuvre_counts": manoeuvre_counts(frames["manoeuvre"]),
-            "sha256": {f: sha256_bytes_of(tmp / f) for f in SHARD_FILES if f != "shard.json"},
+            "sha256": {f: sha256_bytes_of(tmp / f) for f in shard_files_of(tmp) if f != "shard.json"},
+            **({"packed": {k: list(v) for k, v in packed.items()}} if packed else {}),
         }
         atomic_write_text(tmp / "shard.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
         os.chmod(tmp / "shard.json", 0o644)  # readable like the arrays (mkstemp creates 0600)
@@ -483,31 +523,13 @@ def write_manifest(
         "horizon": cfg.horizon,
         "spacing_m": cfg.spacing_m,
         "world": world_info,
-        "build": asdict(cfg),
+        "build": {k: v for k, v in asdict(cfg).items() if k != "input_spec"},
+        "input_spec": cfg.input_spec.to_dict(),
         "images": {
-            "semantic": {
-                "shape_hw": [cfg.semantic_size_px] * 2,
-                "resolution_m_per_px": cfg.semantic_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.semantic_size_px // 2] * 2,
-                "pose": "precise",
-                "dtype": "uint8",
-                "values": "class ids (tridentnet.scene.classes)",
-            },
-            "plan": {
-                "shape_hw": [cfg.plan_size_px] * 2,
-                "resolution_m_per_px": cfg.plan_resolution_m_per_px,
-                "ego_pixel_uv": [cfg.plan_size_px // 2] * 2,
-                "pose": "gps",
-                "dtype": "uint8",
-                "values": {"0": "background", "1": "road", "2": "route"},
-            },
+            "semantic": {"pose": "precise", "dtype": "uint8", "values": "class ids (tridentnet.scene.classes)"},
+            "plan": {"pose": "gps", "dtype": "uint8", "values": {"0": "background", "1": "road", "2": "route"}},
         },
-        "route_points": {
-            "n_each": cfg.route_points_each,
-            "spacing_m": cfg.route_points_spacing_m,
-            "columns": list(ROUTE_POINT_COLUMNS),
-            "pose": "gps",
-        },
+        "route_points": {"columns": list(ROUTE_POINT_COLUMNS), "pose": "gps"},
         "waypoints": {
             "frame": "ego (x forward, y left, rear axle)",
             "unit": "m",
