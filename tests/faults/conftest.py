@@ -4,6 +4,7 @@ runs in well under a second, and the helpers every case uses (the CLI in-process
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +47,9 @@ def tree_digest(root: Path) -> dict[str, str]:
     }
 
 
+_PROGRESS = re.compile(r"^[^:]*:\s+\d+%\|.*\|")
+
+
 @pytest.fixture(name="tree_digest")
 def tree_digest_fixture():
     """:func:`tree_digest` for test modules (which cannot import this conftest)."""
@@ -60,7 +64,8 @@ class CliResult:
 
     def error_line(self) -> str:
         """The one stderr line of a refused command (asserting there is exactly one and no traceback)."""
-        lines = [ln for ln in self.err.strip().splitlines() if ln.strip()]
+        # tqdm progress lines (importers draw them on any stderr) are not messages; everything else is
+        lines = [ln for ln in self.err.strip().splitlines() if ln.strip() and not _PROGRESS.search(ln)]
         assert "Traceback" not in self.err, self.err
         assert len(lines) == 1, lines
         assert lines[0].startswith("tridentnet"), lines[0]

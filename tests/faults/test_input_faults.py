@@ -156,6 +156,14 @@ def _world_ok(out: Path, stdout: str) -> None:
     assert World(out).drive_ids()
 
 
+def _worlds_ok(out: Path, stdout: str) -> None:
+    """One world at ``out`` or several under it (importers of recordings write one per area)."""
+    from tridentnet.world.format import World
+
+    roots = [out] if (out / "manifest.json").is_file() else sorted(p.parent for p in out.glob("*/manifest.json"))
+    assert roots and all(World(r).drive_ids() for r in roots)
+
+
 def _osm_ok(out: Path, stdout: str) -> None:
     assert "drivable edges" in stdout
 
@@ -227,6 +235,18 @@ FORMATS: dict[str, Format] = {
             _shared("lanelet2/karlsruhe_mapping_example.osm"),
             lambda i, o: ["world", "import", "lanelet2", i, "--out", o, "--drives", "1"],
             _world_ok,
+        ),
+        Format(
+            "commonroad",
+            _shared("commonroad/MONA-East/C-DEU_MONAEast-2_1040_T-1119.xml"),
+            lambda i, o: ["world", "import", "commonroad", i, "--out", o],
+            _worlds_ok,
+        ),
+        Format(
+            "scenarionet",
+            _shared("scenarionet/nuscenes_0/sd_nuscenes_v1.0-mini_scene-0061.pkl"),
+            lambda i, o: ["world", "import", "scenarionet", i, "--out", o],
+            _worlds_ok,
         ),
         Format(
             "av2",
@@ -363,6 +383,8 @@ BYTE_TARGETS: list[tuple[str, str, str]] = [
     ("avl-v1", f"{SEQ}/poses.npy", "either"),
     ("avl-v1", f"{SEQ}/semantic/10.png", "either"),
     ("config", "", "either"),
+    ("commonroad", "", "either"),
+    ("scenarionet", "", "either"),
 ]
 SEEDS = (0, 1, 2)
 for fmt, target, expect in BYTE_TARGETS:

@@ -50,8 +50,10 @@ class EvalConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if not 1 <= self.batch_size <= MAX_BATCH_SIZE:  # bounded before anything is allocated from it
-            raise ConfigError(f"batch_size: must be ≥ 1 and ≤ {MAX_BATCH_SIZE}, got {self.batch_size}")
+        if self.batch_size < 1:
+            raise ConfigError(f"batch_size: must be ≥ 1, got {self.batch_size}")
+        if self.batch_size > MAX_BATCH_SIZE:  # bounded before anything is allocated from it
+            raise ConfigError(f"batch_size: must be ≤ {MAX_BATCH_SIZE}, got {self.batch_size}")
         if not abs(self.lane_offset_m) <= MAX_LANE_OFFSET_M:  # the baseline's path sizes derive from it
             raise ConfigError(
                 f"lane_offset_m: must be within ±{MAX_LANE_OFFSET_M:g} m of the OSM line, got {self.lane_offset_m}"
