@@ -36,11 +36,11 @@ def test_train_on_two_datasets(tmp_path, capsys):
     merged = DatasetReader(out / "data")
     m = merged.manifest
     assert m["n_train"] == 24 and m["n_test"] == 12 + 20  # a keeps its 2 : 1 drives; all of b is test
-    assert m["splits"]["train"] == ["a/drive00", "a/drive01"]
-    assert m["splits"]["test"] == ["a/drive02", "b/drive00", "b/drive01"]
+    assert m["splits"]["train"] == ["a__drive00", "a__drive01"]
+    assert m["splits"]["test"] == ["a__drive02", "b__drive00", "b__drive01"]
     assert [s["assignment"] for s in m["merged_from"]] == ["keep", "test"]
     meta = read_checkpoint(out / "checkpoints" / "last.pt")["meta"]
-    assert meta["data_spec"]["content_sha256"] == m["content_sha256"]
+    assert meta["dataset"]["content_sha256"] == m["content_sha256"]
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["epochs"] == 1
     # resume reuses the merged split written in the run folder
     before = (out / "data" / "manifest.json").read_bytes()
