@@ -13,6 +13,11 @@ from tridentnet.config import ConfigError, apply_overrides, from_dict, load_yaml
 from tridentnet.evaluation.baselines import DEFAULT_LANE_OFFSET_M
 from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS, Perturbation
 
+#: the largest batch_size accepted: a batch of 400 × 400 crops this large is already about 1 GB.
+MAX_BATCH_SIZE = 4096
+#: the largest |lane_offset_m| accepted, metres: a lane is a few metres wide; beyond this it is not a baseline.
+MAX_LANE_OFFSET_M = 10.0
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -47,6 +52,12 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.batch_size < 1:
             raise ConfigError(f"batch_size: must be ≥ 1, got {self.batch_size}")
+        if self.batch_size > MAX_BATCH_SIZE:  # bounded before anything is allocated from it
+            raise ConfigError(f"batch_size: must be ≤ {MAX_BATCH_SIZE}, got {self.batch_size}")
+        if not abs(self.lane_offset_m) <= MAX_LANE_OFFSET_M:  # the baseline's path sizes derive from it
+            raise ConfigError(
+                f"lane_offset_m: must be within ±{MAX_LANE_OFFSET_M:g} m of the OSM line, got {self.lane_offset_m}"
+            )
         if self.max_samples is not None and self.max_samples < 1:
             raise ConfigError(f"max_samples: must be ≥ 1 (or null for all), got {self.max_samples}")
         if self.robustness_samples < 0:

@@ -35,7 +35,14 @@ from tridentnet.io import atomic_write_json
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
 from tridentnet.progress import progress
-from tridentnet.train.checkpoint import check_compatible, read_checkpoint, save_checkpoint, unwrap
+from tridentnet.train.checkpoint import (
+    check_compatible,
+    check_resume_model,
+    load_model_state,
+    read_checkpoint,
+    save_checkpoint,
+    unwrap,
+)
 from tridentnet.train.config import OptimConfig, TrainConfig
 from tridentnet.train.distributed import DistContext, all_reduce_sum, barrier, init_distributed, shutdown
 from tridentnet.train.torch_data import dataset_record, eval_loader, train_loader, train_val_datasets
@@ -296,12 +303,14 @@ def resume_from(
         (the stored configuration with ``overrides`` applied, the checkpoint as read by ``read_checkpoint``).
 
     Raises:
-        TridentnetError: no checkpoint, or one trained on a dataset of another layout.
+        TridentnetError: no checkpoint, overrides that change its model, or one trained on a dataset of another
+            layout.
     """
     if not last_path.is_file():
         raise TridentnetError(f"{last_path.parent.parent}: nothing to resume (no checkpoints/last.pt)")
     stored = read_checkpoint(last_path)
     cfg = apply_overrides(from_dict(TrainConfig, stored["config"]), overrides)
+    check_resume_model(stored["config"], cfg, last_path)
     check_compatible(
         {**stored["meta"], "path": str(last_path)},
         reader.horizon,
@@ -320,9 +329,13 @@ def restore_training_state(
     Returns:
         (epochs done, optimizer steps done, history so far, best validation ADE so far in metres).
     """
-    unwrap(model).load_state_dict(stored["model_state"])
+    last_path = stored.get("path", "checkpoint")
+    load_model_state(unwrap(model), stored["model_state"], last_path)
     tr = stored["training"]
-    optimizer.load_state_dict(tr["optimizer"])
+    try:
+        optimizer.load_state_dict(tr["optimizer"])
+    except (ValueError, KeyError, RuntimeError) as exc:
+        raise TridentnetError(f"{last_path}: optimizer state does not fit the model ({exc})") from None
     scheduler.load_state_dict(tr["scheduler"])
     if scaler is not None and tr.get("scaler"):
         scaler.load_state_dict(tr["scaler"])

@@ -61,15 +61,17 @@ def _help(parser: argparse.ArgumentParser) -> int:
 
 
 def _synth(args: argparse.Namespace) -> int:
+    from tridentnet.io import OutputLock
     from tridentnet.world.synth import DEFAULT_ORIGIN_LATLON, get_preset, synthesize_world
 
     get_preset(args.preset)  # unknown preset: one line, exit 2, before any work
     origin = DEFAULT_ORIGIN_LATLON if args.origin is None else args.origin
     if args.out.exists() and not args.out.is_dir():
         raise TridentnetError(f"{args.out}: exists and is not a folder")
-    root = synthesize_world(
-        args.out, args.preset, args.seed, origin, map_source=args.map_source, progress=False if args.quiet else None
-    )
+    with OutputLock(args.out, "world synth"):
+        root = synthesize_world(
+            args.out, args.preset, args.seed, origin, map_source=args.map_source, progress=False if args.quiet else None
+        )
     manifest = json.loads((root / "manifest.json").read_text())
     st = manifest["extra"]["stats"]
     print(

@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from tridentnet.cli_args import add_quiet, non_negative_float, non_negative_int, positive_float, positive_int
+from tridentnet.io import OutputLock
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
@@ -165,7 +166,7 @@ def _warnings_to_log() -> Iterator[None]:
 def _run_av2(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.av2 import import_av2
 
-    with _warnings_to_log():
+    with _warnings_to_log(), OutputLock(args.out, "world import av2"):
         results = import_av2(
             args.path,
             args.out,
@@ -183,7 +184,7 @@ def _run_av2(args: argparse.Namespace) -> int:
 def _run_commonroad(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.commonroad import import_commonroad
 
-    with _warnings_to_log():
+    with _warnings_to_log(), OutputLock(args.out, "world import commonroad"):
         results = import_commonroad(
             args.paths,
             args.out,
@@ -200,7 +201,7 @@ def _run_commonroad(args: argparse.Namespace) -> int:
 def _run_interaction(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.interaction import import_interaction
 
-    with _warnings_to_log():
+    with _warnings_to_log(), OutputLock(args.out, "world import interaction"):
         result = import_interaction(
             args.tracks, args.map, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
         )
@@ -211,7 +212,7 @@ def _run_interaction(args: argparse.Namespace) -> int:
 def _run_lanelet2(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.lanelet2 import import_lanelet2
 
-    with _warnings_to_log():
+    with _warnings_to_log(), OutputLock(args.out, "world import lanelet2"):
         path, lengths = import_lanelet2(
             args.file, args.out, n_drives=args.drives, seed=args.seed, progress=not args.quiet
         )
@@ -225,7 +226,7 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
 def _run_scenarionet(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.scenarionet import import_scenarionet
 
-    with _warnings_to_log():
+    with _warnings_to_log(), OutputLock(args.out, "world import scenarionet"):
         results = import_scenarionet(
             args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
         )
