@@ -74,7 +74,9 @@ def main() -> None:
                 figures["sources"][f"commonroad/{r.name}"] = describe(r.path, dt / len(results))
                 print(r.name, figures["sources"][f"commonroad/{r.name}"], flush=True)
         t0 = time.perf_counter()
-        r = import_interaction([ia / "vehicle_tracks_000.csv"], ia / "DR_USA_Intersection_EP0.osm", Path(tmp) / "ep0")
+        r = import_interaction(
+            [ia / "vehicle_tracks_000.csv"], ia / "DR_USA_Intersection_EP0.osm", Path(tmp) / "ep0", progress=False
+        )
         figures["sources"]["interaction/DR_USA_Intersection_EP0"] = describe(r.path, time.perf_counter() - t0)
     figures["load_average_after"] = list(os.getloadavg())
     figures["note"] = "2-core machine shared with other work: import times are under load (see load averages)"
