@@ -24,7 +24,11 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tridentnet.train.cli",
     "tridentnet.evaluation.cli",
     "tridentnet.viz.cli",
+    "tridentnet.sensors.cli",
+    "tridentnet.closedloop.cli",
+    "tridentnet.deploy.cli",
     "tridentnet.demo",
+    "tridentnet.benchmark_real",
 )
 
 

@@ -32,6 +32,7 @@ class DemoPlan:
     seed: int = 0
     robustness_samples: int = 1000
     figures_n: int = 8
+    closedloop_episodes: int = 3
 
     @classmethod
     def make(cls, quick: bool, seed: int = 0) -> DemoPlan:
@@ -42,6 +43,7 @@ class DemoPlan:
                 seed=seed,
                 robustness_samples=200,
                 figures_n=4,
+                closedloop_episodes=2,
             )
         return cls(seed=seed)
 
@@ -109,18 +111,16 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
 
 
 def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
-    from tridentnet.evaluation.robustness import DEFAULT_PERTURBATIONS
+    from tridentnet.evaluation.config import EvalConfig
     from tridentnet.evaluation.runner import evaluate_run
 
     return evaluate_run(
         out / "run",
         data_dir,
-        split="test",
+        EvalConfig(split="test", robustness_samples=plan.robustness_samples),
         out_path=out / "metrics.json",
         predictions_path=out / "predictions.npz",
         markdown_path=out / "metrics.md",
-        perturbations=DEFAULT_PERTURBATIONS,
-        robustness_max_samples=plan.robustness_samples,
     )
 
 
@@ -130,17 +130,54 @@ def _visualize(out: Path, data_dir: Path, plan: DemoPlan, evaluation) -> dict:
     from tridentnet.viz.visualize import visualize_model
 
     reader = DatasetReader(data_dir)
-    model, _, _ = load_run_model(out / "run", reader=reader)
+    loaded = load_run_model(out / "run", reader=reader)
     return visualize_model(
-        model,
+        loaded.model,
         reader.split("test"),
         reader.horizon,
         reader.spacing_m,
+        reader.input_spec,
         out / "figures",
         n=plan.figures_n,
         run_dir=out / "run",
         arrays=evaluation.arrays,
     )
+
+
+def _closed_loop(out: Path, plan: DemoPlan) -> dict:
+    """Closed-loop driving on the first test drives (``tridentnet drive``) into ``out/closedloop``, one GIF."""
+    from tridentnet.closedloop.cli import run_drive
+
+    return run_drive(
+        out / "world",
+        out / "closedloop",
+        run=out / "run",
+        episodes=plan.closedloop_episodes,
+        data=out / "dataset",
+        threads=1,
+    )
+
+
+def _closed_loop_section(closed: dict) -> str:
+    """The report's closed-loop section: the summary per planner and the GIF."""
+    rows = []
+    for name, p in closed["planners"].items():
+        s = p["summary"]
+        cells = [s["route_completion"], s["drivable_area_compliance"], s["comfort_time_share"], s["composite"]]
+        rows.append(f"| {name} | " + " | ".join(f"{v:.3f}" for v in cells) + f" | {s['realtime_factor']:.1f}× |")
+    gif = next(iter(sorted(Path(closed["out"]).glob("*.gif"))), None) if "out" in closed else None
+    return f"""
+## Closed loop ({len(closed["episodes"])} test drives, `tridentnet drive`)
+
+Each planner drives the vehicle (kinematic bicycle, pure pursuit) from the drive's start to its destination at 10 Hz;
+see [`closedloop/report.md`](closedloop/report.md) for every metric and `docs/closed-loop.md` for their definitions.
+
+| planner | route completion | DAC | comfort (time) | composite (agent-free) | × real time |
+|---|---|---|---|---|---|
+{chr(10).join(rows)}
+
+{f"![closed loop]({gif.parent.name}/{gif.name})" if gif else ""}
+"""
 
 
 def _verdict(metrics: dict) -> list[str]:
@@ -192,7 +229,7 @@ for {train_summary.get("epochs_done", "?")} epochs; evaluated on the test split 
 {chr(10).join(_verdict(metrics))}
 
 Full figures: [`metrics.json`](metrics.json); per-sample predictions: [`predictions.npz`](predictions.npz)
-(`gt_xy_ego`, `pred_xy_ego`, `modes_xy_ego`, `mode_probs`, `sample_ids`); the training run: `run/`
+(`gt_xy_m`, `best_xy_m`, `modes_xy_m`, `mode_probs`, `sample_id`); the training run: `run/`
 (`config.yaml`, `checkpoints/`, `history.json`, TensorBoard logs in `run/tensorboard`).
 
 ## Figures
@@ -227,8 +264,11 @@ def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
     summary = clock.run("train", _train, out, data_dir, plan)
     evaluation = clock.run("evaluate", _evaluate, out, data_dir, plan)
     figures = clock.run("draw the figures", _visualize, out, data_dir, plan, evaluation)
+    closed = clock.run("drive closed loop", _closed_loop, out, plan)
     clock.seconds["total"] = round(time.perf_counter() - t0, 1)
     report = _report(out, plan, clock, summary, evaluation, figures)
+    closed["out"] = str(out / "closedloop")
+    atomic_write_text(report, report.read_text() + _closed_loop_section(closed))
     m = evaluation.metrics
     print(json.dumps({k: round(m[k], 3) for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m")}))
     print(f"demo: report written to {report} ({clock.seconds['total']:.0f} s in all)", file=sys.stderr)

@@ -353,9 +353,9 @@ def _import_locked(
                 smp.drive_index,
                 len(smp.frames),
                 cfg.horizon,
-                cfg.semantic_size_px,
-                cfg.plan_size_px,
-                cfg.route_points_each,
+                cfg.input_spec.semantic_size_px,
+                cfg.input_spec.plan_size_px,
+                cfg.input_spec.route_points_each,
             )
             try:
                 for k, j in enumerate(smp.frames):

@@ -1,5 +1,5 @@
-"""``tridentnet world import av2|lanelet2|commonroad|interaction``: registered by ``tridentnet.world.cli`` via
-:func:`register_import`."""
+"""``tridentnet world import av2|lanelet2|commonroad|interaction|scenarionet``: registered by
+``tridentnet.world.cli`` via :func:`register_import`."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from tridentnet.world.cli import non_negative_int
 
 
 def register_import(world_subparsers: argparse._SubParsersAction) -> None:
-    """Add ``import av2|lanelet2|commonroad|interaction`` under the ``world`` command group."""
+    """Add ``import av2|lanelet2|commonroad|interaction|scenarionet`` under the ``world`` command group."""
     p = world_subparsers.add_parser(
-        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION) as a world"
+        "import", help="import a real map and drives (Argoverse 2, Lanelet2, CommonRoad, INTERACTION, ScenarioNet)"
     )
     sub = p.add_subparsers(dest="import_source", metavar="SOURCE")
     sub.required = True
@@ -91,6 +91,17 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     ia.add_argument("--out", required=True, help="output world folder")
     _recording_options(ia)
     ia.set_defaults(func=_run_interaction)
+
+    sn = sub.add_parser(
+        "scenarionet",
+        help="ScenarioNet scenario pickles (nuScenes, Waymo, ...), read through a restricted unpickler",
+        description="One world per location area: a single world is written to --out, several to "
+        "--out/<location>. Pickles are loaded admitting only numpy arrays and builtin containers.",
+    )
+    sn.add_argument("paths", nargs="+", metavar="PATH", help="scenario pickles (sd_*.pkl) or folders holding them")
+    sn.add_argument("--out", required=True, help="output world folder")
+    _recording_options(sn)
+    sn.set_defaults(func=_run_scenarionet)
 
 
 def _recording_options(p: argparse.ArgumentParser) -> None:
@@ -195,4 +206,19 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
         f"{path}: Lanelet2 world, {len(lengths)} drive(s), {min(lengths):.0f}-{max(lengths):.0f} m "
         f"(total {sum(lengths) / 1000:.2f} km)"
     )
+    return 0
+
+
+def _run_scenarionet(args: argparse.Namespace) -> int:
+    from tridentnet.world.importers.scenarionet import import_scenarionet
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            results = import_scenarionet(
+                args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
+            )
+        finally:
+            _print_warnings(caught)
+    _print_recording_results(results, "ScenarioNet")
     return 0
