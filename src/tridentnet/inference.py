@@ -377,7 +377,7 @@ class OnlinePlanner:
             self._last_stamp_s: dict[str, float] = {}
         return self._vehicles
 
-    def _vehicle_inputs(self, vehicle_id: str):
+    def _vehicle_inputs(self, vehicle_id: str) -> FrameInputs:
         inputs = self._inputs if vehicle_id == "ego" else self._fleet().get(vehicle_id)
         if inputs is None:
             raise TridentnetError(f"online planner: vehicle {vehicle_id!r} has no destination (set_destination_latlon)")

@@ -198,3 +198,30 @@ def test_horizon_mismatch_is_refused():
     with pytest.raises(TridentnetError, match="horizon"):
         cfg = EvalConfig(robustness_samples=0, timing_frames=0, progress=False)
         evaluate_model(StubModel(), FakeSplit(2), 15, 2.0, InputSpec(), cfg)
+
+
+class CountingPosteriorModel(StubModel):
+    """The stub with a recognition model: q(z|m, y) puts all weight on mode 1; counts its calls."""
+
+    def __init__(self) -> None:
+        self.calls: list[bool] = []
+
+    def predict(self, batch, with_posterior: bool = False):
+        self.calls.append(with_posterior)
+        out = super().predict(batch)
+        if with_posterior:
+            out["posterior_probs"] = torch.tensor([[0.0, 1.0]]).expand(batch["semantic"].shape[0], K)
+        return out
+
+
+def test_one_model_pass_per_batch_gives_prior_and_posterior():
+    model = CountingPosteriorModel()
+    cfg = EvalConfig(batch_size=4, robustness_samples=0, timing_frames=0, progress=False, lane_offset_m=0.0)
+    m = evaluate_model(model, FakeSplit(9), H, S, InputSpec(), cfg).metrics
+    assert model.calls == [True, True, True]  # 9 samples in batches of 4: three calls, each with the posterior
+    post = m["baselines"]["posterior_best_mode"]
+    assert "same pass" in post["posterior"]
+    # the posterior picks mode 1 (4 m left): its error is 4 − lateral; the model's own best mode is unchanged
+    lateral = np.linspace(0.0, 1.0, 9)
+    assert post["ade_full_m"] == pytest.approx(np.mean(4.0 - lateral))
+    assert m["ade_full_m"] == pytest.approx(lateral.mean())
