@@ -338,6 +338,14 @@ def report_markdown(metrics: dict, figures_paths: list[Path], out: Path) -> str:
         f"- {n}: " + ", ".join(f"{k} {v}" for k, v in p["summary"]["end_reasons"].items())
         for n, p in metrics["planners"].items()
     )
+    turns = "\n".join(
+        f"- {n}: "
+        + ", ".join(
+            f"{t} {_fmt(v['routed_exit_rate'], True)} of {v['junctions']}"
+            for t, v in p["summary"]["per_manoeuvre"].items()
+        )
+        for n, p in metrics["planners"].items()
+    )
     lat = metrics["planner_latency_ms"]
     figs = "\n".join(f"![{f.stem}]({f.relative_to(out).as_posix()})" for f in figures_paths)
     s = metrics["settings"]
@@ -358,6 +366,9 @@ comparable with published nuPlan scores. Collisions and TTC: N/A (no other traff
 
 End reasons:
 {ends}
+
+Routed exits at the route's junctions, by the expert's manoeuvre there:
+{turns}
 
 Planner latency ({lat["planner"]}, wall clock per call): p50 {_fmt(lat["p50"])} ms, p99 {_fmt(lat["p99"])} ms,
 {lat["deadlines_missed"]} of {lat["calls"]} calls over the {lat["deadline_ms"]:.0f} ms deadline. Machine:
