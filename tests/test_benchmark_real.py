@@ -36,9 +36,11 @@ def layout(tmp_path_factory):
     m = json.loads(mpath.read_text())
     m["extra"]["drive_start_s"] = {d["id"]: 60.0 * i for i, d in enumerate(m["drives"])}
     mpath.write_text(json.dumps(m))
-    for name in ("mona-east", "mona-west", "interaction-ep0"):
-        build_dataset(out / "worlds" / name, dataset_dir(out, "h10s3", out / "worlds" / name), cfg, workers=1,
-                      progress=False)  # fmt: skip
+    # one build, copied: the three worlds are copies of one (same files, same shards)
+    first = dataset_dir(out, "h10s3", out / "worlds" / "mona-east")
+    build_dataset(out / "worlds" / "mona-east", first, cfg, workers=1, progress=False)
+    for name in ("mona-west", "interaction-ep0"):
+        shutil.copytree(first, dataset_dir(out, "h10s3", out / "worlds" / name))
     return out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import zlib
 
 import numpy as np
@@ -18,6 +19,14 @@ def _build(world, out, *extra):
     args = ["dataset", "build", "--world", str(world), "--out", str(out), "--preset", "h10s3", "--quiet", *extra]
     assert main([*args, "--workers", "1"]) == 0
     return DatasetReader(out)
+
+
+@pytest.fixture(scope="module")
+def packed_dataset(small_world, tmp_path_factory):
+    """The H10-S3 dataset of ``small_world`` built with ``--image-codec zlib``."""
+    out = tmp_path_factory.mktemp("packed") / "z"
+    _build(small_world, out, "--image-codec", "zlib")
+    return out
 
 
 def test_packed_images_roundtrip_and_indexing(tmp_path):
@@ -41,8 +50,9 @@ def test_packed_images_roundtrip_and_indexing(tmp_path):
         p[5]
 
 
-def test_packed_dataset_equals_raw_and_is_small(small_world, built_dataset, tmp_path):
-    packed = _build(small_world, tmp_path / "z", "--image-codec", "zlib")
+def test_packed_dataset_equals_raw_and_is_small(small_world, built_dataset, packed_dataset, tmp_path):
+    shutil.copytree(packed_dataset, tmp_path / "z")  # this test corrupts its copy
+    packed = DatasetReader(tmp_path / "z")
     raw = DatasetReader(built_dataset)
     assert packed.manifest["splits"] == raw.manifest["splits"]
     for split in ("train", "test"):
@@ -92,17 +102,17 @@ def test_frame_stride_keeps_every_nth_frame(small_world, built_dataset, tmp_path
                  "--frame-stride", "0"]) == 2  # fmt: skip
 
 
-def test_merge_splits_by_recording(small_world, built_dataset, tmp_path, capsys):
-    other = _build(small_world, tmp_path / "b", "--image-codec", "zlib", "--split-seed", "3")
+def test_merge_splits_by_recording(built_dataset, packed_dataset, tmp_path, capsys):
+    other = DatasetReader(packed_dataset)
     a = DatasetReader(built_dataset)
     out = tmp_path / "merged"
-    assert main(["dataset", "merge", f"{built_dataset}:train", f"{tmp_path / 'b'}:test", "--out", str(out)]) == 0
+    assert main(["dataset", "merge", f"{built_dataset}:train", f"{packed_dataset}:test", "--out", str(out)]) == 0
     m = DatasetReader(out)
     n_a = a.manifest["n_train"] + a.manifest["n_test"]
     n_b = other.manifest["n_train"] + other.manifest["n_test"]
     assert m.manifest["n_train"] == n_a and m.manifest["n_test"] == n_b
     assert all(d.startswith("h10s3/") for d in m.manifest["splits"]["train"])
-    assert all(d.startswith("b/") for d in m.manifest["splits"]["test"])
+    assert all(d.startswith("z/") for d in m.manifest["splits"]["test"])
     assert [s["assignment"] for s in m.manifest["merged_from"]] == ["train", "test"]
     tr, te = m.split("train"), m.split("test")
     assert len(np.intersect1d(tr.sample_ids, te.sample_ids)) == 0
@@ -113,12 +123,19 @@ def test_merge_splits_by_recording(small_world, built_dataset, tmp_path, capsys)
     np.testing.assert_array_equal(tr.get(np.arange(len(tr)))["waypoints"], a_all[order])
     counts = m.manifest["manoeuvres"]["test"]
     assert sum(counts.values()) == n_b
-    # keep: the sources' own splits
-    assert main(["dataset", "merge", str(built_dataset), "--out", str(tmp_path / "k")]) == 0
-    assert DatasetReader(tmp_path / "k").manifest["n_test"] == a.manifest["n_test"]
-    # different rules do not merge
-    assert main(["dataset", "build", "--world", str(small_world), "--out", str(tmp_path / "h15"), "--preset", "h15s2",
-                 "--quiet", "--workers", "1"]) == 0  # fmt: skip
+    # keep: the sources' own splits; drive indices interleave the sources (each spread over the index range),
+    # so the highest indices, training's validation hold-out, come from every source
+    assert main(["dataset", "merge", str(built_dataset), str(packed_dataset), "--out", str(tmp_path / "k")]) == 0
+    k = DatasetReader(tmp_path / "k").manifest
+    assert k["n_test"] == a.manifest["n_test"] + other.manifest["n_test"]
+    by_index = sorted(k["drives"], key=lambda d: d["index"])
+    assert [d["index"] for d in by_index] == list(range(len(by_index)))
+    assert {d["id"].split("/")[0] for d in by_index[-2:]} == {"h10s3", "z"}
+    assert [d["id"] for d in by_index[::2]] == [f"h10s3/{d['id']}" for d in a.manifest["drives"] if d["split"]]
+    # different rules do not merge (the manifest is all a merge reads of its sources)
+    (tmp_path / "h15").mkdir()
+    doc = json.loads((built_dataset / "manifest.json").read_text())
+    (tmp_path / "h15" / "manifest.json").write_text(json.dumps({**doc, "horizon": 15, "spacing_m": 2.0}))
     capsys.readouterr()
     assert main(["dataset", "merge", str(built_dataset), str(tmp_path / "h15"), "--out", str(tmp_path / "bad")]) == 2
     assert "differs" in capsys.readouterr().err

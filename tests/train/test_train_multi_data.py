@@ -37,7 +37,7 @@ def test_train_on_two_datasets(tmp_path, capsys):
     m = merged.manifest
     assert m["n_train"] == 24 and m["n_test"] == 12 + 20  # a keeps its 2 : 1 drives; all of b is test
     assert m["splits"]["train"] == ["a/drive00", "a/drive01"]
-    assert m["splits"]["test"] == ["a/drive02", "b/drive00", "b/drive01"]
+    assert m["splits"]["test"] == ["b/drive00", "b/drive01", "a/drive02"]  # sources interleaved by drive rank
     assert [s["assignment"] for s in m["merged_from"]] == ["keep", "test"]
     meta = read_checkpoint(out / "checkpoints" / "last.pt")["meta"]
     assert meta["data_spec"]["content_sha256"] == m["content_sha256"]

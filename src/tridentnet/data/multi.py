@@ -10,7 +10,10 @@ drives were assigned) and the resulting split, so every figure computed on it ca
 
 Drive ids become ``<source name>/<drive id>`` (source name = the source folder's name, made unique) and drive
 indices are renumbered 0, 1, … over the merged drives, so sample ids (``index · 1,000,000 + frame``) stay
-unique. All sources must share the horizon, spacing, image sizes and resolutions and route-point layout.
+unique. The new order interleaves the sources, each source's drives (in their own order) spread evenly over the
+index range: training's validation hold-out (the drives with the highest indices, ``train/torch_data.py``)
+then takes about the same share of every source, instead of whole sources that would never be trained on. All
+sources must share the horizon, spacing, image sizes and resolutions and route-point layout.
 """
 
 from __future__ import annotations
@@ -104,13 +107,12 @@ def merge_datasets(
             how = assign
         else:
             raise TridentnetError(f"{reader.root}: unknown assignment {assign!r} (use keep, train or test)")
-        for d in m["drives"]:
-            if d["id"] not in split_of:
-                continue
+        mine = [d for d in m["drives"] if d["id"] in split_of]
+        for k, d in enumerate(mine):
             mid = f"{name}/{d['id']}"
             s = split_of[d["id"]]
-            drives.append({"id": mid, "index": len(drives), "n_samples": int(d["n_samples"]), "split": s})
-            splits[s].append(mid)
+            rank = ((k + 0.5) / len(mine), len(names))  # spread over the index range (see the module docstring)
+            drives.append({"id": mid, "index": rank, "n_samples": int(d["n_samples"]), "split": s})
             shard_paths[mid] = os.path.relpath(reader.root.resolve() / "shards" / d["id"], out.resolve())
             n[s] += int(d["n_samples"])
         for s in m["splits"]:
@@ -138,6 +140,10 @@ def merge_datasets(
                 ),
             }
         )
+    drives.sort(key=lambda d: d["index"])
+    for i, d in enumerate(drives):
+        d["index"] = i
+        splits[d["split"]].append(d["id"])
     content = json.dumps(
         [{"sha": s["content_sha256"], "assignment": s["assignment"]} for s in source_docs] + [splits], sort_keys=True
     ).encode()
