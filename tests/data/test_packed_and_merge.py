@@ -111,8 +111,8 @@ def test_merge_splits_by_recording(built_dataset, packed_dataset, tmp_path, caps
     n_a = a.manifest["n_train"] + a.manifest["n_test"]
     n_b = other.manifest["n_train"] + other.manifest["n_test"]
     assert m.manifest["n_train"] == n_a and m.manifest["n_test"] == n_b
-    assert all(d.startswith("h10s3/") for d in m.manifest["splits"]["train"])
-    assert all(d.startswith("z/") for d in m.manifest["splits"]["test"])
+    assert all(d.startswith("h10s3__") for d in m.manifest["splits"]["train"])
+    assert all(d.startswith("z__") for d in m.manifest["splits"]["test"])
     assert [s["assignment"] for s in m.manifest["merged_from"]] == ["train", "test"]
     tr, te = m.split("train"), m.split("test")
     assert len(np.intersect1d(tr.sample_ids, te.sample_ids)) == 0
@@ -130,8 +130,8 @@ def test_merge_splits_by_recording(built_dataset, packed_dataset, tmp_path, caps
     assert k["n_test"] == a.manifest["n_test"] + other.manifest["n_test"]
     by_index = sorted(k["drives"], key=lambda d: d["index"])
     assert [d["index"] for d in by_index] == list(range(len(by_index)))
-    assert {d["id"].split("/")[0] for d in by_index[-2:]} == {"h10s3", "z"}
-    assert [d["id"] for d in by_index[::2]] == [f"h10s3/{d['id']}" for d in a.manifest["drives"] if d["split"]]
+    assert {d["id"].split("__")[0] for d in by_index[-2:]} == {"h10s3", "z"}
+    assert [d["id"] for d in by_index[::2]] == [f"h10s3__{d['id']}" for d in a.manifest["drives"] if d["split"]]
     # different rules do not merge (the manifest is all a merge reads of its sources)
     (tmp_path / "h15").mkdir()
     doc = json.loads((built_dataset / "manifest.json").read_text())

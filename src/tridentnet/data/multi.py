@@ -8,12 +8,12 @@ whole into that split, ``:keep`` (the default) keeps its own split by drive, and
 per-drive assignment (:func:`merge_datasets`). The manifest records every source (path, content hash, how its
 drives were assigned) and the resulting split, so every figure computed on it can be reproduced.
 
-Drive ids become ``<source name>/<drive id>`` (source name = the source folder's name, made unique) and drive
+Drive ids become ``<source name>__<drive id>`` (source name = the source folder's name, made unique) and drive
 indices are renumbered 0, 1, … over the merged drives, so sample ids (``index · 1,000,000 + frame``) stay
 unique. The new order interleaves the sources, each source's drives (in their own order) spread evenly over the
 index range: training's validation hold-out (the drives with the highest indices, ``train/torch_data.py``)
 then takes about the same share of every source, instead of whole sources that would never be trained on. All
-sources must share the horizon, spacing, image sizes and resolutions and route-point layout.
+sources must share the horizon, spacing and input spec (image sizes, resolutions, route-point layout).
 """
 
 from __future__ import annotations
@@ -32,8 +32,10 @@ from tridentnet.errors import TridentnetError
 from tridentnet.io import atomic_write_json
 
 ASSIGNMENTS = ("keep", "train", "test")
+#: joins a source's name and its drive id into the merged drive id (which stays one path component).
+ID_SEPARATOR = "__"
 #: manifest entries every source must agree on.
-MUST_MATCH = ("horizon", "spacing_m", "images", "route_points")
+MUST_MATCH = ("horizon", "spacing_m", "route_points")
 
 
 def parse_source(spec: str) -> tuple[str, str]:
@@ -74,6 +76,7 @@ def merge_datasets(
     refuse_foreign_folder(out, FORMAT_NAME)
     readers = [(DatasetReader(p), a) for p, a in sources]
     ref = readers[0][0].manifest
+    reader_spec = readers[0][0].input_spec
     names: list[str] = []
     drives, splits, shard_paths, source_docs = [], {s: [] for s in SPLITS}, {}, []
     counts = {s: dict.fromkeys(MANOEUVRE_NAMES, 0) for s in SPLITS}
@@ -87,6 +90,11 @@ def merge_datasets(
                     f"{reader.root}: its {key} ({json.dumps(m.get(key))[:80]}) differs from "
                     f"{readers[0][0].root}'s; only datasets built with the same rule and image layout merge"
                 )
+        if reader.input_spec != reader_spec:
+            raise TridentnetError(
+                f"{reader.root}: its input spec ({reader.input_spec}) differs from {readers[0][0].root}'s "
+                f"({reader_spec}); only datasets built with the same image sizes, resolutions and layouts merge"
+            )
         base = reader.root.resolve().name or "dataset"
         name, k = base, 2
         while name in names:
@@ -109,7 +117,7 @@ def merge_datasets(
             raise TridentnetError(f"{reader.root}: unknown assignment {assign!r} (use keep, train or test)")
         mine = [d for d in m["drives"] if d["id"] in split_of]
         for k, d in enumerate(mine):
-            mid = f"{name}/{d['id']}"
+            mid = f"{name}{ID_SEPARATOR}{d['id']}"
             s = split_of[d["id"]]
             rank = ((k + 0.5) / len(mine), len(names))  # spread over the index range (see the module docstring)
             drives.append({"id": mid, "index": rank, "n_samples": int(d["n_samples"]), "split": s})
@@ -155,6 +163,7 @@ def merge_datasets(
         "spacing_m": ref["spacing_m"],
         "world": {"name": "+".join(names), "source": "merged", "sources": [s["world"] for s in source_docs]},
         "build": ref.get("build", {}),
+        "input_spec": reader_spec.to_dict(),
         "images": ref.get("images", {}),
         "route_points": ref.get("route_points", {}),
         "waypoints": ref.get("waypoints", {}),

@@ -28,10 +28,17 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--out", required=True, help="output world folder")
     a.add_argument("--osm", default=None, help="use this real OSM extract as roads.osm instead of the lane graph")
     a.add_argument(
+        "--agents",
+        choices=("vehicles", "ego"),
+        default="vehicles",
+        help="vehicles: the AV and every moving vehicle/bus track of a scenario; ego: the AV only (default "
+        "vehicles; sensor logs hold the AV only)",
+    )
+    a.add_argument(
         "--tracks",
         choices=("ego", "all"),
-        default="ego",
-        help="ego: the AV only; all: also every moving vehicle track of a scenario (default ego)",
+        default=None,
+        help="older spelling of --agents (all = vehicles); overrides it when given",
     )
     a.add_argument(
         "--min-track-m",
@@ -63,6 +70,13 @@ def register_import(world_subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="time step in seconds, overriding the declared one and the one measured from the data",
+    )
+    cr.add_argument(
+        "--lanelet2-map",
+        default=None,
+        metavar="MAP.osm",
+        help="a Lanelet2 map of the same place to use instead of the scenarios' lanelets (e.g. SinD's own map, "
+        "with crosswalks and painted lines)",
     )
     cr.set_defaults(func=_run_commonroad)
 
@@ -128,7 +142,12 @@ def _run_av2(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_av2(
-                args.path, args.out, osm=args.osm, tracks=args.tracks, seed=args.seed, min_track_m=args.min_track_m
+                args.path,
+                args.out,
+                osm=args.osm,
+                tracks=args.tracks or ("ego" if args.agents == "ego" else "all"),
+                seed=args.seed,
+                min_track_m=args.min_track_m,
             )
         finally:
             _print_warnings(caught)
@@ -145,7 +164,13 @@ def _run_commonroad(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             results = import_commonroad(
-                args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, dt_s=args.dt, seed=args.seed
+                args.paths,
+                args.out,
+                agents=args.agents,
+                min_track_m=args.min_track_m,
+                dt_s=args.dt,
+                seed=args.seed,
+                lanelet2_map=args.lanelet2_map,
             )
         finally:
             _print_warnings(caught)
