@@ -274,6 +274,7 @@ def evaluate(
     checkpoint), and the overall figures over all test recordings: the sample-weighted mean of the sources'
     (exact, as every Table 1 metric is a mean over samples; each test sample belongs to exactly one source).
     ``max_samples`` caps each source's evaluation at that many samples, evenly spaced (None: all)."""
+    from tridentnet.evaluation.config import EvalConfig
     from tridentnet.evaluation.runner import evaluate_run
 
     sha = _checkpoint_sha(run_dir)
@@ -288,15 +289,8 @@ def evaluate(
                 results[name] = doc
                 continue
         _log(f"evaluate {tag} on {name}")
-        res = evaluate_run(
-            run_dir,
-            ddir,
-            split="test",
-            out_path=path.with_name(path.stem + ".full.json"),
-            perturbations=(),
-            timing_frames=0,
-            max_samples=max_samples,
-        )
+        cfg = EvalConfig(split="test", perturbations=(), timing_frames=0, max_samples=max_samples)
+        res = evaluate_run(run_dir, ddir, cfg, out_path=path.with_name(path.stem + ".full.json"))
         doc = {"checkpoint_sha256": sha, "dataset": str(ddir), "max_samples": max_samples, **res.metrics}
         atomic_write_json(path, doc)
         results[name] = doc
