@@ -208,6 +208,7 @@ def bench_replan_allocations(planner: OnlinePlanner, drives, n_replans: int) -> 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1000, help="timed steps per backend (default 1000)")
+    ap.add_argument("--torch-steps", type=int, default=None, help="timed torch steps (default: --steps)")
     ap.add_argument("--memory-steps", type=int, default=5000, help="steps of the RSS run (default 5000)")
     ap.add_argument("--replans", type=int, default=500, help="forced replans of the allocation run (default 500)")
     args = ap.parse_args(argv)
@@ -225,7 +226,8 @@ def main(argv: list[str]) -> int:
         for backend in ("torch", "onnx"):
             planner = OnlinePlanner.from_world(root / "run", root / "world", device="cpu", backend=backend)
             planner.generator.model.requires_grad_(False)
-            figures[backend] = bench_latency(planner, drives, args.steps)
+            n = args.steps if backend == "onnx" or args.torch_steps is None else args.torch_steps
+            figures[backend] = bench_latency(planner, drives, n)
             print(f"{backend}: p50 {figures[backend]['p50_ms']:.2f} ms, p99 {figures[backend]['p99_ms']:.2f} ms")
         planner = OnlinePlanner.from_world(root / "run", root / "world", device="cpu", backend="onnx")
         figures["memory_onnx"] = bench_memory(planner, drives, args.memory_steps)
