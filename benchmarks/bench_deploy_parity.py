@@ -20,7 +20,7 @@ from tridentnet.data.store import DatasetReader
 from tridentnet.deploy.onnx_export import export_onnx_bytes
 from tridentnet.evaluation import metrics as mt
 from tridentnet.inference import TrajectoryGenerator
-from tridentnet.train.checkpoint import load_checkpoint
+from tridentnet.model.checkpoint import load_model
 from tridentnet.world.synth import synthesize_world
 
 N_FRAMES = 1000
@@ -41,7 +41,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         ds, run = make_run(Path(tmp))
         export_s = {}
-        model = load_checkpoint(run)[0]
+        model = load_model(run).model
         for exporter in ("torchscript", "dynamo"):
             t0 = time.perf_counter()
             export_onnx_bytes(model, exporter=exporter)
@@ -59,17 +59,22 @@ def main() -> int:
                     break
                 b = split.get(idx)
                 a, o = tg.mixture(b["semantic"], b["plan"]), og.mixture(b["semantic"], b["plan"])
-                d_xy = max(d_xy, float(np.abs(a["modes_xy"] - o["modes_xy"]).max()))
-                d_cov = max(d_cov, float(np.abs(a["modes_cov"] - o["modes_cov"]).max()))
+                d_xy = max(d_xy, float(np.abs(a["modes_xy_m"] - o["modes_xy_m"]).max()))
+                d_cov = max(d_cov, float(np.abs(a["modes_cov_m2"] - o["modes_cov_m2"]).max()))
                 d_p = max(d_p, float(np.abs(a["mode_probs"] - o["mode_probs"]).max()))
                 top2 = np.sort(a["mode_probs"], 1)[:, -2:]
                 gaps.append(top2[:, 1] - top2[:, 0])
                 differ.append(a["mode_probs"].argmax(1) != o["mode_probs"].argmax(1))
                 for name, out in (("torch", a), ("onnx", o)):
-                    best = out["modes_xy"][np.arange(len(idx)), out["mode_probs"].argmax(1)]
+                    best = out["modes_xy_m"][np.arange(len(idx)), out["mode_probs"].argmax(1)]
                     per[name].append(
                         mt.per_sample_metrics(
-                            b["waypoints"], best, out["modes_xy"], out["modes_cov"], out["mode_probs"], b["semantic"]
+                            b["waypoints"],
+                            best,
+                            out["modes_xy_m"],
+                            out["modes_cov_m2"],
+                            out["mode_probs"],
+                            b["semantic"],
                         )
                     )
                 n += len(idx)

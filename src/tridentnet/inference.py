@@ -18,14 +18,23 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
+from tridentnet.batch import MODE_PROBS, MODES_COV_M2, MODES_XY_M, ROUTE_POINT_COLUMNS, ModelBatch
 from tridentnet.data.frame_inputs import Frame
+from tridentnet.device import pick_device
 from tridentnet.errors import TridentnetError
 from tridentnet.geometry.se2 import Pose2, yaw_from_heading_deg
+from tridentnet.input_spec import InputSpec
 from tridentnet.model.cvae import TridentNet
+
+if TYPE_CHECKING:
+    from tridentnet.data.frame_inputs import FrameInputs
+    from tridentnet.geometry.projection import LocalProjection
+    from tridentnet.scene.semantic_map import SemanticMap
 
 
 @dataclass(frozen=True)
@@ -58,21 +67,24 @@ class TrajectoryGenerator:
 
     Args:
         model: a TridentNet.
+        input_spec: the inputs it reads (the spec of the data it was trained on).
         device: "auto" (CUDA when present), "cpu", "cuda", ...
-        threads: torch CPU threads (0 = leave as is).
+        threads: torch CPU threads (0 = leave as is; onnxruntime: intra-op threads, default 2).
+        meta: the checkpoint's meta, kept for reference.
+        backend: "torch", or "onnx" (onnxruntime on the CPU, from ``onnx_path``).
+        onnx_path: the model's ONNX export (see :mod:`tridentnet.deploy.onnx_export`), for ``backend="onnx"``.
     """
 
     def __init__(
         self,
         model: TridentNet,
+        input_spec: InputSpec,
         device: str = "auto",
         threads: int = 0,
-        meta: dict | None = None,
+        meta: dict[str, Any] | None = None,
         backend: str = "torch",
         onnx_path: str | Path | None = None,
     ) -> None:
-        from tridentnet.train.distributed import pick_device
-
         if backend not in BACKENDS:
             raise TridentnetError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
         self.backend = backend
@@ -81,6 +93,7 @@ class TrajectoryGenerator:
             torch.set_num_threads(threads)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
         self.cfg = model.cfg
+        self.input_spec = input_spec
         self.meta = meta or {}
         self.onnx = None
         if backend == "onnx":
@@ -94,30 +107,38 @@ class TrajectoryGenerator:
     def from_checkpoint(
         cls, path: str | Path, device: str = "auto", threads: int = 0, backend: str = "torch"
     ) -> TrajectoryGenerator:
-        """Load a checkpoint file or a run folder (its best.pt); see ``tridentnet.train.checkpoint.load_checkpoint``.
+        """Load a checkpoint file or a run folder (its best.pt); see :func:`tridentnet.model.checkpoint.load_model`.
 
         ``backend="onnx"`` runs the model in onnxruntime on the CPU (``threads`` intra-op threads, default 2),
         from ``<checkpoint stem>-<sha256>.onnx`` beside the checkpoint: reused when it matches the checkpoint's
         hash, else exported now (atomically); see :mod:`tridentnet.deploy.onnx_export`.
         """
-        from tridentnet.train.checkpoint import checkpoint_path, load_checkpoint
+        from tridentnet.model.checkpoint import load_model
 
         if backend not in BACKENDS:
             raise TridentnetError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-        ckpt = checkpoint_path(path)
-        model, _, meta = load_checkpoint(ckpt)
+        loaded = load_model(path)
         onnx_path = None
         if backend == "onnx":
             from tridentnet.deploy.onnx_export import ensure_export
 
-            onnx_path = ensure_export(ckpt)
-        return cls(model, device=device, threads=threads, meta=meta, backend=backend, onnx_path=onnx_path)
+            onnx_path = ensure_export(loaded.path)
+        return cls(
+            loaded.model,
+            loaded.input_spec,
+            device=device,
+            threads=threads,
+            meta=loaded.meta,
+            backend=backend,
+            onnx_path=onnx_path,
+        )
 
     @property
     def horizon(self) -> int:
+        """H, the number of waypoints generated."""
         return self.cfg.horizon
 
-    def _check(self, name: str, arr: np.ndarray | None, shape: tuple[int, ...], dtype) -> np.ndarray:
+    def _check(self, name: str, arr: np.ndarray | None, shape: tuple[int, ...], dtype: type) -> np.ndarray:
         if arr is None:
             raise TridentnetError(f"{name}: required by this model ({self.cfg.plan_encoder} plan encoder)")
         a = np.asarray(arr)
@@ -134,18 +155,19 @@ class TrajectoryGenerator:
             semantic: (B, S, S) uint8 class ids; plan (B, P, P) uint8 codes; route_points (B, R, 6) float32.
 
         Returns:
-            "modes_xy" (B, K, H, 2) ego metres, "modes_cov" (B, K, H, 2, 2) m², "mode_probs" (B, K), float32.
+            ``MODES_XY_M`` (B, K, H, 2) ego metres, ``MODES_COV_M2`` (B, K, H, 2, 2) m², ``MODE_PROBS`` (B, K),
+            float32 (the keys of :mod:`tridentnet.batch`).
         """
         if self.onnx is not None:
             return self.onnx.run(semantic, plan, route_points)
-        batch = {"semantic": torch.from_numpy(semantic).to(self.device)}
+        batch: ModelBatch = {"semantic": torch.from_numpy(semantic).to(self.device)}
         if plan is not None:
             batch["plan"] = torch.from_numpy(plan).to(self.device)
         if route_points is not None:
             batch["route_points"] = torch.from_numpy(route_points).to(self.device)
         with torch.inference_mode():
             out = self.model.predict(batch)
-        return {k: out[k].detach().float().cpu().numpy() for k in ("modes_xy", "modes_cov", "mode_probs")}
+        return {k: out[k].detach().float().cpu().numpy() for k in (MODES_XY_M, MODES_COV_M2, MODE_PROBS)}
 
     def generate_batch(
         self,
@@ -158,26 +180,27 @@ class TrajectoryGenerator:
         """Trajectories for B frames in one model call (e.g. B vehicles at once).
 
         Args:
-            semantic_crop_ids: (B, 400, 400) uint8 class ids, heading-up, 0.2 m/px.
-            plan_codes: (B, 200, 200) uint8 codes 0/1/2 (needed by the raster plan encoder).
-            route_points: (B, 50, 6) float32 (needed by the route-points encoder).
+            semantic_crop_ids: (B, S, S) uint8 class ids, heading-up, at ``input_spec``'s size, resolution, ego pixel.
+            plan_codes: (B, P, P) uint8 codes 0/1/2 (needed by the raster plan encoder).
+            route_points: (B, R, 6) float32 (needed by the route-points encoder).
             n_samples: samples drawn from each frame's mixture (0 for none), in numpy.
             seed: seeds the sampling (None: fresh entropy); frame b uses the stream ``[seed, b]``.
         """
-        c = self.cfg
+        c, spec = self.cfg, self.input_spec
         sem = np.asarray(semantic_crop_ids)
         if sem.ndim != 3:
             raise TridentnetError(f"semantic_crop_ids: expected a batch (B, S, S), got shape {sem.shape}")
         b = len(sem)
-        sem = self._check("semantic_crop_ids", sem, (b, c.semantic_size_px, c.semantic_size_px), np.uint8)
+        sem = self._check("semantic_crop_ids", sem, (b, spec.semantic_size_px, spec.semantic_size_px), np.uint8)
         plan = rp = None
         if c.plan_encoder == "raster":
-            plan = self._check("plan_codes", plan_codes, (b, c.plan_size_px, c.plan_size_px), np.uint8)
+            plan = self._check("plan_codes", plan_codes, (b, spec.plan_size_px, spec.plan_size_px), np.uint8)
         elif c.plan_encoder == "route_points":
-            rp = self._check("route_points", route_points, (b, c.route_points_rows, 6), np.float32)
+            rp_shape = (b, spec.route_points_rows, len(ROUTE_POINT_COLUMNS))
+            rp = self._check("route_points", route_points, rp_shape, np.float32)
         out = self.mixture(sem, plan, rp)
         return [
-            _result(out["modes_xy"][i], out["modes_cov"][i], out["mode_probs"][i], n_samples, seed, i) for i in range(b)
+            _result(out[MODES_XY_M][i], out[MODES_COV_M2][i], out[MODE_PROBS][i], n_samples, seed, i) for i in range(b)
         ]
 
     def generate(
@@ -191,21 +214,18 @@ class TrajectoryGenerator:
         """Trajectories for one frame.
 
         Args:
-            semantic_crop_ids: (400, 400) uint8 class ids, heading-up, 0.2 m/px.
-            plan_codes: (200, 200) uint8 codes 0/1/2 (needed by the raster plan encoder).
-            route_points: (50, 6) float32 (needed by the route-points encoder).
+            semantic_crop_ids: (S, S) uint8 class ids, heading-up, at ``input_spec``'s size, resolution, ego pixel.
+            plan_codes: (P, P) uint8 codes 0/1/2 (needed by the raster plan encoder).
+            route_points: (R, 6) float32 (needed by the route-points encoder).
             n_samples: samples drawn from the mixture (0 for none), in numpy (the same on either backend).
             seed: seeds the sampling (None: fresh entropy).
         """
-        c = self.cfg
-        sem = self._check("semantic_crop_ids", semantic_crop_ids, (c.semantic_size_px,) * 2, np.uint8)
-        plan = rp = None
-        if c.plan_encoder == "raster":
-            plan = self._check("plan_codes", plan_codes, (c.plan_size_px,) * 2, np.uint8)[None]
-        elif c.plan_encoder == "route_points":
-            rp = self._check("route_points", route_points, (c.route_points_rows, 6), np.float32)[None]
-        out = self.mixture(sem[None], plan, rp)
-        return _result(out["modes_xy"][0], out["modes_cov"][0], out["mode_probs"][0], n_samples, seed, 0)
+        sem = np.asarray(semantic_crop_ids)
+        if sem.ndim != 2:
+            raise TridentnetError(f"semantic_crop_ids: expected one crop (S, S), got shape {sem.shape}")
+        plan = None if plan_codes is None else np.asarray(plan_codes)[None]
+        rp = None if route_points is None else np.asarray(route_points)[None]
+        return self.generate_batch(sem[None], plan, rp, n_samples=n_samples, seed=seed)[0]
 
 
 #: Inference backends of :class:`TrajectoryGenerator`.
@@ -256,7 +276,7 @@ class PlannedFrame:
 
     result: GenerationResult
     best_xy_local_m: np.ndarray
-    inputs: object
+    inputs: Frame
 
 
 class OnlinePlanner:
@@ -264,7 +284,8 @@ class OnlinePlanner:
 
     Each :meth:`step` crops the semantic map at the precise pose, keeps the OSM route to the destination up to
     date from the GPS pose, renders the global plan and runs the model — the same per-frame inputs as the dataset
-    builder (:class:`tridentnet.data.frame_inputs.FrameInputs`), at the sizes the checkpoint was trained with.
+    builder (:class:`tridentnet.data.frame_inputs.FrameInputs`), made to the checkpoint's input spec (sizes,
+    resolutions, ego pixels, route-point layout and the replanning rule of the data it was trained on).
 
     >>> planner = OnlinePlanner.from_world("demo/run", "demo/world")
     >>> planner.set_destination(goal_xy_local_m)
@@ -272,26 +293,23 @@ class OnlinePlanner:
     >>> frame.best_xy_local_m        # (H, 2) where to drive, local metres
     """
 
-    def __init__(self, generator: TrajectoryGenerator, semantic_map, osm_path: str | Path, projection) -> None:
-        from tridentnet.data.frame_inputs import InputSpec
-        from tridentnet.globalplan import GlobalPlanRenderer, Router, load_road_graph
+    def __init__(
+        self,
+        generator: TrajectoryGenerator,
+        semantic_map: SemanticMap,
+        osm_path: str | Path,
+        projection: LocalProjection,
+    ) -> None:
+        from tridentnet.data.frame_inputs import plan_renderer
+        from tridentnet.globalplan import Router, load_road_graph
 
-        spec = generator.meta.get("data_spec", {})
-        self.spec = InputSpec(
-            semantic_size_px=int(spec.get("semantic_size_px", 400)),
-            semantic_resolution_m_per_px=float(spec.get("semantic_resolution_m_per_px", 0.2)),
-            plan_size_px=int(spec.get("plan_size_px", 200)),
-            plan_resolution_m_per_px=float(spec.get("plan_resolution_m_per_px", 0.5)),
-            route_points_each=int(spec.get("route_points_rows", 50)) // 2,
-        )
+        self.spec = generator.input_spec
         self.generator = generator
         self.semantic_map = semantic_map
         self.graph = load_road_graph(osm_path, projection=projection)
         self.router = Router(self.graph)
-        self.renderer = GlobalPlanRenderer(
-            self.graph, size_px=self.spec.plan_size_px, resolution_m_per_px=self.spec.plan_resolution_m_per_px
-        )
-        self._inputs = None
+        self.renderer = plan_renderer(self.graph, self.spec)
+        self._inputs: FrameInputs | None = None
 
     @classmethod
     def from_world(
@@ -324,7 +342,9 @@ class OnlinePlanner:
             self.spec,
         )
 
-    def step(self, pose, gps_pose=None, n_samples: int = 0, seed: int | None = None) -> PlannedFrame:
+    def step(
+        self, pose: Pose2, gps_pose: Pose2 | None = None, n_samples: int = 0, seed: int | None = None
+    ) -> PlannedFrame:
         """One frame: ``pose`` is the precise (map-localised) Pose2 in the local frame, ``gps_pose`` the GPS/IMU
         pose the route is followed from (None: the precise pose)."""
         if self._inputs is None:

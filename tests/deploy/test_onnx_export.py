@@ -22,8 +22,8 @@ from tridentnet.deploy.onnx_runtime import OnnxTridentNet, make_session
 from tridentnet.evaluation import metrics as mt
 from tridentnet.evaluation.runner import evaluate_model
 from tridentnet.inference import TrajectoryGenerator
+from tridentnet.model.checkpoint import load_model
 from tridentnet.model.encoders import ClassFractions
-from tridentnet.train.checkpoint import load_checkpoint
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("deploy_run")]
 
@@ -44,7 +44,7 @@ def test_export_cli_writes_a_checked_graph_with_a_dynamic_batch(deploy_run, tmp_
     assert main(["export", "onnx", "--run", str(deploy_run.run), "--out", str(out)]) == 0
     proto = onnx.load(str(out))
     assert [i.name for i in proto.graph.input] == ["semantic", "plan"]
-    assert [o.name for o in proto.graph.output] == ["modes_xy", "modes_cov", "mode_probs"]
+    assert [o.name for o in proto.graph.output] == ["modes_xy_m", "modes_cov_m2", "mode_probs"]
     ops = {n.op_type for n in proto.graph.node}
     assert "BitShift" not in ops and {"Equal", "AveragePool"} <= ops  # class fractions in plain ops
     meta = read_export_metadata(out)
@@ -87,7 +87,9 @@ def test_onnx_backend_reuses_an_up_to_date_export_and_replaces_a_stale_one(deplo
     sem = np.zeros((1, 400, 400), np.uint8)
     plan = np.ones((1, 200, 200), np.uint8)
     p1, p2 = gen.mixture(sem, plan)["mode_probs"], gen2.mixture(sem, plan)["mode_probs"]
-    torch_probs = TrajectoryGenerator(load_checkpoint(ckpt)[0], device="cpu").mixture(sem, plan)["mode_probs"]
+    torch_probs = TrajectoryGenerator(load_model(ckpt).model, load_model(ckpt).input_spec, device="cpu").mixture(
+        sem, plan
+    )["mode_probs"]
     np.testing.assert_allclose(p2, torch_probs, atol=1e-5)
     assert np.abs(p1 - p2).max() > 1e-3  # the old export was of the old weights
 
@@ -111,19 +113,19 @@ def test_onnx_matches_torch_on_1000_dataset_frames_and_in_evaluation(deploy_run)
                 break
             b = split.get(idx)
             a, o = torch_gen.mixture(b["semantic"], b["plan"]), onnx_gen.mixture(b["semantic"], b["plan"])
-            max_xy = max(max_xy, float(np.abs(a["modes_xy"] - o["modes_xy"]).max()))
+            max_xy = max(max_xy, float(np.abs(a["modes_xy_m"] - o["modes_xy_m"]).max()))
             max_p = max(max_p, float(np.abs(a["mode_probs"] - o["mode_probs"]).max()))
-            np.testing.assert_allclose(o["modes_cov"], a["modes_cov"], atol=1e-4)
+            np.testing.assert_allclose(o["modes_cov_m2"], a["modes_cov_m2"], atol=1e-4)
             top2 = np.sort(a["mode_probs"], axis=1)[:, -2:]
             near = (top2[:, 1] - top2[:, 0]) < NEAR_TIE
             differ = a["mode_probs"].argmax(1) != o["mode_probs"].argmax(1)
             assert not np.any(differ & ~near), "most likely mode differs away from a near-tie"
             flips, ties, n_done = flips + int(differ.sum()), ties + int(near.sum()), n_done + len(idx)
             for name, out in (("torch", a), ("onnx", o)):
-                best = out["modes_xy"][np.arange(len(idx)), out["mode_probs"].argmax(1)]
+                best = out["modes_xy_m"][np.arange(len(idx)), out["mode_probs"].argmax(1)]
                 per_sample[name].append(
                     mt.per_sample_metrics(
-                        b["waypoints"], best, out["modes_xy"], out["modes_cov"], out["mode_probs"], b["semantic"]
+                        b["waypoints"], best, out["modes_xy_m"], out["modes_cov_m2"], out["mode_probs"], b["semantic"]
                     )
                 )
     assert n_done == 1000
@@ -136,7 +138,7 @@ def test_onnx_matches_torch_on_1000_dataset_frames_and_in_evaluation(deploy_run)
         assert abs(agg["torch"][k] - agg["onnx"][k]) <= 1e-3, (k, agg["torch"][k], agg["onnx"][k])
 
     # the evaluation pipeline runs the exported graph through the same adapter contract
-    model = load_checkpoint(deploy_run.run)[0]
+    model = load_model(deploy_run.run).model
     runtime = OnnxTridentNet(deploy_run.onnx, model.cfg, threads=2)
     kw = {"perturbations": (), "timing_frames": 0, "progress": False, "batch_size": 64, "max_samples": 96}
     test = reader.split("test")

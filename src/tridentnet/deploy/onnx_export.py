@@ -6,8 +6,8 @@ the most likely mode stay outside (numpy, :mod:`tridentnet.deploy.onnx_runtime`)
     inputs   semantic      (B, S, S) uint8 class ids, heading-up, ego at (S//2, S//2)
              plan          (B, P, P) uint8 codes 0/1/2          (plan_encoder "raster")
              route_points  (B, R, 6) float32                    (plan_encoder "route_points")
-    outputs  modes_xy      (B, K, H, 2) float32 ego metres (x forward, y left, rear axle)
-             modes_cov     (B, K, H, 2, 2) float32 m²
+    outputs  modes_xy_m    (B, K, H, 2) float32 ego metres (x forward, y left, rear axle)
+             modes_cov_m2  (B, K, H, 2, 2) float32 m²
              mode_probs    (B, K) float32, p(z | m)
 
 B is a dynamic axis. The recognition model (posterior, BiLSTM) is left out: it needs the future.
@@ -38,6 +38,7 @@ import torch
 from torch import nn
 
 from tridentnet import __version__
+from tridentnet.batch import MODE_PROBS, MODES_COV_M2, MODES_XY_M
 from tridentnet.errors import TridentnetError
 from tridentnet.io import atomic_write_bytes
 from tridentnet.model.cvae import TridentNet, covariance_from
@@ -46,7 +47,7 @@ from tridentnet.model.encoders import ClassFractions
 #: ONNX opset of the exported graphs (torch 2.13's default).
 OPSET = 20
 #: Names of the graph's outputs, in order.
-OUTPUT_NAMES: tuple[str, ...] = ("modes_xy", "modes_cov", "mode_probs")
+OUTPUT_NAMES: tuple[str, ...] = (MODES_XY_M, MODES_COV_M2, MODE_PROBS)
 #: Tolerances of the check an export must pass against PyTorch (metres, probability).
 CHECK_ATOL_XY_M = 1e-4
 CHECK_ATOL_PROB = 1e-5
@@ -243,18 +244,19 @@ def export_checkpoint(
 ) -> Path:
     """Export a checkpoint (or a run folder's best.pt) to ``out_path``, atomically.
 
-    The metadata records the checkpoint's SHA-256, its model arguments and data spec.
+    The metadata records the checkpoint's SHA-256, its model arguments and input spec.
     """
     from tridentnet.config import to_dict
-    from tridentnet.train.checkpoint import checkpoint_path, load_checkpoint
+    from tridentnet.model.checkpoint import checkpoint_path, load_model
 
     ckpt = checkpoint_path(checkpoint)
-    model, _cfg, meta = load_checkpoint(ckpt)
+    loaded = load_model(ckpt)
+    model = loaded.model
     facts = {
         "checkpoint_sha256": file_sha256(ckpt),
         "checkpoint": ckpt.name,
         "model_config": to_dict(model.cfg),
-        "data_spec": meta.get("data_spec", {}),
+        "input_spec": loaded.input_spec.to_dict(),
     }
     data = export_onnx_bytes(model, facts, check=check, exporter=exporter)
     out = Path(out_path)
@@ -273,7 +275,7 @@ def ensure_export(checkpoint: str | Path) -> Path:
     The file is keyed by the checkpoint's SHA-256 (in its name and its metadata), so a retrained ``best.pt``
     gets a fresh export; stale exports of the same checkpoint name that this function wrote are removed.
     """
-    from tridentnet.train.checkpoint import checkpoint_path
+    from tridentnet.model.checkpoint import checkpoint_path
 
     ckpt = checkpoint_path(checkpoint)
     sha = file_sha256(ckpt)

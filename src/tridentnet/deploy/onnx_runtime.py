@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tridentnet.batch import BEST_COV_M2, BEST_MODE, BEST_XY_M, MODE_PROBS, MODES_COV_M2, MODES_XY_M
 from tridentnet.errors import InputFileError, TridentnetError
 
 
@@ -78,7 +79,8 @@ class OnnxTridentNet:
             route_points: (B, R, 6) float32 (route-points encoder).
 
         Returns:
-            "modes_xy" (B, K, H, 2) ego metres, "modes_cov" (B, K, H, 2, 2) m², "mode_probs" (B, K) float32.
+            "modes_xy_m" (B, K, H, 2) ego metres, "modes_cov_m2" (B, K, H, 2, 2) m², "mode_probs" (B, K) float32
+            (the keys of :mod:`tridentnet.batch`).
         """
         feeds = {"semantic": np.ascontiguousarray(semantic, dtype=np.uint8)}
         if "plan" in self.input_names:
@@ -104,15 +106,15 @@ class OnnxTridentNet:
             return None if v is None else v.detach().cpu().numpy()
 
         out = self.run(np_("semantic"), np_("plan"), np_("route_points"))
-        best = np.argmax(out["mode_probs"], axis=-1)
+        best = np.argmax(out[MODE_PROBS], axis=-1)
         idx = np.arange(len(best))
         res = {
-            "best_xy": out["modes_xy"][idx, best],
-            "best_cov": out["modes_cov"][idx, best],
-            "modes_xy": out["modes_xy"],
-            "modes_cov": out["modes_cov"],
-            "mode_probs": out["mode_probs"],
-            "best_mode": best.astype(np.int64),
+            BEST_XY_M: out[MODES_XY_M][idx, best],
+            BEST_COV_M2: out[MODES_COV_M2][idx, best],
+            MODES_XY_M: out[MODES_XY_M],
+            MODES_COV_M2: out[MODES_COV_M2],
+            MODE_PROBS: out[MODE_PROBS],
+            BEST_MODE: best.astype(np.int64),
         }
         return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in res.items()}
 

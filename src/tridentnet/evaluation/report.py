@@ -11,9 +11,10 @@ metrics.json (floats in metres unless named otherwise; None/null where a metric 
      "robustness": {"<perturbation>": {"perturbation": {...}, "n_samples", "metrics": {...},
                                        "nominal": {...}, "delta": {...}}}}
 
-predictions.npz: ``gt_xy_ego`` (N,H,2), ``pred_xy_ego`` (N,H,2), ``modes_xy_ego`` (N,K,H,2), ``mode_probs``
-(N,K), ``sample_ids`` (N,) int64 — ego frame, metres — plus ``manoeuvre`` (N,) uint8, ``modes_cov_ego``
-(N,K,H,2,2) and ``best_mode`` (N,) so that every metric but compliance can be recomputed from the file alone.
+predictions.npz (names of :mod:`tridentnet.batch`): ``gt_xy_m`` (N,H,2), ``best_xy_m`` (N,H,2), ``modes_xy_m``
+(N,K,H,2), ``mode_probs`` (N,K), ``sample_id`` (N,) int64 — ego frame, metres — plus ``manoeuvre`` (N,) uint8,
+``modes_cov_m2`` (N,K,H,2,2) and ``best_mode`` (N,) so that every metric but compliance can be recomputed from
+the file alone.
 """
 
 from __future__ import annotations
@@ -30,11 +31,11 @@ from tridentnet.io import atomic_write_bytes, atomic_write_json, atomic_write_te
 
 #: Required arrays of predictions.npz and their number of dimensions.
 PREDICTION_ARRAYS: dict[str, int] = {
-    "gt_xy_ego": 3,
-    "pred_xy_ego": 3,
-    "modes_xy_ego": 4,
+    "gt_xy_m": 3,
+    "best_xy_m": 3,
+    "modes_xy_m": 4,
     "mode_probs": 2,
-    "sample_ids": 1,
+    "sample_id": 1,
 }
 
 #: Human names of the baselines in the tables.
@@ -138,11 +139,33 @@ def robustness_markdown(robustness: Mapping[str, Mapping]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def multimodality_markdown(mm: Mapping[str, float]) -> str:
+    """The mixture's modes (``metrics.json["multimodality"]``, :mod:`tridentnet.evaluation.multimodality`):
+    minADE/minFDE, miss rate and brier-minFDE for each K, then diversity and distinct endpoints."""
+    ks = sorted(int(k[len("min_ade_at_") : -2]) for k in mm if k.startswith("min_ade_at_"))
+    lines = [
+        "| K (most likely modes) | minADE_K (m) | minFDE_K (m) | miss rate @ 2 m | brier-minFDE (m) |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for k in ks:
+        lines.append(
+            f"| {k} | {_fmt(mm[f'min_ade_at_{k}_m'])} | {_fmt(mm[f'min_fde_at_{k}_m'])} | "
+            f"{100 * mm[f'miss_rate_at_{k}']:.1f} % | {_fmt(mm[f'brier_min_fde_at_{k}_m'])} |"
+        )
+    lines.append(
+        f"\nModes with p ≥ 0.05: mean pairwise end-point distance {_fmt(mm['mode_diversity_m'])} m; "
+        f"{mm['distinct_endpoints']:.2f} distinct end points after 2.5 m NMS (mean per sample)."
+    )
+    return "\n".join(lines) + "\n"
+
+
 def report_markdown(doc: Mapping, model_name: str, title: str = "", gt_compliance: float | None = None) -> str:
     """All tables of an evaluation: Table 1 (+ other metrics), per manoeuvre, robustness, latency; with
     ``gt_compliance`` (share of ground-truth waypoints on drivable classes) a line giving the map's noise floor."""
     rows = [(model_name, doc)] + [(BASELINE_LABELS.get(k, k), v) for k, v in doc["baselines"].items()]
     parts = [table1_markdown(rows, title), per_manoeuvre_markdown(model_name, doc["per_manoeuvre"])]
+    if doc.get("multimodality"):
+        parts.append(multimodality_markdown(doc["multimodality"]))
     if doc.get("robustness"):
         parts.append(robustness_markdown(doc["robustness"]))
     if gt_compliance is not None:
@@ -160,6 +183,7 @@ def write_metrics(path: str | Path, doc: Mapping) -> None:
 
 
 def write_markdown(path: str | Path, text: str) -> None:
+    """Write the report's Markdown atomically."""
     atomic_write_text(path, text)
 
 
@@ -186,9 +210,9 @@ def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
             raise InputFileError(p, f"lacks array {key!r}")
         if arrays[key].ndim != ndim:
             raise InputFileError(p, f"{key} has shape {arrays[key].shape}, expected {ndim} dimensions")
-    n, h = arrays["gt_xy_ego"].shape[:2]
+    n, h = arrays["gt_xy_m"].shape[:2]
     k = arrays["mode_probs"].shape[1]
-    expect = {"pred_xy_ego": (n, h, 2), "modes_xy_ego": (n, k, h, 2), "mode_probs": (n, k), "sample_ids": (n,)}
+    expect = {"best_xy_m": (n, h, 2), "modes_xy_m": (n, k, h, 2), "mode_probs": (n, k), "sample_id": (n,)}
     for key, shape in expect.items():
         if arrays[key].shape != shape:
             raise InputFileError(p, f"{key} has shape {arrays[key].shape}, expected {shape}")
