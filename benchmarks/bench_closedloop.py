@@ -2,8 +2,9 @@
 whole loop, planner included, and the planner's latency per 10 Hz call, on the ``small`` synthetic world.
 
 The TridentNet planners use an untrained model of the default architecture (the same compute as a trained one);
-each planner drives the world's first drives. The figures depend on the machine's load: the JSON records the
-load average; "per CPU s" divides by the process's CPU time instead of the wall clock."""
+each planner drives the world's first drive, with one torch thread (as ``tridentnet drive``). The figures depend
+on the machine's load: the JSON records the load average; "per CPU s" divides by the process's CPU time instead of
+the wall clock."""
 
 from __future__ import annotations
 
@@ -27,12 +28,12 @@ from tridentnet.train.config import resolve_config
 from tridentnet.world.format import World
 from tridentnet.world.synth import synthesize_world
 
-N_EPISODES = 2
+N_EPISODES = 1
 
 
 def main() -> None:
     torch.manual_seed(0)
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)  # as `tridentnet drive`: on a loaded machine 2 threads made each call ~20x slower
     with tempfile.TemporaryDirectory() as tmp:
         world_dir = Path(tmp) / "world"
         synthesize_world(world_dir, preset="small", seed=0)
