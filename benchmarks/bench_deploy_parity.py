@@ -74,13 +74,14 @@ def main() -> int:
                             out["modes_xy_m"],
                             out["modes_cov_m2"],
                             out["mode_probs"],
-                            b["semantic"],
                         )
                     )
                 n += len(idx)
     g, d = np.concatenate(gaps), np.concatenate(differ)
     agg = {
-        name: mt.aggregate({k: np.concatenate([p[k] for p in parts]) for k in mt.METRIC_KEYS})
+        name: mt.aggregate(
+            {k: None if parts[0][k] is None else np.concatenate([p[k] for p in parts]) for k in mt.METRIC_KEYS}
+        )
         for name, parts in per.items()
     }
     figures = {
@@ -92,7 +93,9 @@ def main() -> int:
         "smallest_top2_gap": float(g.min()),
         "metrics_torch": agg["torch"],
         "metrics_onnx": agg["onnx"],
-        "max_metric_diff": max(abs(agg["torch"][k] - agg["onnx"][k]) for k in mt.METRIC_KEYS),
+        "max_metric_diff": max(
+            abs(agg["torch"][k] - agg["onnx"][k]) for k in mt.METRIC_KEYS if agg["torch"][k] is not None
+        ),
         "export_s": export_s,
         "load_average_1_5_15_min": {"before": list(load_before), "after": list(os.getloadavg())},
     }

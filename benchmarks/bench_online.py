@@ -30,6 +30,7 @@ from _common import write_result
 from tridentnet.geometry.se2 import Pose2, heading_deg_from_yaw
 from tridentnet.globalplan import GlobalPlanRenderer, Replanner
 from tridentnet.inference import GnssFix, OnlinePlanner, VehicleObservation
+from tridentnet.input_spec import InputSpec
 from tridentnet.model.cvae import TridentNet
 from tridentnet.train.checkpoint import save_checkpoint
 from tridentnet.train.config import TrainConfig
@@ -219,7 +220,8 @@ def main(argv: list[str]) -> int:
         synthesize_world(root / "world", preset="small", seed=0, progress=False)
         cfg = TrainConfig()
         torch.manual_seed(0)
-        save_checkpoint(root / "run" / "checkpoints" / "best.pt", TridentNet(cfg.model), cfg, meta={})
+        meta = {"input_spec": InputSpec(), "dataset": {"horizon": cfg.model.horizon, "spacing_m": 3.0}}
+        save_checkpoint(root / "run" / "checkpoints" / "best.pt", TridentNet(cfg.model), cfg, meta)
         world = World(root / "world")
         drives = observations(world)
         figures: dict = {"threads": THREADS, "world": "small synthetic (seed 0)", "model": "default config"}

@@ -20,6 +20,7 @@ from tridentnet.deploy.onnx_export import (
 )
 from tridentnet.deploy.onnx_runtime import OnnxTridentNet, make_session
 from tridentnet.evaluation import metrics as mt
+from tridentnet.evaluation.config import EvalConfig
 from tridentnet.evaluation.runner import evaluate_model
 from tridentnet.inference import TrajectoryGenerator
 from tridentnet.model.checkpoint import load_model
@@ -125,24 +126,28 @@ def test_onnx_matches_torch_on_1000_dataset_frames_and_in_evaluation(deploy_run)
                 best = out["modes_xy_m"][np.arange(len(idx)), out["mode_probs"].argmax(1)]
                 per_sample[name].append(
                     mt.per_sample_metrics(
-                        b["waypoints"], best, out["modes_xy_m"], out["modes_cov_m2"], out["mode_probs"], b["semantic"]
+                        b["waypoints"], best, out["modes_xy_m"], out["modes_cov_m2"], out["mode_probs"]
                     )
                 )
     assert n_done == 1000
     assert max_xy < 1e-4 and max_p < 1e-5, (max_xy, max_p)
     agg = {
-        name: mt.aggregate({k: np.concatenate([p[k] for p in parts]) for k in mt.METRIC_KEYS})
+        name: mt.aggregate(
+            {k: None if parts[0][k] is None else np.concatenate([p[k] for p in parts]) for k in mt.METRIC_KEYS}
+        )
         for name, parts in per_sample.items()
     }
-    for k in mt.METRIC_KEYS:  # metres, except nll (nats) and compliance (a fraction)
+    compared = [k for k in mt.METRIC_KEYS if agg["torch"][k] is not None]  # compliance needs the crops' geometry
+    assert {"ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "nll"} <= set(compared)
+    for k in compared:  # metres, except nll (nats)
         assert abs(agg["torch"][k] - agg["onnx"][k]) <= 1e-3, (k, agg["torch"][k], agg["onnx"][k])
 
     # the evaluation pipeline runs the exported graph through the same adapter contract
     model = load_model(deploy_run.run).model
     runtime = OnnxTridentNet(deploy_run.onnx, model.cfg, threads=2)
-    kw = {"perturbations": (), "timing_frames": 0, "progress": False, "batch_size": 64, "max_samples": 96}
-    test = reader.split("test")
-    m_torch = evaluate_model(model, test, reader.horizon, reader.spacing_m, **kw).metrics
-    m_onnx = evaluate_model(runtime, test, reader.horizon, reader.spacing_m, **kw).metrics
+    cfg = EvalConfig(batch_size=64, max_samples=96, robustness_samples=0, timing_frames=0, progress=False)
+    test, spec = reader.split("test"), reader.input_spec
+    m_torch = evaluate_model(model, test, reader.horizon, reader.spacing_m, spec, cfg).metrics
+    m_onnx = evaluate_model(runtime, test, reader.horizon, reader.spacing_m, spec, cfg).metrics
     for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "min_ade_k_m", "min_fde_k_m", "compliance"):
         assert abs(m_torch[k] - m_onnx[k]) <= 1e-3, (k, m_torch[k], m_onnx[k])
