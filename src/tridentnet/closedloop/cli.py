@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tridentnet.cli_args import add_quiet, non_negative_int, positive_float, positive_int
 from tridentnet.errors import TridentnetError
 
 #: Every planner, in report order.
@@ -183,8 +184,6 @@ def run_drive(
     Returns:
         The metrics dict written to ``metrics.json``.
     """
-    from tqdm import tqdm
-
     from tridentnet.closedloop import figures
     from tridentnet.closedloop.harness import (
         SimConfig,
@@ -198,6 +197,7 @@ def run_drive(
     from tridentnet.closedloop.vehicle import footprint_corners_local_m
     from tridentnet.globalplan import Router, load_road_graph
     from tridentnet.io import atomic_write_json, atomic_write_text
+    from tridentnet.progress import progress as progress_bar
     from tridentnet.world.format import World
 
     sim = sim or SimConfig()
@@ -228,7 +228,7 @@ def run_drive(
     gif_planner = next((p for p in planners if p in MODEL_PLANNERS), planners[0])
     results: dict[str, list] = {p: [] for p in planners}
     records: dict[str, list] = {p: [] for p in planners}
-    bar = tqdm(total=len(eps) * len(planners), desc="drive", unit="episode", disable=not progress)
+    bar = progress_bar(total=len(eps) * len(planners), desc="drive", unit="episode", disable=not progress)
     gif_paths = []
     for p_name in planners:
         planner = _make_planner(p_name, ctx)
@@ -338,6 +338,14 @@ def report_markdown(metrics: dict, figures_paths: list[Path], out: Path) -> str:
         f"- {n}: " + ", ".join(f"{k} {v}" for k, v in p["summary"]["end_reasons"].items())
         for n, p in metrics["planners"].items()
     )
+    turns = "\n".join(
+        f"- {n}: "
+        + ", ".join(
+            f"{t} {_fmt(v['routed_exit_rate'], True)} of {v['junctions']}"
+            for t, v in p["summary"]["per_manoeuvre"].items()
+        )
+        for n, p in metrics["planners"].items()
+    )
     lat = metrics["planner_latency_ms"]
     figs = "\n".join(f"![{f.stem}]({f.relative_to(out).as_posix()})" for f in figures_paths)
     s = metrics["settings"]
@@ -359,6 +367,9 @@ comparable with published nuPlan scores. Collisions and TTC: N/A (no other traff
 End reasons:
 {ends}
 
+Routed exits at the route's junctions, by the expert's manoeuvre there:
+{turns}
+
 Planner latency ({lat["planner"]}, wall clock per call): p50 {_fmt(lat["p50"])} ms, p99 {_fmt(lat["p99"])} ms,
 {lat["deadlines_missed"]} of {lat["calls"]} calls over the {lat["deadline_ms"]:.0f} ms deadline. Machine:
 {metrics["machine"]["cpus"]} CPUs, load average {metrics["machine"]["load_average_1_5_15_min"]} (1/5/15 min) at the end
@@ -369,6 +380,7 @@ of the run; wall-clock figures are slower under load, "per CPU s" divides by the
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``drive``."""
     p = subparsers.add_parser(
         "drive",
         help="closed-loop driving: the model and the baselines drive the world's episodes",
@@ -380,20 +392,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--world", required=True, type=Path, help="world folder")
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--drives", default="test", help="test (the run's test split; default), all, or ID,ID,...")
-    p.add_argument("--episodes", type=int, default=None, help="run only the first N of those drives")
+    p.add_argument("--episodes", type=positive_int, default=None, help="run only the first N of those drives")
     p.add_argument("--data", type=Path, default=None, help="dataset naming the test drives (default: the run's)")
     p.add_argument("--planners", default=",".join(PLANNERS), help=f"comma-separated (default {','.join(PLANNERS)})")
     p.add_argument("--start-speed", choices=("logged", "rest"), default="logged", help="initial speed (default logged)")
-    p.add_argument("--speed-limit", type=float, default=None, help="road limit, m/s (default: the expert's top speed)")
-    p.add_argument("--seed", type=int, default=0, help="seeds the GPS errors (default 0)")
-    p.add_argument("--gifs", type=int, default=1, help="episodes animated as GIFs (default 1)")
+    p.add_argument(
+        "--speed-limit", type=positive_float, default=None, help="road limit, m/s (default: the expert's top speed)"
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seeds the GPS errors (default 0)")
+    p.add_argument("--gifs", type=non_negative_int, default=1, help="episodes animated as GIFs (default 1)")
     p.add_argument(
         "--threads",
         type=int,
         default=1,
         help="torch CPU threads (default 1: the loop is sequential, and on a busy machine more threads are slower)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(p)
     p.set_defaults(func=_run)
 
 

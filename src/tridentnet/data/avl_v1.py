@@ -32,13 +32,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.data.build import STAGING_DIR, BuildConfig, DriveSamples, plan_drive_samples, shard_drive, shard_frames
 from tridentnet.data.store import FORMAT_NAME as DATASET_FORMAT_NAME
 from tridentnet.data.store import FORMAT_VERSION, DatasetReader, ShardWriter, is_shard_folder, write_manifest
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.io import OutputLock, atomic_write_json, safe_name
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene.classes import PALETTE_RGB, UNKNOWN
 from tridentnet.world.format import DriveLog, refuse_foreign_folder
 
@@ -153,7 +153,7 @@ def _export_locked(reader: DatasetReader, out: Path, progress: bool) -> Path:
     m = reader.manifest
     sequences = []
     total = int(m["n_train"]) + int(m["n_test"])
-    with tqdm(total=total, unit="sample", desc="export avl-v1", disable=not progress, dynamic_ncols=True) as bar:
+    with progress_bar(total=total, unit="sample", desc="export avl-v1", disable=not progress) as bar:
         for split in ("train", "test"):
             view = reader.split(split)
             for shard in view._shards:
@@ -342,7 +342,7 @@ def _import_locked(
     if staging.exists():
         shutil.rmtree(staging)
     staging.mkdir(parents=True)
-    with tqdm(total=n_total, unit="sample", desc="import avl-v1", disable=not progress, dynamic_ncols=True) as bar:
+    with progress_bar(total=n_total, unit="sample", desc="import avl-v1", disable=not progress) as bar:
         for seq, drive in plans:
             smp = samples[drive.drive_id]
             if len(smp.frames) == 0:

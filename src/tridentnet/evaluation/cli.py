@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import logging
 from pathlib import Path
 
+from tridentnet.cli_args import add_quiet, finite_float, non_negative_int, positive_int
 from tridentnet.evaluation.baselines import DEFAULT_LANE_OFFSET_M
+
+log = logging.getLogger(__name__)
 
 #: shortcut flag (argparse dest) → EvalConfig key.
 _SHORTCUTS: tuple[tuple[str, str], ...] = (
@@ -26,6 +29,7 @@ _SHORTCUTS: tuple[tuple[str, str], ...] = (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``evaluate --run RUN --data DIR``."""
     p = subparsers.add_parser(
         "evaluate",
         help="score a trained run and the baselines on a dataset split",
@@ -47,22 +51,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="override a setting, e.g. --set batch_size=64 --set robustness_samples=0 (repeatable)",
     )
     p.add_argument("--split", default=None, help="split to evaluate (default: test)")
-    p.add_argument("--batch-size", type=int, default=None, help="samples per model call (default 32)")
+    p.add_argument("--batch-size", type=positive_int, default=None, help="samples per model call (default 32)")
     p.add_argument("--device", default=None, help="auto (CUDA when present), cpu, cuda, ...")
     p.add_argument(
         "--lane-offset-m",
-        type=float,
+        type=finite_float,
         default=None,
         help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})",
     )
-    p.add_argument("--max-samples", type=int, default=None, help="evaluate at most N samples, evenly spaced")
+    p.add_argument("--max-samples", type=positive_int, default=None, help="evaluate at most N samples, evenly spaced")
     p.add_argument(
         "--robustness-samples",
-        type=int,
+        type=non_negative_int,
         default=None,
         help="samples for each robustness perturbation (0: skip robustness; default 1000)",
     )
-    p.add_argument("--timing-frames", type=int, default=None, help="frames timed at batch 1 (0: skip; default 20)")
+    p.add_argument(
+        "--timing-frames", type=non_negative_int, default=None, help="frames timed at batch 1 (0: skip; default 20)"
+    )
+    add_quiet(p)
     p.set_defaults(func=_run)
 
 
@@ -75,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
     result = evaluate_run(args.run, args.data, cfg, out_path=args.out, predictions_path=args.predictions)
     print(result.markdown)
     summary = {k: result.metrics[k] for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "n_samples")}
-    print(json.dumps(summary), file=sys.stderr)
+    log.info("%s", json.dumps(summary))
     for kind, path in result.paths.items():
-        print(f"wrote {kind}: {path}", file=sys.stderr)
+        log.info("wrote %s: %s", kind, path)
     return 0

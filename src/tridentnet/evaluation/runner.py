@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.batch import BEST_XY_M, MODE_PROBS, MODES_COV_M2, MODES_XY_M, POSTERIOR_PROBS, SampleBatch
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
@@ -49,6 +48,7 @@ from tridentnet.evaluation.robustness import (
     restore_predictions,
 )
 from tridentnet.input_spec import InputSpec
+from tridentnet.progress import progress as progress_bar
 
 if TYPE_CHECKING:
     from tridentnet.data.store import DatasetReader, SplitView
@@ -158,7 +158,7 @@ def _pass(
         return mt.per_sample_compliance(xy, sem, res, ego_uv)
 
     chunks = batch_indices(len(indices), batch_size)
-    for chunk in tqdm(chunks, desc=desc, unit="batch", disable=not progress, leave=False):
+    for chunk in progress_bar(chunks, desc=desc, unit="batch", disable=not progress, leave=False):
         batch = split.get(indices[chunk])
         model_batch = perturb_batch(batch, perturbation, input_spec) if perturbation else batch
         if full and source is None:

@@ -15,6 +15,7 @@ import logging
 import os
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -50,26 +51,17 @@ def default_cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "tridentnet"
 
 
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes (read in 1 MiB chunks)."""
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _entry(cache_dir: Path, digest: str, projection: LocalProjection | None) -> tuple[Path, str]:
     tag = "auto" if projection is None else f"{projection.origin_lat_deg!r},{projection.origin_lon_deg!r}"
     name = hashlib.sha256(f"{digest}|{tag}|{CACHE_VERSION}".encode()).hexdigest()[:32]
     return cache_dir / "road-graphs" / f"{name}.npz", tag
 
 
-def read_cached(cache_dir: Path, osm_path: Path, digest: str, projection: LocalProjection | None):
-    """The cached :class:`RoadGraph` of ``osm_path`` (with file hash ``digest``) or None if absent, stale or
-    corrupt."""
-    from tridentnet.globalplan.road_graph import RoadGraph
-
+def read_cached(
+    cache_dir: Path, osm_path: Path, digest: str, projection: LocalProjection | None
+) -> dict[str, Any] | None:
+    """The cached road graph of ``osm_path`` (with file hash ``digest``) as the keyword arguments of
+    :class:`~tridentnet.globalplan.road_graph.RoadGraph`, or None if absent, stale or corrupt."""
     file, tag = _entry(cache_dir, digest, projection)
     if not file.exists():
         return None
@@ -91,9 +83,13 @@ def read_cached(cache_dir: Path, osm_path: Path, digest: str, projection: LocalP
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         log.warning("%s: road-graph cache entry for %s is stale or corrupt (%s); rebuilding it", file, osm_path, exc)
         return None
-    return RoadGraph(
-        projection=proj, n_ways=int(meta["n_ways"]), skipped_ways=int(meta["skipped_ways"]), source=osm_path, **arrays
-    )
+    return {
+        "projection": proj,
+        "n_ways": int(meta["n_ways"]),
+        "skipped_ways": int(meta["skipped_ways"]),
+        "source": osm_path,
+        **arrays,
+    }
 
 
 def write_cached(cache_dir: Path, graph, digest: str, projection: LocalProjection | None) -> None:

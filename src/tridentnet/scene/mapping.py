@@ -192,7 +192,6 @@ class SemanticMapper:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(H, W) uint8 MAP class (as :meth:`to_semantic_map`) and (H, W) uint8 its posterior probability × 255
         (0 where nothing was observed), computed tile by tile."""
-
         h, w = self._shape_hw
         ids = np.zeros((h, w), dtype=np.uint8)
         conf = np.zeros((h, w), dtype=np.uint8)

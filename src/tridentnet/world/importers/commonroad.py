@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import logging
 import re
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,9 +41,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 from pyproj import CRS, Transformer
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.progress import progress as progress_bar
 from tridentnet.world.importers.lanelet2 import load_lanelet2, to_recording_map, utm_origin_xy_from_latlon
 from tridentnet.world.importers.recording import (
     AgentTrack,
@@ -324,9 +323,9 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
         progress: show a progress bar.
     """
     if dt_s is not None and not (np.isfinite(dt_s) and dt_s > 0):
-        raise TridentnetError(f"--dt must be a positive number of seconds, got {dt_s}")
+        raise TridentnetError(f"the time step must be a positive number of seconds, got {dt_s}")
     files = find_files(paths)
-    with tqdm(files, desc="commonroad read", unit="file", file=sys.stderr, disable=not progress) as bar:
+    with progress_bar(files, desc="commonroad read", unit="file", disable=not progress) as bar:
         windows = [read_window(p) for p in bar]  # (the bar ends its line before an error is printed)
     by_rec: dict[str, list[CommonRoadWindow]] = {}
     for w in windows:
@@ -346,13 +345,13 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
         measured = measured_dt_s(decl, ratio) if ratio is not None else None
         mismatch = ratio is not None and abs(ratio - 1.0) > DT_TOLERANCE
         if dt_s is not None:
-            used, why = float(dt_s), "--dt"
+            used, why = float(dt_s), "given"
         elif mismatch:
             used, why = float(measured), "measured"
             warnings.warn(
                 f"{ws[0].path}: declares timeStepSize {decl:g} s but its positions and stored velocities fit "
                 f"{measured:g} s (finite-difference speed / stored speed = {ratio:.2f}, over the {len(ws)} window(s) "
-                f"of {name}); using {measured:g} s (--dt overrides)",
+                f"of {name}); using {measured:g} s (a time step given to the import overrides it)",
                 ImportDataWarning,
                 stacklevel=2,
             )

@@ -24,7 +24,6 @@ branching junctions, and given GPS noise (``gps_noise``); destination = the last
 
 from __future__ import annotations
 
-import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,10 +32,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 from pyproj import Proj
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError, require_file
+from tridentnet.geometry.polyline import polyline_length_m
 from tridentnet.geometry.projection import LocalProjection
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import DriveLog, WorldManifest, write_world
@@ -71,7 +71,12 @@ def read_osm_xml(path: Path) -> OsmData:
         for _, el in ET.iterparse(path, events=("end",)):
             tag = el.tag
             if tag == "node":
-                data.nodes[int(el.get("id"))] = (float(el.get("lat")), float(el.get("lon")))
+                lat, lon = float(el.get("lat")), float(el.get("lon"))
+                if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):  # also False for NaN
+                    raise InputFileError(
+                        path, f"node {el.get('id')}: lat={el.get('lat')!r} lon={el.get('lon')!r} is not a coordinate"
+                    )
+                data.nodes[int(el.get("id"))] = (lat, lon)
                 el.clear()
             elif tag == "way":
                 tags = {t.get("k"): t.get("v") for t in el.findall("tag")}
@@ -392,7 +397,7 @@ def generate_drives(
 
     drives = []
     attempts = 0
-    bar = tqdm(total=n_drives, desc="lanelet2 drives", unit="drive", file=sys.stderr, disable=not progress)
+    bar = progress_bar(total=n_drives, desc="lanelet2 drives", unit="drive", disable=not progress)
     while len(drives) < n_drives:
         attempts += 1
         if attempts > 50 * n_drives:
@@ -403,7 +408,7 @@ def generate_drives(
         target = rng.uniform(150.0, 400.0)
         d = starts[int(rng.integers(len(starts)))]
         seq, seen = [d], {d.id}
-        length = float(dynamics.arc_length_m(line(d))[-1])
+        length = polyline_length_m(line(d))
         stops: list[float] = []
         while length < target:
             nxt = [b for b in succ[seq[-1]] if b.id not in seen]
@@ -414,7 +419,7 @@ def generate_drives(
             b = nxt[int(rng.integers(len(nxt)))]
             seq.append(b)
             seen.add(b.id)
-            length += float(dynamics.arc_length_m(line(b))[-1])
+            length += polyline_length_m(line(b))
         if length < min_length_m:
             continue
         pts = np.concatenate([line(seq[0])] + [line(b)[1:] for b in seq[1:]])
@@ -437,7 +442,7 @@ def import_lanelet2(
 ) -> tuple[Path, list[float]]:
     """Import a Lanelet2 map as a world at ``out``; returns the folder and the drive lengths (m)."""
     if n_drives < 1:
-        raise TridentnetError(f"--drives must be at least 1, got {n_drives}")
+        raise TridentnetError(f"the number of drives must be at least 1, got {n_drives}")
     path = Path(path)
     m = load_lanelet2(path)
     rng = np.random.default_rng(seed)
@@ -456,7 +461,7 @@ def import_lanelet2(
         extra={"source_file": str(path), "seed": seed, "n_lanelets": len(m.lanelets), "skipped_elements": m.skipped},
     )
     write_world(out, manifest, canvas.to_semantic_map(), drives, osm_xml)
-    return Path(out), [float(dynamics.arc_length_m(d.xy_m)[-1]) for d in drives]
+    return Path(out), [polyline_length_m(d.xy_m) for d in drives]
 
 
 # ----------------------------------------------------------------------------------------------------------
