@@ -220,11 +220,15 @@ class TrajectoryGenerator:
             n_samples: samples drawn from the mixture (0 for none), in numpy (the same on either backend).
             seed: seeds the sampling (None: fresh entropy).
         """
-        sem = np.asarray(semantic_crop_ids)
-        if sem.ndim != 2:
-            raise TridentnetError(f"semantic_crop_ids: expected one crop (S, S), got shape {sem.shape}")
-        plan = None if plan_codes is None else np.asarray(plan_codes)[None]
-        rp = None if route_points is None else np.asarray(route_points)[None]
+        c, spec = self.cfg, self.input_spec
+        # one frame's shapes are checked here, so that a message names them rather than the batch of one
+        sem = self._check("semantic_crop_ids", semantic_crop_ids, (spec.semantic_size_px,) * 2, np.uint8)
+        plan = rp = None
+        if c.plan_encoder == "raster":
+            plan = self._check("plan_codes", plan_codes, (spec.plan_size_px,) * 2, np.uint8)[None]
+        elif c.plan_encoder == "route_points":
+            rp_shape = (spec.route_points_rows, len(ROUTE_POINT_COLUMNS))
+            rp = self._check("route_points", route_points, rp_shape, np.float32)[None]
         return self.generate_batch(sem[None], plan, rp, n_samples=n_samples, seed=seed)[0]
 
 
