@@ -27,6 +27,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/mypy
 
 # The real-data benchmark (not part of `make test`): import ../shared/data, build, train, evaluate per source.
 REAL_OUT ?= real

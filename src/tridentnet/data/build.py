@@ -35,7 +35,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.batch import ROUTE_POINT_COLUMNS, ROUTE_POINT_VALID
 from tridentnet.data.frame_inputs import FrameInputs, plan_renderer
@@ -54,6 +53,7 @@ from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.input_spec import InputSpec
 from tridentnet.io import OutputLock
+from tridentnet.progress import progress as progress_bar
 
 __all__ = ["PRESETS", "ROUTE_POINT_COLUMNS", "BuildConfig", "build_dataset", "plan_drive_samples", "resolve_config"]
 
@@ -127,13 +127,13 @@ def resolve_config(preset: str | None, horizon: int | None, spacing_m: float | N
     """A :class:`BuildConfig` from ``--preset`` or ``--horizon``/``--spacing`` (exactly one of the two forms)."""
     if preset is not None:
         if horizon is not None or spacing_m is not None:
-            raise TridentnetError("give either --preset or --horizon and --spacing, not both")
+            raise TridentnetError("give either a preset or a horizon and a spacing, not both")
         key = preset.lower()
         if key not in PRESETS:
             raise TridentnetError(f"unknown preset {preset!r} (choose one of {', '.join(PRESETS)})")
         horizon, spacing_m = PRESETS[key]
     elif horizon is None or spacing_m is None:
-        raise TridentnetError("give --preset h10s3|h15s2, or both --horizon H and --spacing S")
+        raise TridentnetError("give a preset (h10s3, h15s2), or both a horizon H and a spacing S")
     return BuildConfig(horizon=int(horizon), spacing_m=float(spacing_m), **kwargs)
 
 
@@ -349,6 +349,7 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
     graph = load_road_graph(world.osm_path, projection=world.projection)
     router = Router(graph)
     check_world_extents(world, graph, router.snap_radius_m, np.concatenate(pose_xy))
+    check_destinations(world, router, [d for d in drive_ids if len(samples[d].frames)])
 
     destinations = {e.id: [float(v) for v in e.destination_local_m] for e in wm.drives}
     fingerprints = {
@@ -375,9 +376,7 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
     if todo:
         _init_state(world, graph, router, cfg, staging_dir, fingerprints, samples)
         n_workers = min(workers or min(2, os.cpu_count() or 1), len(todo))
-        bar = tqdm(
-            total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress, dynamic_ncols=True
-        )
+        bar = progress_bar(total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress)
         try:
             if n_workers <= 1:
                 for d in todo:
@@ -432,8 +431,7 @@ def _fraction_inside(xy_m: np.ndarray, box: tuple[float, float, float, float]) -
 
 
 def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarray) -> None:
-    """Refuse a world whose OSM file or semantic map is not of the place its drives are in, or a drive whose
-    destination lies off the roads' extent (it could never be routed to).
+    """Refuse a world whose OSM file or semantic map is not of the place its drives are in.
 
     Args:
         world: the :class:`~tridentnet.world.format.World`.
@@ -478,6 +476,33 @@ def check_world_extents(world, graph, snap_radius_m: float, pose_xy_m: np.ndarra
             f"({_fmt_box(map_box)}; drives {_fmt_box(poses_box)}); is {world.manifest.semantic_map_file} from "
             "another place?",
         )
+
+
+def check_destinations(world, router, drive_ids: list[str]) -> None:
+    """Refuse a drive whose destination no route can reach (farther than the snap radius from every road)
+    although the drive itself starts on a road.
+
+    Raises:
+        InputFileError: naming the world's ``manifest.json``, the drive and the distance to the nearest road
+            (without this, the drive's samples would silently get roads-only plans).
+    """
+    for e in world.manifest.drives:
+        if e.id not in drive_ids:
+            continue
+        try:
+            router.snap(np.asarray(e.destination_local_m, dtype=np.float64), what="destination")
+        except TridentnetError as exc:
+            start = world.load_drive(e.id).xy_m[0]
+            try:
+                router.snap(start)
+            except TridentnetError:
+                continue  # the drive itself is off the roads: the roads are at fault (check_routes_found says so)
+            x, y = e.destination_local_m
+            raise InputFileError(
+                world.root / "manifest.json",
+                f"drive {e.id!r}: destination_local_m ({x:.6g}, {y:.6g}) m cannot be routed to ({exc}); "
+                f"is it in this world's local frame?",
+            ) from None
 
 
 def check_routes_found(world, shard_dirs: dict[str, Path], n_total: int) -> None:

@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 from pathlib import Path
+
+from tridentnet.cli_args import add_quiet, lat_lon, positive_int
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``export onnx`` and ``plan-bag``."""
     e = subparsers.add_parser("export", help="export a trained model for deployment (onnx)")
     esub = e.add_subparsers(dest="export_format", metavar="FORMAT", required=True)
     o = esub.add_parser(
@@ -25,6 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="torchscript",
         help="torch.onnx exporter: torchscript (default, fast) or dynamo (torch.export based, slower)",
     )
+    add_quiet(o)
     o.set_defaults(func=_export_onnx)
 
     b = subparsers.add_parser(
@@ -38,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("bag", type=Path, metavar="IN", help="a ROS 1 .bag file or a rosbag2 folder")
     b.add_argument("--run", required=True, type=Path, metavar="RUN", help="run folder or .pt checkpoint")
     b.add_argument("--world", required=True, type=Path, metavar="DIR", help="the world the poses are localised in")
-    b.add_argument("--goal", required=True, metavar="LAT,LON", help="destination, degrees")
+    b.add_argument("--goal", required=True, type=lat_lon, metavar="LAT,LON", help="destination, degrees")
     b.add_argument("--out", required=True, type=Path, metavar="OUT", help="bag to create (same format as IN)")
     b.add_argument("--pose-topic", default="/odom", help="Odometry or PoseStamped topic (default /odom)")
     b.add_argument("--fix-topic", default="/fix", help="NavSatFix topic (default /fix; 'none': route from poses)")
@@ -46,9 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--modes-topic", default="/tridentnet/modes", help="output MarkerArray topic")
     b.add_argument("--probs-topic", default="/tridentnet/mode_probs", help="output Float32MultiArray topic")
     b.add_argument("--backend", choices=("torch", "onnx"), default="onnx", help="inference backend (default onnx)")
-    b.add_argument("--threads", type=int, default=2, help="inference threads (default 2)")
+    b.add_argument("--threads", type=positive_int, default=2, help="inference threads (default 2)")
     b.add_argument("--json", action="store_true", help="print the summary as JSON")
-    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(b)
     b.set_defaults(func=_plan_bag)
 
 
@@ -56,18 +63,15 @@ def _export_onnx(args: argparse.Namespace) -> int:
     from tridentnet.deploy.onnx_export import export_checkpoint
 
     out = export_checkpoint(args.run, args.out, exporter=args.exporter)
-    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    log.info("wrote %s (%.1f MB)", out, out.stat().st_size / 1e6)
     return 0
 
 
 def _plan_bag(args: argparse.Namespace) -> int:
-    from tridentnet.deploy.plan_bag import BagTopics, parse_latlon, plan_bag
-    from tridentnet.errors import TridentnetError
+    from tridentnet.deploy.plan_bag import BagTopics, plan_bag
     from tridentnet.inference import OnlinePlanner
 
-    goal = parse_latlon(args.goal)
-    if args.threads < 1:
-        raise TridentnetError(f"--threads: must be ≥ 1, got {args.threads}")
+    goal = args.goal
     fix = None if args.fix_topic.lower() in ("", "none") else args.fix_topic
     topics = BagTopics(args.pose_topic, fix, args.path_topic, args.modes_topic, args.probs_topic)
     planner = OnlinePlanner.from_world(args.run, args.world, device="cpu", backend=args.backend, threads=args.threads)

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.batch import BEST_XY_M, MODE_PROBS, MODES_COV_M2, MODES_XY_M, POSTERIOR_PROBS, SampleBatch
 from tridentnet.data.manoeuvre import MANOEUVRE_NAMES
@@ -26,6 +25,7 @@ from tridentnet.errors import TridentnetError
 from tridentnet.evaluation import baselines as bl
 from tridentnet.evaluation import metrics as mt
 from tridentnet.evaluation.config import EvalConfig
+from tridentnet.evaluation.multimodality import multimodality_metrics
 from tridentnet.evaluation.predict import (
     batch_indices,
     predict_numpy,
@@ -48,6 +48,7 @@ from tridentnet.evaluation.robustness import (
     restore_predictions,
 )
 from tridentnet.input_spec import InputSpec
+from tridentnet.progress import progress as progress_bar
 
 if TYPE_CHECKING:
     from tridentnet.data.store import DatasetReader, SplitView
@@ -157,7 +158,7 @@ def _pass(
         return mt.per_sample_compliance(xy, sem, res, ego_uv)
 
     chunks = batch_indices(len(indices), batch_size)
-    for chunk in tqdm(chunks, desc=desc, unit="batch", disable=not progress, leave=False):
+    for chunk in progress_bar(chunks, desc=desc, unit="batch", disable=not progress, leave=False):
         batch = split.get(indices[chunk])
         model_batch = perturb_batch(batch, perturbation, input_spec) if perturbation else batch
         if full and source is None:
@@ -330,6 +331,7 @@ def evaluate_model(
         None if timing is None else timing["median_ms"],
         robustness,
     )
+    doc["multimodality"] = multimodality_metrics(a["gt_xy_m"], a["modes_xy_m"], a["mode_probs"])
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}
     arrays["manoeuvre"] = arrays["manoeuvre"].astype(np.uint8)
     arrays["sample_id"] = arrays["sample_id"].astype(np.int64)

@@ -19,7 +19,6 @@ GPS/IMU-grade pose with metres of slowly drifting noise, from which the global p
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import math
@@ -31,7 +30,15 @@ import numpy as np
 from tridentnet.errors import InputFileError, TridentnetError, require_file
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.geometry.se2 import wrap_angle
-from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name, safe_relative_path
+from tridentnet.io import (
+    OutputLock,
+    atomic_write_json,
+    atomic_write_text,
+    read_format_json,
+    safe_name,
+    safe_relative_path,
+    sha256_file,
+)
 from tridentnet.scene.semantic_map import SemanticMap
 
 FORMAT_NAME = "tridentnet-world"
@@ -324,14 +331,6 @@ def refuse_foreign_folder(root: str | Path, format_name: str) -> None:
         )
 
 
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 class World:
     """A world folder opened for reading. The semantic map and drives load lazily."""
 
@@ -372,8 +371,9 @@ class World:
                 if rel in drive_files:
                     raise InputFileError(
                         p,
-                        "drive log changed since manifest.json was written (checksum differs); "
-                        "rewrite the world with write_world",
+                        "drive log changed since manifest.json was written (checksum differs); restore it, "
+                        "write the world again (tridentnet world synth / world import), or, for a log you edited on "
+                        f"purpose, delete its entry {rel!r} from file_sha256 in manifest.json",
                     )
                 raise InputFileError(
                     p, f"does not belong to world {self.manifest.name!r} (checksum differs from manifest.json)"
@@ -424,7 +424,14 @@ def write_world(
     never has a manifest). ``osm_xml`` is the OSM text; if None, ``root/manifest.osm_file`` must exist."""
     root = Path(root)
     refuse_foreign_folder(root, FORMAT_NAME)
-    root.mkdir(parents=True, exist_ok=True)
+    with OutputLock(root, "world write"):
+        refuse_foreign_folder(root, FORMAT_NAME)
+        return _write_world_locked(root, manifest, semantic_map, drives, osm_xml)
+
+
+def _write_world_locked(
+    root: Path, manifest: WorldManifest, semantic_map: SemanticMap, drives: list[DriveLog], osm_xml: str | None
+) -> Path:
     if osm_xml is not None:
         atomic_write_text(root / manifest.osm_file, osm_xml)
     semantic_map.world_id = manifest.world_id

@@ -526,7 +526,7 @@ def import_scenarionet(
         progress: show progress bars.
     """
     if agents not in ("ego", "vehicles"):
-        raise TridentnetError(f"--agents must be 'ego' or 'vehicles', got {agents!r}")
+        raise TridentnetError(f"agents must be 'ego' or 'vehicles', got {agents!r}")
     files = find_scenarios(list(paths))
     scenarios = []
     with tqdm(total=len(files), desc="scenarionet read", unit="scenario", file=sys.stderr, disable=not progress) as bar:
