@@ -42,7 +42,7 @@ def test_bad_settings_are_refused(override, message):
 
 
 def test_cli_refuses_a_bad_setting_in_one_line(tmp_path, capsys):
-    rc = main(["evaluate", "--run", str(tmp_path), "--data", str(tmp_path), "--batch-size", "0"])
+    rc = main(["evaluate", "--run", str(tmp_path), "--data", str(tmp_path), "--set", "batch_size=0"])
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "batch_size: must be ≥ 1, got 0" in err[0]
