@@ -179,6 +179,18 @@ def test_progress_off_a_terminal_is_one_line_per_stage(capsys):
         logging.getLogger("tridentnet").removeHandler(handler)
 
 
+def test_every_progress_bar_goes_through_tridentnet_progress():
+    root = Path(__file__).resolve().parents[1] / "src" / "tridentnet"
+    users = set()
+    for p in sorted(root.rglob("*.py")):  # command modules included
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "tqdm" for a in node.names):
+                users.add(str(p.relative_to(root)))
+            if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "tqdm":
+                users.add(str(p.relative_to(root)))
+    assert users == {"progress.py"}
+
+
 def test_progress_on_a_terminal_is_a_tqdm_bar(monkeypatch):
     from tqdm import tqdm
 

@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from tridentnet.deploy import ros_messages as rm
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.progress import progress as progress_bar
 
 POSE_TYPES = (rm.ODOMETRY, rm.POSE_STAMPED)
 
@@ -213,7 +213,7 @@ def plan_bag(
                 modes_conn = writer.add(topics.modes, rm.MARKER_ARRAY)
                 probs_conn = writer.add(topics.probs, rm.FLOAT32_MULTI_ARRAY)
                 fix = None
-                bar = tqdm(total=pose_conn.msgcount, desc="plan-bag", unit="pose", disable=not progress)
+                bar = progress_bar(total=pose_conn.msgcount, desc="plan-bag", unit="pose", disable=not progress)
                 for conn, log_ns, raw in reader.messages():
                     writer.write_raw(copied[conn.id], log_ns, raw)
                     summary.n_copied += 1

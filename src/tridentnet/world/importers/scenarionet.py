@@ -34,16 +34,15 @@ from __future__ import annotations
 import importlib
 import pickle
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import wrap_angle
+from tridentnet.progress import progress as progress_bar
 from tridentnet.world.importers.raster import offset_polyline
 from tridentnet.world.importers.recording import (
     AgentTrack,
@@ -529,7 +528,7 @@ def import_scenarionet(
         raise TridentnetError(f"agents must be 'ego' or 'vehicles', got {agents!r}")
     files = find_scenarios(list(paths))
     scenarios = []
-    with tqdm(total=len(files), desc="scenarionet read", unit="scenario", file=sys.stderr, disable=not progress) as bar:
+    with progress_bar(total=len(files), desc="scenarionet read", unit="scenario", disable=not progress) as bar:
         for f in files:
             scenarios.append(read_scenario(f))
             bar.update(1)
