@@ -99,7 +99,7 @@ def test_every_command_takes_quiet_and_paths():
     [
         (["world", "synth", "--out", "X", "--seed", "x"], "argument --seed: expected a non-negative integer"),
         (["dataset", "build", "--world", "W"], "the following arguments are required: --out"),
-        (["evaluate", "--run", "R", "--data", "D", "--batch-size", "0"], "argument --batch-size: must be at least 1"),
+        (["evaluate", "--run", "R", "--data", "D", "--batch-size", "x"], "argument --batch-size: invalid int value"),
         (["visualize", "--run", "R", "--data", "D", "--out", "X", "--n", "-2"], "argument --n: must be at least 1"),
         (["route", "--osm", "F", "--start", "1,2", "--goal", "1,nan"], "argument --goal: '1,nan': values must be"),
         (["world", "import", "lanelet2", "F", "--out", "X", "--drives", "0"], "argument --drives"),

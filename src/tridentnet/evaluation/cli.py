@@ -11,12 +11,12 @@ import json
 import logging
 from pathlib import Path
 
-from tridentnet.cli_args import add_quiet, finite_float, non_negative_int, positive_int
+from tridentnet.cli_args import add_quiet
 from tridentnet.evaluation.baselines import DEFAULT_LANE_OFFSET_M
 
 log = logging.getLogger(__name__)
 
-#: shortcut flag (argparse dest) → EvalConfig key.
+#: shortcut flag (argparse dest) → EvalConfig key. EvalConfig checks the values (the same message as for --set).
 _SHORTCUTS: tuple[tuple[str, str], ...] = (
     ("split", "split"),
     ("batch_size", "batch_size"),
@@ -51,24 +51,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="override a setting, e.g. --set batch_size=64 --set robustness_samples=0 (repeatable)",
     )
     p.add_argument("--split", default=None, help="split to evaluate (default: test)")
-    p.add_argument("--batch-size", type=positive_int, default=None, help="samples per model call (default 32)")
+    p.add_argument("--batch-size", type=int, default=None, help="samples per model call (default 32)")
     p.add_argument("--device", default=None, help="auto (CUDA when present), cpu, cuda, ...")
     p.add_argument(
         "--lane-offset-m",
-        type=finite_float,
+        type=float,
         default=None,
         help=f"route following: metres right of the OSM line (default {DEFAULT_LANE_OFFSET_M})",
     )
-    p.add_argument("--max-samples", type=positive_int, default=None, help="evaluate at most N samples, evenly spaced")
+    p.add_argument("--max-samples", type=int, default=None, help="evaluate at most N samples, evenly spaced")
     p.add_argument(
         "--robustness-samples",
-        type=non_negative_int,
+        type=int,
         default=None,
         help="samples for each robustness perturbation (0: skip robustness; default 1000)",
     )
-    p.add_argument(
-        "--timing-frames", type=non_negative_int, default=None, help="frames timed at batch 1 (0: skip; default 20)"
-    )
+    p.add_argument("--timing-frames", type=int, default=None, help="frames timed at batch 1 (0: skip; default 20)")
     add_quiet(p)
     p.set_defaults(func=_run)
 
