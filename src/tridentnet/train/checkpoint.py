@@ -26,6 +26,7 @@ from tridentnet.model.checkpoint import (
     check_compatible,
     checkpoint_path,
     load_model,
+    load_model_state,
     read_checkpoint,
 )
 from tridentnet.model.cvae import TridentNet
@@ -33,8 +34,10 @@ from tridentnet.train.config import TrainConfig
 
 __all__ = [
     "check_compatible",
+    "check_resume_model",
     "checkpoint_path",
     "load_checkpoint",
+    "load_model_state",
     "read_checkpoint",
     "save_checkpoint",
     "unwrap",
@@ -79,6 +82,25 @@ def save_checkpoint(
     torch.save(payload, buf)
     atomic_write_bytes(path, buf.getvalue())
     return Path(path)
+
+
+def check_resume_model(stored_config: dict[str, Any], cfg: TrainConfig, path: str | Path) -> None:
+    """Refuse overrides that change the model of a run being resumed (its weights would not fit).
+
+    Args:
+        stored_config: the checkpoint's ``config`` dict.
+        cfg: the resolved configuration (stored config plus overrides).
+        path: the checkpoint (named in the error).
+    """
+    before, after = stored_config.get("model", {}), to_dict(cfg.model)
+    changed = [k for k in after if k in before and before[k] != after[k]]
+    if changed:
+        k = changed[0]
+        raise InputFileError(
+            path,
+            f"cannot resume with model.{k} changed ({before[k]!r} → {after[k]!r}): the run's weights are for the "
+            "stored model; resume without changing model settings, or train a new run into another folder",
+        )
 
 
 def load_checkpoint(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
@@ -58,20 +59,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``tridentnet train``: the JSON summary of the run on stdout (rank 0 only under torchrun)."""
+    from tridentnet.io import OutputLock
     from tridentnet.train.config import resolve_config
     from tridentnet.train.loop import train_run
 
     if args.resume and args.config:
         log.warning("--config is ignored with --resume (the run continues with its stored config.yaml, plus any --set)")
     cfg = resolve_config(args.config, tuple(args.overrides))
-    data = args.data[0]
-    if len(args.data) > 1 or ":" in data and not os.path.isdir(data):
-        from tridentnet.data.multi import merge_datasets, parse_source
+    # One writer per run folder; under torchrun rank 0 holds the lock for all ranks.
+    lock = OutputLock(args.out, "train") if int(os.environ.get("RANK", "0")) == 0 else contextlib.nullcontext()
+    with lock:
+        data = args.data[0]
+        if len(args.data) > 1 or ":" in data and not os.path.isdir(data):
+            from tridentnet.data.multi import merge_datasets, parse_source
 
-        data = str(Path(args.out) / "data")  # the merged split lives in the run folder
-        if not (args.resume and (Path(data) / "manifest.json").is_file()):
-            merge_datasets([parse_source(s) for s in args.data], data)
-    summary = train_run(cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides))
+            data = str(Path(args.out) / "data")  # the merged split lives in the run folder
+            if not (args.resume and (Path(data) / "manifest.json").is_file()):
+                merge_datasets([parse_source(s) for s in args.data], data)
+        summary = train_run(cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
         brief = {
             k: round(summary["val"][k], 4) for k in ("ade_full_m", "fde_m", "min_ade_k_m", "nll") if k in summary["val"]
