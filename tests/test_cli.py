@@ -99,7 +99,7 @@ def test_every_command_takes_quiet_and_paths():
     [
         (["world", "synth", "--out", "X", "--seed", "x"], "argument --seed: expected a non-negative integer"),
         (["dataset", "build", "--world", "W"], "the following arguments are required: --out"),
-        (["evaluate", "--run", "R", "--data", "D", "--batch-size", "0"], "argument --batch-size: must be at least 1"),
+        (["evaluate", "--run", "R", "--data", "D", "--batch-size", "x"], "argument --batch-size: invalid int value"),
         (["visualize", "--run", "R", "--data", "D", "--out", "X", "--n", "-2"], "argument --n: must be at least 1"),
         (["route", "--osm", "F", "--start", "1,2", "--goal", "1,nan"], "argument --goal: '1,nan': values must be"),
         (["world", "import", "lanelet2", "F", "--out", "X", "--drives", "0"], "argument --drives"),
@@ -177,6 +177,18 @@ def test_progress_off_a_terminal_is_one_line_per_stage(capsys):
     finally:
         pg.silence(False)
         logging.getLogger("tridentnet").removeHandler(handler)
+
+
+def test_every_progress_bar_goes_through_tridentnet_progress():
+    root = Path(__file__).resolve().parents[1] / "src" / "tridentnet"
+    users = set()
+    for p in sorted(root.rglob("*.py")):  # command modules included
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "tqdm" for a in node.names):
+                users.add(str(p.relative_to(root)))
+            if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "tqdm":
+                users.add(str(p.relative_to(root)))
+    assert users == {"progress.py"}
 
 
 def test_progress_on_a_terminal_is_a_tqdm_bar(monkeypatch):
