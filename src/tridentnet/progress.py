@@ -72,6 +72,9 @@ class LineProgress:
             for item in self.iterable:
                 yield item
                 self.n += 1
+        except GeneratorExit:  # abandoned mid-way (an error in the loop's body, a break): no summary line
+            self._closed = True
+            raise
         finally:
             self.close()
 
@@ -104,7 +107,9 @@ class LineProgress:
     def __enter__(self) -> LineProgress:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is not None:  # the stage failed: its error is the line to read, not a summary
+            self._closed = True
         self.close()
 
 

@@ -30,6 +30,7 @@ ISSUE_KEYS = [
     "baselines",
     "inference_ms_per_frame",
     "robustness",
+    "multimodality",
     "model_selected_on_split",
 ]
 
