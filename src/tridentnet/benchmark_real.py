@@ -277,6 +277,9 @@ def evaluate(
     from tridentnet.evaluation.config import EvalConfig
     from tridentnet.evaluation.runner import evaluate_run
 
+    import torch
+
+    torch.set_num_threads(1)  # on a shared 2-core machine more threads thrash (10x slower measured)
     sha = _checkpoint_sha(run_dir)
     results = {}
     for name, ddir in datasets.items():

@@ -40,7 +40,7 @@ def test_train_on_two_datasets(tmp_path, capsys):
     assert m["splits"]["test"] == ["b__drive00", "b__drive01", "a__drive02"]  # sources interleaved by drive rank
     assert [s["assignment"] for s in m["merged_from"]] == ["keep", "test"]
     meta = read_checkpoint(out / "checkpoints" / "last.pt")["meta"]
-    assert meta["data_spec"]["content_sha256"] == m["content_sha256"]
+    assert meta["dataset"]["content_sha256"] == m["content_sha256"]
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["epochs"] == 1
     # resume reuses the merged split written in the run folder
     before = (out / "data" / "manifest.json").read_bytes()
