@@ -274,10 +274,10 @@ def evaluate(
     checkpoint), and the overall figures over all test recordings: the sample-weighted mean of the sources'
     (exact, as every Table 1 metric is a mean over samples; each test sample belongs to exactly one source).
     ``max_samples`` caps each source's evaluation at that many samples, evenly spaced (None: all)."""
+    import torch
+
     from tridentnet.evaluation.config import EvalConfig
     from tridentnet.evaluation.runner import evaluate_run
-
-    import torch
 
     torch.set_num_threads(1)  # on a shared 2-core machine more threads thrash (10x slower measured)
     sha = _checkpoint_sha(run_dir)
