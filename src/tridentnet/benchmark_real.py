@@ -25,13 +25,16 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import sys
+import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from tridentnet.cli_args import add_quiet, positive_int
 from tridentnet.errors import TridentnetError
 from tridentnet.io import atomic_write_json, atomic_write_text
+
+log = logging.getLogger(__name__)
 
 #: The paper's Table 1 (UC San Diego campus data).
 PAPER = {
@@ -85,7 +88,7 @@ SPLIT: tuple[Source, ...] = (
 
 
 def _log(msg: str) -> None:
-    print(f"benchmark real: {msg}", file=sys.stderr, flush=True)
+    log.info("benchmark real: %s", msg)
 
 
 def _cli(argv: list[str]) -> int:
@@ -152,6 +155,7 @@ def build_datasets(out: Path, preset: str, frame_stride: int) -> dict[str, str]:
 
 
 def dataset_dir(out: Path, preset: str, world: Path) -> Path:
+    """The folder of the ``preset`` dataset built from the world folder ``world`` (under ``out/worlds``)."""
     rel = world.relative_to(out / "worlds")
     return out / "data" / preset / "worlds" / "__".join(rel.parts)
 
@@ -421,6 +425,7 @@ def run_benchmark(
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``benchmark real``."""
     p = subparsers.add_parser("benchmark", help="benchmarks on real data (benchmark real)")
     sub = p.add_subparsers(dest="benchmark_name", metavar="NAME")
     sub.required = True
@@ -433,12 +438,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     default_shared = Path(__file__).resolve().parents[3] / "shared" / "data"
     r.add_argument("--shared", type=Path, default=default_shared, help="the shared real data folder")
     r.add_argument("--campus-run", type=Path, default=None, help="a run trained on the synthetic campus (zero-shot)")
-    r.add_argument("--frame-stride", type=int, default=10, help="keep every Nth 10 Hz frame as a sample (default 10)")
+    r.add_argument(
+        "--frame-stride", type=positive_int, default=10, help="keep every Nth 10 Hz frame as a sample (default 10)"
+    )
     r.add_argument("--h15", action="store_true", help="also build the H15-S2 datasets")
-    r.add_argument("--eval-max-samples", type=int, default=None, help="evaluate each test source on at most N samples")
+    r.add_argument(
+        "--eval-max-samples", type=positive_int, default=None, help="evaluate each test source on at most N samples"
+    )
     r.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="training config override"
     )
+    add_quiet(r)
     r.set_defaults(
         func=lambda a: (
             run_benchmark(a.out, a.shared, tuple(a.overrides), a.frame_stride, a.campus_run, a.h15, a.eval_max_samples),

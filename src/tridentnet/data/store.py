@@ -44,6 +44,7 @@ from tridentnet.data.packed import CODECS, IMAGE_KEYS, PackedImages, pack_npy_in
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.input_spec import InputSpec, input_spec_from_legacy
 from tridentnet.io import atomic_write_json, atomic_write_text, read_format_json, safe_name
+from tridentnet.io import sha256_file as sha256_bytes_of  # noqa: F401 - the name build.py imports
 
 if TYPE_CHECKING:
     from tridentnet.data.build import BuildConfig
@@ -71,14 +72,6 @@ def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
             np.save(arr_buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
             zf.writestr(info, arr_buf.getvalue())
     Path(path).write_bytes(buf.getvalue())
-
-
-def sha256_bytes_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with Path(path).open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def shard_files_of(shard_dir: Path) -> tuple[str, ...]:
@@ -305,6 +298,22 @@ class DatasetReader:
             raise InputFileError(
                 sdir / "waypoints.npy", f"shape {arrays['waypoints'].shape} does not match horizon {self.horizon}"
             )
+        for key in ("waypoints", "route_points"):  # small arrays: a NaN here would surface as a NaN loss
+            arr = arrays[key]
+            if arr.dtype.kind != "f" or arr.ndim != 3:
+                raise InputFileError(sdir / f"{key}.npy", f"expected a 3-d float array, got {arr.dtype} {arr.shape}")
+            bad = ~np.isfinite(np.asarray(arr)).all(axis=(1, 2))
+            if bad.any():
+                raise InputFileError(
+                    sdir / f"{key}.npy",
+                    f"sample {int(np.flatnonzero(bad)[0])} holds NaN or infinite values (corrupt shard; rebuild it "
+                    "with tridentnet dataset build)",
+                )
+        for key in ("semantic", "plan"):
+            if arrays[key].dtype != np.uint8 or len(arrays[key].shape) != 3:
+                raise InputFileError(
+                    sdir / f"{key}.npy", f"expected (n, H, W) uint8, got {arrays[key].dtype} {arrays[key].shape}"
+                )
         return _Shard(drive_id, self._drive_index[drive_id], arrays, frames)
 
     def split(self, name: str) -> SplitView:

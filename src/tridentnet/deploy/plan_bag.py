@@ -177,7 +177,7 @@ def plan_bag(
         raise InputFileError(out, "already exists; plan-bag writes a new bag and overwrites nothing")
     if (storage == "rosbag1") != (out.suffix == ".bag"):
         want = "a .bag file name" if storage == "rosbag1" else "a folder name without .bag (a rosbag2 bag)"
-        raise InputFileError(out, f"the input is a {storage} bag, so --out must be {want}")
+        raise InputFileError(out, f"the input is a {storage} bag, so the output must be {want}")
     typestore = _typestore(storage)
     planner.set_destination_latlon(*goal_latlon)
     summary = PlanBagSummary(out, storage)
@@ -202,7 +202,7 @@ def plan_bag(
             fix_conn = by_topic.get(topics.fix) if topics.fix else None
             if topics.fix and (fix_conn is None or fix_conn.msgtype != rm.NAV_SAT_FIX):
                 what = "not in the bag" if fix_conn is None else f"is {fix_conn.msgtype}, not sensor_msgs/NavSatFix"
-                raise InputFileError(src, f"GNSS topic {topics.fix} {what} (use --fix-topic none to route from poses)")
+                raise InputFileError(src, f"GNSS topic {topics.fix} {what} (give no GNSS topic to route from poses)")
             for ours in (topics.path, topics.modes, topics.probs):
                 if ours in by_topic:
                     raise InputFileError(src, f"already holds topic {ours} (choose other output topics)")
@@ -257,7 +257,7 @@ def plan_bag(
     return summary
 
 
-def parse_latlon(text: str, what: str = "--goal") -> tuple[float, float]:
+def parse_latlon(text: str, what: str = "goal") -> tuple[float, float]:
     """ "LAT,LON" → (lat, lon) degrees, or a one-line TridentnetError."""
     parts = [p.strip() for p in text.split(",")]
     try:

@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import connected_components
 from tridentnet.errors import InputFileError
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan.osm_reader import CROSSING, GIVE_WAY, SIGNAL, STOP, read_drivable_ways
+from tridentnet.io import sha256_file
 
 __all__ = ["CROSSING", "GIVE_WAY", "SIGNAL", "STOP", "RoadGraph", "load_road_graph"]
 
@@ -164,10 +165,11 @@ def load_road_graph(
         return _build_road_graph(path, projection)
     cache_dir = graph_cache.default_cache_dir() if cache is True else Path(cache)
     try:
-        digest = graph_cache.file_sha256(path)
+        digest = sha256_file(path)
     except OSError:
         return _build_road_graph(path, projection)  # the reader gives the one-line error
-    graph = graph_cache.read_cached(cache_dir, path, digest, projection)
+    fields = graph_cache.read_cached(cache_dir, path, digest, projection)
+    graph = RoadGraph(**fields) if fields is not None else None
     if graph is None:
         graph = _build_road_graph(path, projection)
         graph_cache.write_cached(cache_dir, graph, digest, projection)

@@ -111,6 +111,27 @@ class LoadedModel:
     path: Path
 
 
+def load_model_state(model: torch.nn.Module, state: Any, path: str | Path) -> None:
+    """Load ``state`` into ``model``; a missing, unexpected or wrongly shaped tensor is one line naming ``path``."""
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise InputFileError(path, "checkpoint has no model_state of tensors")
+    expected = model.state_dict()
+    wrong = [k for k, v in state.items() if k in expected and tuple(v.shape) != tuple(expected[k].shape)]
+    if wrong:
+        k = wrong[0]
+        raise InputFileError(
+            path,
+            f"tensor {k} has shape {tuple(state[k].shape)}, the model needs {tuple(expected[k].shape)} "
+            f"({len(wrong)} tensor(s) do not fit the stored model arguments)",
+        )
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise InputFileError(
+            path,
+            f"weights do not fit the stored model arguments (missing {missing[:3]}, unexpected {unexpected[:3]})",
+        )
+
+
 def load_model(
     path_or_run_dir: str | Path, which: str = "best", device: str | torch.device = "cpu", payload: dict | None = None
 ) -> LoadedModel:
@@ -133,12 +154,7 @@ def load_model(
     except (ConfigError, KeyError, TypeError) as exc:
         raise InputFileError(path, f"stored model config is invalid ({exc})") from None
     model = TridentNet(model_cfg)
-    missing, unexpected = model.load_state_dict(payload["model_state"], strict=False)
-    if missing or unexpected:
-        raise InputFileError(
-            path,
-            f"weights do not fit the stored model arguments (missing {missing[:3]}, unexpected {unexpected[:3]})",
-        )
+    load_model_state(model, payload.get("model_state"), path)
     model.to(device).eval()
     meta = dict(payload["meta"])
     meta["path"] = path

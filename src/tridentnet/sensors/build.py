@@ -31,12 +31,12 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.geometry.se2 import Pose2
 from tridentnet.geometry.se3 import SE3
 from tridentnet.io import atomic_write_bytes, atomic_write_json, read_format_json
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene.classes import colorize
 from tridentnet.scene.mapping import SemanticMapper
 from tridentnet.scene.semantic_map import SemanticMap
@@ -287,7 +287,9 @@ def map_drives(
     stats = ScanStats()
     cfg = pipeline_for(0).config
     frames = {d.drive_id: keyframes(d, cfg.min_travel_m, cfg.scan_stride) for d in drives}
-    bar = tqdm(total=int(sum(len(f) for f in frames.values())), desc="map build", unit="scan", disable=not progress)
+    bar = progress_bar(
+        total=int(sum(len(f) for f in frames.values())), desc="map build", unit="scan", disable=not progress
+    )
     for d in drives:
         mine = cached(d) if cached is not None else None
         if mine is None:

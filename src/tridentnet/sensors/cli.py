@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from tridentnet.cli_args import add_quiet, non_negative_int, positive_float, positive_int
 from tridentnet.errors import TridentnetError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``map``."""
     m = subparsers.add_parser(
         "map",
         help="build semantic maps from sensors (camera + LiDAR)",
@@ -27,9 +29,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--out", required=True, type=Path, metavar="MAP", help="map folder to write")
     b.add_argument("--drives", default=None, metavar="ID,ID", help="drives to map (default: all)")
     b.add_argument("--rig", type=Path, default=None, metavar="YAML", help="rig calibration (default: built-in)")
-    b.add_argument("--max-range", type=float, default=None, metavar="M", help="mapping range, metres (default 15)")
-    b.add_argument("--stride", type=int, default=1, metavar="N", help="scan at most every N-th frame (default 1)")
-    b.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    b.add_argument(
+        "--max-range", type=positive_float, default=None, metavar="M", help="mapping range, metres (default 15)"
+    )
+    b.add_argument(
+        "--stride", type=positive_int, default=1, metavar="N", help="scan at most every N-th frame (default 1)"
+    )
+    b.add_argument("--seed", type=non_negative_int, default=0, metavar="N", help="random seed (default 0)")
+    add_quiet(b)
     b.set_defaults(func=_build)
 
 

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import os
 import sys
+from pathlib import Path
+
+from tridentnet.cli_args import add_quiet
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``train --data DIR --out RUN``."""
     p = subparsers.add_parser(
         "train",
         help="train TridentNet on a dataset (also under torchrun --nproc_per_node=N)",
@@ -24,7 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="dataset folder (tridentnet dataset build); repeat to train on several worlds together: they are "
         "merged into RUN/data (tridentnet dataset merge; :train/:test put a whole dataset in one split)",
     )
-    p.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
+    p.add_argument(
+        "--out", required=True, type=Path, metavar="RUN", help="run folder to create (or to continue with --resume)"
+    )
     p.add_argument(
         "--config",
         default=None,
@@ -43,30 +53,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="continue RUN from checkpoints/last.pt with its stored config (plus --set overrides)",
     )
+    add_quiet(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    """``tridentnet train``: the JSON summary of the run on stdout (rank 0 only under torchrun)."""
+    from tridentnet.io import OutputLock
     from tridentnet.train.config import resolve_config
-    from tridentnet.train.loop import main
+    from tridentnet.train.loop import train_run
 
     if args.resume and args.config:
-        print(
-            "tridentnet train: --config is ignored with --resume (the run continues with its stored config.yaml, "
-            "plus any --set)",
-            file=sys.stderr,
-        )
+        log.warning("--config is ignored with --resume (the run continues with its stored config.yaml, plus any --set)")
     cfg = resolve_config(args.config, tuple(args.overrides))
-    data = args.data[0]
-    if len(args.data) > 1 or ":" in data and not os.path.isdir(data):
-        from pathlib import Path
+    # One writer per run folder; under torchrun rank 0 holds the lock for all ranks.
+    lock = OutputLock(args.out, "train") if int(os.environ.get("RANK", "0")) == 0 else contextlib.nullcontext()
+    with lock:
+        data = args.data[0]
+        if len(args.data) > 1 or ":" in data and not os.path.isdir(data):
+            from tridentnet.data.multi import merge_datasets, parse_source
 
-        from tridentnet.data.multi import merge_datasets, parse_source
-
-        data = str(Path(args.out) / "data")  # the merged split lives in the run folder
-        if not (args.resume and (Path(data) / "manifest.json").is_file()):
-            merge_datasets([parse_source(s) for s in args.data], data)
-    summary = main(cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides))
+            data = str(Path(args.out) / "data")  # the merged split lives in the run folder
+            if not (args.resume and (Path(data) / "manifest.json").is_file()):
+                merge_datasets([parse_source(s) for s in args.data], data)
+        summary = train_run(cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides))
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
         brief = {
             k: round(summary["val"][k], 4) for k in ("ade_full_m", "fde_m", "min_ade_k_m", "nll") if k in summary["val"]

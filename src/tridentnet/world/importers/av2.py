@@ -22,18 +22,18 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 from pyproj import Transformer
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.geometry.polyline import polyline_length_m
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.io import atomic_write_bytes
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene import classes
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
 from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
@@ -162,9 +162,27 @@ class Av2Log:
 
 def _xy(points: list[dict], where: Path) -> FloatArray:
     try:
-        return np.array([[float(p["x"]), float(p["y"])] for p in points], dtype=np.float64).reshape(-1, 2)
+        xy = np.array([[float(p["x"]), float(p["y"])] for p in points], dtype=np.float64).reshape(-1, 2)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputFileError(where, f"malformed point list in the vector map ({exc})") from exc
+    _check_city_xy(xy, where, "vector map point")
+    return xy
+
+
+#: the largest |x| or |y| of an AV2 city-frame coordinate we accept, metres (city frames span tens of km).
+MAX_CITY_M = 1_000_000.0
+
+
+def _check_city_xy(xy: FloatArray, where: Path, what: str, *extra: FloatArray) -> None:
+    """Refuse NaN, infinite or absurd (> 1000 km) city-frame values in ``xy`` (N, 2) and ``extra`` (N,)."""
+    bad = ~(np.abs(xy) <= MAX_CITY_M).all(axis=1)
+    for e in extra:
+        bad |= ~np.isfinite(e)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputFileError(
+            where, f"{what} {i}: ({xy[i, 0]:.6g}, {xy[i, 1]:.6g}) m is NaN, infinite or over {MAX_CITY_M:g} m"
+        )
 
 
 def read_map(path: Path) -> Av2Map:
@@ -242,7 +260,9 @@ def _read_sensor_log(folder: Path) -> Av2Log:
     ts = col["timestamp_ns"][order]
     t_s = (ts - ts[0]).astype(np.float64) * 1e-9
     xy = np.column_stack([col["tx_m"][order], col["ty_m"][order]])
-    yaw = yaw_from_quaternion(col["qw"][order], col["qx"][order], col["qy"][order], col["qz"][order])
+    quat = [col[c][order] for c in ("qw", "qx", "qy", "qz")]
+    _check_city_xy(xy, pose_path, "pose (sorted by time)", *quat)
+    yaw = yaw_from_quaternion(*quat)
     return Av2Log(folder.name, "sensor", folder, maps[0], city, [Av2Track("AV", t_s, xy, yaw)])
 
 
@@ -275,6 +295,7 @@ def _read_scenario(folder: Path, parquet_path: Path, tracks: str, min_track_m: f
     x = np.asarray(table.column("position_x").to_numpy(), dtype=np.float64)
     y = np.asarray(table.column("position_y").to_numpy(), dtype=np.float64)
     heading = np.asarray(table.column("heading").to_numpy(), dtype=np.float64)
+    _check_city_xy(np.column_stack([x, y]), parquet_path, "row", heading)
     out: list[Av2Track] = []
     for tid in sorted(set(track_id.tolist()), key=lambda t: (t != "AV", str(t))):
         sel = track_id == tid
@@ -282,7 +303,7 @@ def _read_scenario(folder: Path, parquet_path: Path, tracks: str, min_track_m: f
             continue
         o = np.argsort(step[sel], kind="stable")
         xy = np.column_stack([x[sel][o], y[sel][o]])
-        if tid != "AV" and float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) < min_track_m:
+        if tid != "AV" and polyline_length_m(xy) < min_track_m:
             continue
         out.append(Av2Track(str(tid), step[sel][o] * 0.1, xy, heading[sel][o]))
     scenario_id = parquet_path.stem.removeprefix("scenario_")
@@ -546,7 +567,7 @@ def import_av2(
         progress: show a progress bar.
     """
     if tracks not in ("ego", "all"):
-        raise TridentnetError(f"--tracks must be 'ego' or 'all', got {tracks!r}")
+        raise TridentnetError(f"tracks must be 'ego' or 'all', got {tracks!r}")
     osm_path = Path(osm) if osm is not None else None
     if osm_path is not None and not osm_path.is_file():
         raise InputFileError(osm_path, "OSM file not found")
@@ -554,7 +575,7 @@ def import_av2(
     areas = group_areas(logs)
     out = Path(out)
     results = []
-    bar = tqdm(total=len(logs), desc="av2 import", unit="log", file=sys.stderr, disable=not progress)
+    bar = progress_bar(total=len(logs), desc="av2 import", unit="log", disable=not progress)
     for name, city, city_logs in areas:
         rng = np.random.default_rng([seed, *name.encode()])
         vmap = Av2Map()
@@ -608,7 +629,7 @@ def import_av2(
         else:
             osm_xml = build_osm_xml(road_lines(vmap, frame), frame.projection, rng, source="tridentnet-av2")
         write_world(world_dir, manifest, canvas.to_semantic_map(), drives, osm_xml)
-        lengths = [float(np.sum(np.hypot(*np.diff(d.xy_m, axis=0).T))) for d in drives]
+        lengths = [polyline_length_m(d.xy_m) for d in drives]
         results.append(Av2ImportResult(city, world_dir, len(drives), lengths))
     bar.close()
     return results

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import sys
 import warnings
 from collections import Counter
 from dataclasses import dataclass, field
@@ -39,10 +38,11 @@ import numpy.typing as npt
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 from scipy.interpolate import Akima1DInterpolator
-from tqdm import tqdm
 
 from tridentnet.errors import InputFileError, TridentnetError
+from tridentnet.geometry.polyline import polyline_length_m
 from tridentnet.geometry.projection import LocalProjection
+from tridentnet.progress import progress as progress_bar
 from tridentnet.scene import classes
 from tridentnet.world import dynamics
 from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
@@ -313,10 +313,6 @@ def check_track(tr: AgentTrack) -> None:
         )
 
 
-def path_length_m(xy_m: FloatArray) -> float:
-    return float(np.sum(np.hypot(*np.diff(xy_m, axis=0).T))) if len(xy_m) > 1 else 0.0
-
-
 def is_parked(xy_m: FloatArray) -> bool:
     """True when every position lies within :data:`PARKED_RADIUS_M` of the mean position."""
     return bool(np.max(np.hypot(*(xy_m - xy_m.mean(axis=0)).T)) <= PARKED_RADIUS_M)
@@ -414,7 +410,7 @@ def track_to_drives(
         if sl.stop - sl.start < 2:
             continue
         t, xy_s, yaw_s, speed = resample_track(tr.t_s[sl], tr.xy_m[sl], tr.yaw_rad[sl])
-        length = path_length_m(xy_s)
+        length = polyline_length_m(xy_s)
         if t[-1] < min_drive_s or length < min_drive_m:
             if len(parts) > 1:
                 warnings.warn(
@@ -444,7 +440,7 @@ class TrackSelection:
 def select_tracks(tracks: list[AgentTrack], agents: str, min_track_m: float) -> TrackSelection:
     """The tracks that become drives (see the module docstring); ``agents`` is ``vehicles`` or ``ego``."""
     if agents not in ("vehicles", "ego"):
-        raise TridentnetError(f"--agents must be 'vehicles' or 'ego', got {agents!r}")
+        raise TridentnetError(f"agents must be 'vehicles' or 'ego', got {agents!r}")
     used, skipped = [], Counter()
     for tr in tracks:
         if agents == "ego" and not tr.is_ego:
@@ -453,7 +449,7 @@ def select_tracks(tracks: list[AgentTrack], agents: str, min_track_m: float) -> 
             skipped[f"type {tr.agent_type}"] += 1
         elif len(tr.t_s) < 2 or is_parked(tr.xy_m):
             skipped["parked"] += 1
-        elif not tr.is_ego and path_length_m(tr.xy_m) < min_track_m:
+        elif not tr.is_ego and polyline_length_m(tr.xy_m) < min_track_m:
             skipped[f"shorter than {min_track_m:g} m"] += 1
         else:
             used.append(tr)
@@ -599,7 +595,7 @@ def write_recording_world(
     frame = SourceFrame(rec.crs, 0.5 * (all_xy.min(axis=0) + all_xy.max(axis=0)), first)
     drives: list[DriveLog] = []
     start_times: dict[str, float] = {}
-    with tqdm(sel.used, desc=f"{rec.source} drives", unit="track", file=sys.stderr, disable=not progress) as bar:
+    with progress_bar(sel.used, desc=f"{rec.source} drives", unit="track", disable=not progress) as bar:
         for tr in bar:
             moved = AgentTrack(**{**tr.__dict__, "xy_m": rear_axle_xy_m(tr), "rear_axle": True})
             drives.extend(track_to_drives(moved, frame, rec.name, seed, start_times=start_times))
@@ -654,5 +650,5 @@ def write_recording_world(
     refuse_foreign_folder(out, WORLD_FORMAT_NAME)
     write_world(out, manifest, canvas.to_semantic_map(), drives, osm_xml)
     return RecordingImportResult(
-        rec.name, Path(out), len(drives), [path_length_m(d.xy_m) for d in drives], hours, mapped, dict(sel.skipped)
+        rec.name, Path(out), len(drives), [polyline_length_m(d.xy_m) for d in drives], hours, mapped, dict(sel.skipped)
     )
