@@ -104,7 +104,11 @@ def test_killed_build_is_refused_meanwhile_then_resumes_bit_equal(
         second = cli(_build_argv(fault_world, out, "--workers", "1"))  # a concurrent second build
         assert second.rc == 2 and "in use by dataset build" in second.error_line(), second
         _wait_for(out / ".staging", proc)
+        # Stop the build first, so that the signal lands mid-build however fast the machine is (a small world
+        # builds in about a second), then let it run into the signal.
+        proc.send_signal(signal.SIGSTOP)
         proc.send_signal(sig)
+        proc.send_signal(signal.SIGCONT)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:

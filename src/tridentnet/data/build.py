@@ -384,7 +384,14 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
                     bar.update(n)
             else:
                 ctx = multiprocessing.get_context("fork")
-                with ctx.Pool(n_workers, initializer=_worker_init) as pool:
+                # Ctrl-C while the workers are forked would land in the interpreter's after-fork hooks and print
+                # an "Exception ignored" traceback: hold SIGINT until the pool exists, then it interrupts cleanly.
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+                try:
+                    pool = ctx.Pool(n_workers, initializer=_worker_init)
+                finally:
+                    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+                with pool:
                     for _, n in pool.imap_unordered(_build_shard, todo):
                         bar.update(n)
         finally:
