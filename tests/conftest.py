@@ -80,3 +80,28 @@ def tiny_run(small_world, built_dataset, tmp_path_factory) -> TinyRun:
         argv += ["--set", s]
     assert main(argv) == 0
     return TinyRun(small_world, built_dataset, run)
+
+
+@pytest.fixture
+def logged_warnings(caplog):
+    """``with logged_warnings(r"pattern"):`` asserts that the block logs a warning (library code warns through the
+    ``tridentnet`` logger) matching ``pattern`` (any warning when None); ``logged_warnings(none=True)`` asserts
+    that it logs none."""
+    import contextlib
+    import logging
+    import re
+
+    @contextlib.contextmanager
+    def expect(pattern: str | None = None, none: bool = False):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="tridentnet"):
+            yield
+        messages = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+        if none:
+            assert messages == [], messages
+        elif pattern is None:
+            assert messages, "no warning was logged"
+        else:
+            assert any(re.search(pattern, m) for m in messages), messages
+
+    return expect

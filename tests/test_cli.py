@@ -135,11 +135,6 @@ def test_library_errors_do_not_name_cli_flags():
     assert offenders == []
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="evaluation/runner.py prints a warning to stderr (helper H1 owns it) and world/importers/{av2,commonroad,"
-    "recording}.py warn with warnings.warn (helpers H4/H6); the CLI logs both, but the library should log them itself",
-)
 def test_library_code_reports_through_logging_only():
     offenders = []
     for path, tree in _library_trees():

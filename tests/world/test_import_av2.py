@@ -18,7 +18,6 @@ from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.scene import classes
 from tridentnet.world.format import World
 from tridentnet.world.importers.av2 import (
-    ImportDataWarning,
     city_code,
     import_av2,
     mark_patterns,
@@ -149,14 +148,14 @@ def _copy_log(shared_data, tmp_path, name=PIT_LOG):
     return dst
 
 
-def test_pose_jump_splits_with_warning(shared_data, tmp_path):
+def test_pose_jump_splits_with_warning(shared_data, tmp_path, logged_warnings):
     log = _copy_log(shared_data, tmp_path)
     table = feather.read_table(log / "city_SE3_egovehicle.feather")
     cols = {k: np.asarray(table.column(k).to_numpy()) for k in table.column_names}
     t = (cols["timestamp_ns"] - cols["timestamp_ns"][0]) * 1e-9
     cols["tx_m"] = np.where(t > 8.0, cols["tx_m"] + 30.0, cols["tx_m"])
     feather.write_feather(pa.table(cols), log / "city_SE3_egovehicle.feather")
-    with pytest.warns(ImportDataWarning, match=r"t=8\.\d\d s"):
+    with logged_warnings(r"t=8\.\d\d s"):
         (res,) = import_av2(log, tmp_path / "w", progress=False)
     drives = World(res.path).drives()
     assert len(drives) == 2

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
-import warnings
 
 import numpy as np
 import pytest
@@ -15,7 +13,6 @@ from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.scene import classes
 from tridentnet.world.format import World
 from tridentnet.world.importers.commonroad import import_commonroad, measured_dt_s, read_window
-from tridentnet.world.importers.recording import ImportDataWarning
 
 LANE_W = 3.5
 CAR_L = 4.5
@@ -165,24 +162,17 @@ def test_windows_stitched_rear_axle_classes_and_raster(tmp_path):
     assert 0.7 * 126.4 < route.length_m < 1.5 * 126.4 + 20
 
 
-def test_declared_time_step_checked_against_the_data(tmp_path):
+def test_declared_time_step_checked_against_the_data(tmp_path, logged_warnings):
     car_windows(tmp_path / "cr", dt_data=0.2, dt_declared=0.1)
-    with pytest.warns(ImportDataWarning, match=r"REC_1_T-39\.xml: declares timeStepSize 0\.1 s but .* fit 0\.2 s"):
+    with logged_warnings(r"REC_1_T-39\.xml: declares timeStepSize 0\.1 s but .* fit 0\.2 s"):
         (res,) = import_commonroad([tmp_path / "cr"], tmp_path / "w", progress=False)
     (drive,) = World(res.path).drives()
     assert drive.t_s[-1] == pytest.approx(79 * 0.2) and World(res.path).manifest.extra["dt_from"] == "measured"
     np.testing.assert_allclose(drive.speed_mps[1:-1], 8.0, atol=1e-6)  # the stored velocity
-    with warnings_as_errors():
+    with logged_warnings(none=True):
         (res,) = import_commonroad([tmp_path / "cr"], tmp_path / "w2", dt_s=0.1, progress=False)
     assert World(res.path).drives()[0].t_s[-1] == pytest.approx(79 * 0.1)
     assert measured_dt_s(0.1, 5.02) == 0.5 and measured_dt_s(0.1, 1.0) == 0.1 and measured_dt_s(0.2, 2.5) == 0.5
-
-
-@contextlib.contextmanager
-def warnings_as_errors():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", ImportDataWarning)
-        yield
 
 
 def test_georeference_gives_true_latlon(tmp_path):
@@ -230,13 +220,11 @@ def test_bad_inputs_one_line_exit_2(tmp_path, capsys):
         import_commonroad([tmp_path / "missing.xml"], tmp_path / "m", progress=False)
 
 
-def test_real_sind_windows_time_step_and_stitching(shared_data, tmp_path):
+def test_real_sind_windows_time_step_and_stitching(shared_data, tmp_path, logged_warnings):
     """Three consecutive SinD windows: the declared 0.1 s is refused for the measured 0.5 s; tracks run on."""
     folder = shared_data("commonroad/SinD")
     files = [folder / f"CHN_SIND-7281_{w}.cr.xml" for w in ("1_T-75", "75_T-150", "150_T-225")]
-    with pytest.warns(
-        ImportDataWarning, match=r"CHN_SIND-7281_1_T-75\.cr\.xml: declares timeStepSize 0\.1 s .* fit 0\.5 s"
-    ):
+    with logged_warnings(r"CHN_SIND-7281_1_T-75\.cr\.xml: declares timeStepSize 0\.1 s .* fit 0\.5 s"):
         (res,) = import_commonroad(files, tmp_path / "w", progress=False)
     world = World(res.path)
     extra = world.manifest.extra
@@ -268,12 +256,12 @@ def test_real_mona_windows_georeferenced(shared_data, tmp_path):
     assert on.mean() > 0.97
 
 
-def test_real_sind_with_its_lanelet2_map(shared_data, tmp_path):
+def test_real_sind_with_its_lanelet2_map(shared_data, tmp_path, logged_warnings):
     """SinD's own Lanelet2 map (local x/y stored as lat/lon, UTM around (0, 0)) replaces the scenario's lanelets:
     crosswalks and painted lines come with it, in the same frame as the tracks."""
     folder = shared_data("commonroad/SinD")
     files = [folder / "CHN_SIND-7281_1_T-75.cr.xml"]
-    with pytest.warns(ImportDataWarning):
+    with logged_warnings():
         (res,) = import_commonroad(
             files, tmp_path / "w", lanelet2_map=folder / "sind_tianjin_lanelet2.osm", progress=False
         )

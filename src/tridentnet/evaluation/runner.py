@@ -11,7 +11,7 @@ image geometry: the dataset's :class:`~tridentnet.input_spec.InputSpec` (any siz
 
 from __future__ import annotations
 
-import sys
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +49,8 @@ from tridentnet.evaluation.robustness import (
 )
 from tridentnet.input_spec import InputSpec
 from tridentnet.progress import progress as progress_bar
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from tridentnet.data.store import DatasetReader, SplitView
@@ -379,10 +381,9 @@ def evaluate_run(
     loaded = load_run_model(run_dir, cfg.device, reader)
     selected_on_test = loaded.config.get("data", {}).get("val_split", "holdout") == "test"
     if selected_on_test and cfg.split == "test":
-        print(
-            f"evaluate: warning: {run_dir} chose its best checkpoint on the test split (data.val_split=test); "
-            "these test figures are optimistic",
-            file=sys.stderr,
+        log.warning(
+            "%s chose its best checkpoint on the test split (data.val_split=test); these test figures are optimistic",
+            run_dir,
         )
     if not cfg.title:
         cfg = replace(

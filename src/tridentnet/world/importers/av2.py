@@ -40,7 +40,6 @@ from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_fold
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
 from tridentnet.world.importers.recording import AgentTrack, track_to_drives
-from tridentnet.world.importers.recording import ImportDataWarning as ImportDataWarning  # re-exported
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -4,10 +4,7 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
-import warnings
-from collections.abc import Iterator
 from pathlib import Path
 
 from tridentnet.cli_args import add_quiet, non_negative_float, non_negative_int, positive_float, positive_int
@@ -151,22 +148,10 @@ def _print_recording_results(results: list, source: str) -> None:
 log = logging.getLogger(__name__)
 
 
-@contextlib.contextmanager
-def _warnings_to_log() -> Iterator[None]:
-    """The importers flag data problems with ``warnings.warn`` (ImportDataWarning); the CLI logs each one."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            yield
-        finally:
-            for w in caught:
-                log.warning("%s", w.message)
-
-
 def _run_av2(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.av2 import import_av2
 
-    with _warnings_to_log(), OutputLock(args.out, "world import av2"):
+    with OutputLock(args.out, "world import av2"):
         results = import_av2(
             args.path,
             args.out,
@@ -184,7 +169,7 @@ def _run_av2(args: argparse.Namespace) -> int:
 def _run_commonroad(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.commonroad import import_commonroad
 
-    with _warnings_to_log(), OutputLock(args.out, "world import commonroad"):
+    with OutputLock(args.out, "world import commonroad"):
         results = import_commonroad(
             args.paths,
             args.out,
@@ -201,7 +186,7 @@ def _run_commonroad(args: argparse.Namespace) -> int:
 def _run_interaction(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.interaction import import_interaction
 
-    with _warnings_to_log(), OutputLock(args.out, "world import interaction"):
+    with OutputLock(args.out, "world import interaction"):
         result = import_interaction(
             args.tracks, args.map, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
         )
@@ -212,7 +197,7 @@ def _run_interaction(args: argparse.Namespace) -> int:
 def _run_lanelet2(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.lanelet2 import import_lanelet2
 
-    with _warnings_to_log(), OutputLock(args.out, "world import lanelet2"):
+    with OutputLock(args.out, "world import lanelet2"):
         path, lengths = import_lanelet2(
             args.file, args.out, n_drives=args.drives, seed=args.seed, progress=not args.quiet
         )
@@ -226,7 +211,7 @@ def _run_lanelet2(args: argparse.Namespace) -> int:
 def _run_scenarionet(args: argparse.Namespace) -> int:
     from tridentnet.world.importers.scenarionet import import_scenarionet
 
-    with _warnings_to_log(), OutputLock(args.out, "world import scenarionet"):
+    with OutputLock(args.out, "world import scenarionet"):
         results = import_scenarionet(
             args.paths, args.out, agents=args.agents, min_track_m=args.min_track_m, seed=args.seed
         )

@@ -47,7 +47,6 @@ from tridentnet.progress import progress as progress_bar
 from tridentnet.world.importers.lanelet2 import load_lanelet2, to_recording_map, utm_origin_xy_from_latlon
 from tridentnet.world.importers.recording import (
     AgentTrack,
-    ImportDataWarning,
     MapLane,
     Recording,
     RecordingImportResult,
@@ -55,6 +54,8 @@ from tridentnet.world.importers.recording import (
     horizontal_crs,
     write_recording_world,
 )
+
+log = logging.getLogger(__name__)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -348,12 +349,17 @@ def read_recordings(paths: list[str | Path], dt_s: float | None = None, progress
             used, why = float(dt_s), "given"
         elif mismatch:
             used, why = float(measured), "measured"
-            warnings.warn(
-                f"{ws[0].path}: declares timeStepSize {decl:g} s but its positions and stored velocities fit "
-                f"{measured:g} s (finite-difference speed / stored speed = {ratio:.2f}, over the {len(ws)} window(s) "
-                f"of {name}); using {measured:g} s (a time step given to the import overrides it)",
-                ImportDataWarning,
-                stacklevel=2,
+            log.warning(
+                "%s: declares timeStepSize %g s but its positions and stored velocities fit %g s (finite-difference "
+                "speed / stored speed = %.2f, over the %d window(s) of %s); using %g s (a time step given to the "
+                "import overrides it)",
+                ws[0].path,
+                decl,
+                measured,
+                ratio,
+                len(ws),
+                name,
+                measured,
             )
         else:
             used, why = decl, "declared"

@@ -27,8 +27,8 @@ the same way for every source:
 from __future__ import annotations
 
 import hashlib
+import logging
 import re
-import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +50,7 @@ from tridentnet.world.format import DriveLog, WorldManifest, find_pose_jumps, re
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
 
+log = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
 
 #: Agent types that become drives with ``agents="vehicles"``.
@@ -80,11 +81,6 @@ DOUBLE_OFFSET_M = 0.15
 #: Lane surfaces, each painted as its class: ``road`` lanes are driven (road graph, drives), ``paved`` ones (bicycle
 #: lanes, shoulders) are road surface but not routed.
 SURFACES = {"road": classes.ROAD, "paved": classes.ROAD, "crosswalk": classes.CROSSWALK, "sidewalk": classes.SIDEWALK}
-
-
-class ImportDataWarning(UserWarning):
-    """Something in the input that the importer worked around (a track split at a pose jump, a time step that
-    does not fit the data)."""
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -338,18 +334,22 @@ def split_at_jumps(
 ) -> list[slice]:
     """Split a track where its poses jump: a time gap over ``max_gap_s``, a step faster than
     ``max_speed_mps`` (and over 0.5 m), or a turn faster than ``max_yaw_rate_rps`` (and over 0.5 rad).
-    Each split warns (:class:`ImportDataWarning`) naming the time. Returns slices of the kept parts."""
+    Each split is logged (a warning of the ``tridentnet`` logger) naming the time. Returns slices of the kept
+    parts."""
     n = len(t_s)
     if n < 2:
         return [slice(0, n)]
     jumps, dt, step, dyaw = find_pose_jumps(t_s, xy_m, yaw_rad, max_speed_mps, max_yaw_rate_rps)
     cuts = np.union1d(jumps, np.flatnonzero(dt > max_gap_s)).astype(np.int64)
     for i in cuts:
-        warnings.warn(
-            f"{name}: pose jumps {step[i]:.1f} m / {np.degrees(dyaw[i]):.0f}° in {dt[i]:.3f} s between "
-            f"t={t_s[i]:.2f} s and t={t_s[i + 1]:.2f} s; the drive is split there",
-            ImportDataWarning,
-            stacklevel=2,
+        log.warning(
+            "%s: pose jumps %.1f m / %.0f° in %.3f s between t=%.2f s and t=%.2f s; the drive is split there",
+            name,
+            step[i],
+            np.degrees(dyaw[i]),
+            dt[i],
+            t_s[i],
+            t_s[i + 1],
         )
     bounds = [0, *(cuts + 1).tolist(), n]
     return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
@@ -413,10 +413,8 @@ def track_to_drives(
         length = polyline_length_m(xy_s)
         if t[-1] < min_drive_s or length < min_drive_m:
             if len(parts) > 1:
-                warnings.warn(
-                    f"{label}: part {k} ({t[-1]:.1f} s, {length:.1f} m) is too short for a drive and is dropped",
-                    ImportDataWarning,
-                    stacklevel=2,
+                log.warning(
+                    "%s: part %d (%.1f s, %.1f m) is too short for a drive and is dropped", label, k, t[-1], length
                 )
             continue
         xy = frame.to_local(xy_s)
