@@ -39,7 +39,7 @@ from tridentnet.world.format import FORMAT_NAME as WORLD_FORMAT_NAME
 from tridentnet.world.format import DriveLog, WorldManifest, refuse_foreign_folder, write_world
 from tridentnet.world.importers.osm_export import build_osm_xml, centre_line, lane_graph_lines
 from tridentnet.world.importers.raster import MapCanvas, offset_polyline
-from tridentnet.world.importers.recording import AgentTrack, track_to_drives
+from tridentnet.world.importers.recording import AgentTrack, group_into_areas, track_to_drives
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -507,21 +507,7 @@ def group_areas(logs: list[Av2Log]) -> list[tuple[str, str, list[Av2Log]]]:
         for log in city_logs:
             pts = np.concatenate([read_map(log.map_path).all_points_city(), *[t.xy_city for t in log.tracks]])
             boxes.append((pts.min(axis=0), pts.max(axis=0)))
-        group = list(range(len(city_logs)))
-        changed = True
-        while changed:
-            changed = False
-            for i in range(len(boxes)):
-                for j in range(i + 1, len(boxes)):
-                    gap = np.maximum(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1])
-                    if group[i] != group[j] and np.all(gap < AREA_LINK_M):
-                        old, new = max(group[i], group[j]), min(group[i], group[j])
-                        group = [new if g == old else g for g in group]
-                        changed = True
-        members: dict[int, list[int]] = {}
-        for i, g in enumerate(group):
-            members.setdefault(g, []).append(i)
-        ordered = sorted(members.values(), key=lambda idx: min(boxes[i][0][0] for i in idx))
+        ordered = group_into_areas(boxes, AREA_LINK_M)
         for k, idx in enumerate(ordered, start=1):
             name = city if len(ordered) == 1 else f"{city}-{k}"
             out.append((name, city, [city_logs[i] for i in idx]))

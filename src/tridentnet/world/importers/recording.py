@@ -650,3 +650,31 @@ def write_recording_world(
     return RecordingImportResult(
         rec.name, Path(out), len(drives), [polyline_length_m(d.xy_m) for d in drives], hours, mapped, dict(sel.skipped)
     )
+
+
+def group_into_areas(boxes: list[tuple[FloatArray, FloatArray]], link_m: float) -> list[list[int]]:
+    """Group axis-aligned boxes into areas: two boxes whose gap is under ``link_m`` on both axes share an area,
+    and so, transitively, do their neighbours.
+
+    Args:
+        boxes: (min_xy (2,), max_xy (2,)) per item, metres in one frame.
+        link_m: the largest gap (metres) that still joins two boxes.
+
+    Returns:
+        The items' indices per area, areas ordered west to east (by their boxes' least x).
+    """
+    group = list(range(len(boxes)))
+    changed = True
+    while changed:
+        changed = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                gap = np.maximum(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1])
+                if group[i] != group[j] and np.all(gap < link_m):
+                    old, new = max(group[i], group[j]), min(group[i], group[j])
+                    group = [new if g == old else g for g in group]
+                    changed = True
+    members: dict[int, list[int]] = {}
+    for i, g in enumerate(group):
+        members.setdefault(g, []).append(i)
+    return sorted(members.values(), key=lambda idx: min(boxes[i][0][0] for i in idx))

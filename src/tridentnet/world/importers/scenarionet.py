@@ -50,6 +50,7 @@ from tridentnet.world.importers.recording import (
     Recording,
     RecordingImportResult,
     RecordingMap,
+    group_into_areas,
     safe_id,
     write_recording_world,
 )
@@ -472,21 +473,7 @@ def group_areas(scenarios: list[Scenario]) -> list[tuple[str, list[Scenario]]]:
         for sc in scs:
             pts = np.concatenate([sc.map.all_points(), *[t.xy_m[t.valid] for t in sc.tracks.values()]])
             boxes.append((pts.min(axis=0), pts.max(axis=0)))
-        group = list(range(len(scs)))
-        changed = True
-        while changed:
-            changed = False
-            for i in range(len(scs)):
-                for j in range(i + 1, len(scs)):
-                    gap = np.maximum(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1])
-                    if group[i] != group[j] and np.all(gap < AREA_LINK_M):
-                        old, new = max(group[i], group[j]), min(group[i], group[j])
-                        group = [new if g == old else g for g in group]
-                        changed = True
-        members: dict[int, list[int]] = {}
-        for i, g in enumerate(group):
-            members.setdefault(g, []).append(i)
-        ordered = sorted(members.values(), key=lambda idx: min(boxes[i][0][0] for i in idx))
+        ordered = group_into_areas(boxes, AREA_LINK_M)
         for k, idx in enumerate(ordered, start=1):
             out.append((loc if len(ordered) == 1 else f"{loc}-{k}", [scs[i] for i in idx]))
     return out
