@@ -82,7 +82,15 @@ def test_a_stale_lock_is_taken_over(tmp_path, cli):
 
 def _popen_build(world: Path, out: Path, workers: int) -> subprocess.Popen:
     argv = [sys.executable, "-m", "tridentnet", *map(str, _build_argv(world, out, "--workers", str(workers)))]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The child starts with Ctrl-C's default action whatever the test runner's (an xdist worker may ignore SIGINT,
+    # and an ignored signal stays ignored across exec, so Python would never raise KeyboardInterrupt).
+    return subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
 
 
 def _wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
