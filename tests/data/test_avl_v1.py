@@ -126,3 +126,25 @@ def test_bad_pose_shape(tmp_path, shape, capsys):
     (tmp_path / "v1" / "sequences.json").write_text(json.dumps({"sequences": [{"name": "s0"}]}))
     assert main(["dataset", "import", str(tmp_path / "v1"), "--format", "avl-v1", "--out", str(tmp_path / "o")]) == 2
     assert "expected shape (N, 7)" in capsys.readouterr().err
+
+
+def test_export_of_a_merged_dataset_reads_each_source_shard(built_dataset, tmp_path):
+    """A merged dataset keeps its shards in the sources (``shard_paths``): the export must read them there."""
+    from tridentnet.data.multi import merge_datasets
+
+    merged = tmp_path / "merged"
+    merge_datasets([(built_dataset, "keep")], merged)
+    assert not (merged / "shards").exists() or not any((merged / "shards").iterdir())
+    v1 = tmp_path / "v1"
+    assert main(["dataset", "export", str(merged), "--format", "avl-v1", "--out", str(v1), "--quiet"]) == 0
+    index = json.loads((v1 / "sequences.json").read_text())
+    reader = DatasetReader(merged)
+    assert sorted(s["name"] for s in index["sequences"]) == sorted(
+        d["id"] for d in reader.manifest["drives"] if d["split"] is not None
+    )
+    first = index["sequences"][0]
+    source_id = first["name"].split("__")[-1]
+    np.testing.assert_array_equal(
+        np.load(v1 / first["name"] / "speed.npy"),
+        np.load(built_dataset / "shards" / source_id / "drive.npz")["speed_mps"],
+    )

@@ -157,7 +157,7 @@ def _export_locked(reader: DatasetReader, out: Path, progress: bool) -> Path:
         for split in ("train", "test"):
             view = reader.split(split)
             for shard in view._shards:
-                sdir = reader.root / "shards" / shard.drive_id
+                sdir = reader.shard_dir(shard.drive_id)
                 try:
                     with np.load(sdir / "drive.npz", allow_pickle=False) as z:
                         xy, yaw, speed = z["xy_m"], z["yaw_rad"], z["speed_mps"]

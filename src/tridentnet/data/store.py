@@ -260,9 +260,13 @@ class DatasetReader:
         """The sizes, resolutions and layouts of this dataset's inputs (``manifest["input_spec"]``)."""
         return self._input_spec
 
+    def shard_dir(self, drive_id: str) -> Path:
+        """The folder of a drive's shard: ``shards/<id>``, or where a merged dataset (:mod:`tridentnet.data.multi`)
+        says it is (``manifest["shard_paths"]``, relative to this dataset)."""
+        return self.root / self.manifest.get("shard_paths", {}).get(drive_id, f"shards/{drive_id}")
+
     def _open_shard(self, drive_id: str) -> _Shard:
-        # a merged dataset (tridentnet.data.multi) says where each drive's shard is
-        sdir = self.root / self.manifest.get("shard_paths", {}).get(drive_id, f"shards/{drive_id}")
+        sdir = self.shard_dir(drive_id)
         files = shard_files_of(sdir)
         for f in files:
             if not (sdir / f).is_file():
