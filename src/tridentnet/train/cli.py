@@ -53,6 +53,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="continue RUN from checkpoints/last.pt with its stored config (plus --set overrides)",
     )
+    p.add_argument(
+        "--init-from",
+        type=Path,
+        default=None,
+        metavar="RUN|CKPT",
+        help="fine-tune: start from this run's best checkpoint (or this checkpoint file): its weights and model "
+        "arguments, a fresh optimizer and schedule from the config",
+    )
     add_quiet(p)
     p.set_defaults(func=run)
 
@@ -76,7 +84,9 @@ def run(args: argparse.Namespace) -> int:
             data = str(Path(args.out) / "data")  # the merged split lives in the run folder
             if not (args.resume and (Path(data) / "manifest.json").is_file()):
                 merge_datasets([parse_source(s) for s in args.data], data)
-        summary = train_run(cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides))
+        summary = train_run(
+            cfg, data, args.out, resume=args.resume, overrides=tuple(args.overrides), init_from=args.init_from
+        )
     if summary.get("val") and int(os.environ.get("RANK", "0")) == 0:  # under torchrun, rank 0 speaks
         brief = {
             k: round(summary["val"][k], 4) for k in ("ade_full_m", "fde_m", "min_ade_k_m", "nll") if k in summary["val"]

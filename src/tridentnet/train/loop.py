@@ -31,7 +31,7 @@ from tridentnet.config import apply_overrides, dump_yaml, from_dict
 from tridentnet.data.store import DatasetReader
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.metrics import half_horizon
-from tridentnet.io import atomic_write_json
+from tridentnet.io import atomic_write_json, sha256_file
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
 from tridentnet.progress import progress
@@ -321,6 +321,42 @@ def resume_from(
     return cfg, stored
 
 
+def init_from_checkpoint(
+    path: str | Path, cfg: TrainConfig, reader: DatasetReader, data_dir: Path, overrides: tuple[str, ...] = ()
+) -> tuple[TrainConfig, dict[str, Any]]:
+    """Read the checkpoint a fine-tuning run starts from (its weights; a fresh optimizer and schedule).
+
+    The run takes the checkpoint's model arguments (its weights fit only them); the rest of ``cfg`` (epochs,
+    learning rate, loss, data) is the new run's.
+
+    Args:
+        path: a checkpoint file or a run folder (its ``checkpoints/best.pt``).
+        cfg: the new run's resolved configuration.
+        reader: the dataset to fine-tune on (its horizon, spacing and input spec must match the checkpoint's).
+        data_dir: that dataset's folder (for error messages).
+        overrides: the run's ``key=value`` settings: a ``model.*`` one that differs from the checkpoint is refused.
+
+    Returns:
+        (``cfg`` with the checkpoint's model section, the checkpoint as read by ``read_checkpoint``).
+
+    Raises:
+        TridentnetError: a missing or unreadable checkpoint, one trained on data of another layout, or a
+            ``model.*`` override its weights do not fit.
+    """
+    stored = read_checkpoint(path)
+    meta = {**stored["meta"], "path": stored["path"]}
+    check_compatible(meta, reader.horizon, reader.spacing_m, reader.input_spec, str(data_dir))
+    model_cfg = from_dict(TrainConfig, stored["config"]).model
+    wanted = apply_overrides(replace(cfg, model=model_cfg), tuple(o for o in overrides if o.startswith("model.")))
+    if wanted.model != model_cfg:
+        changed = [k for k, v in vars(wanted.model).items() if v != getattr(model_cfg, k)]
+        raise TridentnetError(
+            f"{stored['path']}: cannot fine-tune with model.{changed[0]} changed: its weights are for the stored "
+            "model arguments (drop the model.* setting)"
+        )
+    return replace(cfg, model=model_cfg), stored
+
+
 def restore_training_state(
     stored: dict[str, Any], model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, scaler
 ) -> tuple[int, int, list[dict[str, Any]], float]:
@@ -374,6 +410,7 @@ def train_run(
     resume: bool = False,
     overrides: tuple[str, ...] = (),
     epochs_this_run: int | None = None,
+    init_from: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train a model on the dataset ``data_dir`` into the run folder ``out_dir``.
 
@@ -381,6 +418,8 @@ def train_run(
     (``overrides`` are applied on top, e.g. more epochs) and ends where an uninterrupted run would.
     ``epochs_this_run`` ends this invocation early after that many epochs (the schedule still spans
     ``train.epochs``), as a time-limited job or a kill would; resuming continues it.
+    ``init_from`` (a checkpoint or run folder) fine-tunes: the new run starts from its weights and model
+    arguments, with a fresh optimizer and schedule; a resumed run continues from its own ``last.pt`` instead.
 
     Returns:
         The summary: final and best validation metrics, epochs run, paths.
@@ -394,6 +433,9 @@ def train_run(
         cfg, stored = resume_from(last_path, overrides, reader, data_dir)
     elif last_path.exists():
         raise TridentnetError(f"{out_dir}: already holds a run; resume it or choose another run folder")
+    init = None
+    if init_from is not None and stored is None:
+        cfg, init = init_from_checkpoint(init_from, cfg, reader, data_dir, overrides)
     cfg = _prepare_config(cfg, reader, data_dir)
 
     ctx = init_distributed(cfg.train.device)
@@ -424,6 +466,8 @@ def train_run(
     start_epoch, step, best_ade = 0, 0, math.inf
     if stored is not None:
         start_epoch, step, history, best_ade = restore_training_state(stored, model, optimizer, scheduler, scaler)
+    elif init is not None:
+        load_model_state(model, init["model_state"], init["path"])
     if ctx.distributed:
         model = nn.parallel.DistributedDataParallel(
             model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None
@@ -453,6 +497,10 @@ def train_run(
         "input_spec": reader.input_spec.to_dict(),
         "data_dir": str(data_dir),
     }
+    if init is not None:
+        meta_base["init_from"] = {"path": init["path"], "sha256": sha256_file(Path(init["path"]))}
+    elif stored is not None and "init_from" in stored["meta"]:
+        meta_base["init_from"] = stored["meta"]["init_from"]
 
     stop_at = cfg.train.epochs
     for epoch in range(start_epoch, cfg.train.epochs):
