@@ -84,16 +84,55 @@ def test_report_tables(layout, tmp_path):
         "route_following": {"ade_full_m": 2.0, "ade_half_m": 1.0, "fde_m": 4.0, "mde_m": 4.0},
         "constant_heading": {"ade_full_m": 4.0, "ade_half_m": 1.0, "fde_m": 8.0, "mde_m": 8.0},
     }
-    ours = {"test": m, "test-MONA-West": m}
-    path = write_report(tmp_path, "h10s3", split, ours, {}, {"train": 1.0}, ["a note"])
+    m["multimodality"] = {"min_ade_at_6_m": 0.5, "min_fde_at_6_m": 1.0, "miss_rate_at_6": 0.25}
+    m["per_manoeuvre"] = {"straight": {"n_samples": 10, "ade_full_m": 1.0, "fde_m": 2.0}}
+    ft = {**m, "ade_full_m": 0.9}
+    results = {"h10s3": {"trained on the real training recordings": {"test": m, "test-MONA-West": m},
+                         "fine-tuned": {"test": ft, "test-MONA-West": ft}}}  # fmt: skip
+    path = write_report(tmp_path, {"h10s3": split}, results, {"train": 1.0}, ["a note"])
     text = path.read_text()
     assert "| TridentNet-H10S3, trained on the real training recordings | 1.000 | 0.500 | 2.000 | 2.100 |" in text
+    assert "| TridentNet-H10S3, fine-tuned | 0.900 | 0.500 | 2.000 | 2.100 |" in text
     assert "| TridentNet-H10S3, UC San Diego data (paper) | 1.056 | 0.337 | 2.448 | 2.495 |" in text
     assert "- ADE_FULL: 1.000 m, 50% below route following (2.000 m)." in text
     assert "- FDE: 2.000 m, 75% below constant heading (8.000 m)." in text
+    assert "| trained on the real training recordings | 1.000 | 0.500 | 1.000 | 25.0 % |" in text
+    assert "| straight | 10 | 1.000 | – | 2.000 | – |" in text
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    assert metrics["results"]["test-MONA-West"]["constant_heading"]["fde_m"] == 8.0
-    assert np.isclose(metrics["results"]["test"]["model"]["ade_full_m"], 1.0)
+    res = metrics["presets"]["h10s3"]["results"]
+    assert res["test-MONA-West"]["constant_heading"]["fde_m"] == 8.0
+    assert np.isclose(res["test"]["models"]["fine-tuned"]["ade_full_m"], 0.9)
+    assert res["test"]["models"]["fine-tuned"]["multimodality"]["miss_rate_at_6"] == 0.25
+
+
+def test_benchmark_end_to_end(layout, tiny_run, tmp_path):
+    """Every step on the stand-in worlds with a tiny budget: trained, fine-tuned (from the session's tiny run as the
+    campus model) and zero-shot rows, figures; a second call redoes nothing."""
+    out = tmp_path / "real"
+    shutil.copytree(layout, out)
+    (tmp_path / "shared").mkdir()  # the other sources are absent: their imports fail, noted in the report
+    tiny = ("train.epochs=1", "train.max_steps_per_epoch=2", "train.batch_size=8", "data.max_val_samples=16")
+    kwargs = dict(frame_stride=5, campus_run=tiny_run.run, presets=("h10s3",), eval_max_samples=24)
+    report = run_benchmark(out, tmp_path / "shared", tiny, finetune_epochs=1, **kwargs)
+    text = report.read_text()
+    for label in ("trained on the real training recordings", "synthetic campus pre-training + real fine-tuning",
+                  "synthetic campus only (zero-shot)"):  # fmt: skip
+        assert f"| TridentNet-H10S3, {label} |" in text
+    assert "world sind not imported" in text and "![figure6](figures/figure6.png)" in text
+    metrics = json.loads((out / "metrics.json").read_text())
+    overall = metrics["presets"]["h10s3"]["results"]["test"]
+    assert len(overall["models"]) == 3
+    test_n = DatasetReader(out / "data" / "h10s3" / "test").manifest["n_test"]
+    west_n = DatasetReader(out / "data" / "h10s3" / "test-mona-west").manifest["n_test"]
+    assert overall["n_samples"] == min(24, west_n) + min(24, test_n - west_n)  # each source capped at 24
+    from tridentnet.model.checkpoint import read_checkpoint
+
+    ft = read_checkpoint(out / "run-finetune")
+    assert ft["meta"]["init_from"]["path"] == read_checkpoint(tiny_run.run)["path"]
+    assert ft["config"]["train"]["epochs"] == 1 and ft["config"]["train"]["max_steps_per_epoch"] == 2
+    stamp = (out / "run" / "checkpoints" / "last.pt").stat().st_mtime_ns
+    run_benchmark(out, tmp_path / "shared", tiny, finetune_epochs=1, **kwargs)
+    assert (out / "run" / "checkpoints" / "last.pt").stat().st_mtime_ns == stamp
 
 
 def test_pooled_is_the_sample_weighted_mean():

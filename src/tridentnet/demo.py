@@ -11,7 +11,7 @@ import argparse
 import json
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from tridentnet.cli_args import add_quiet, non_negative_int
@@ -251,6 +251,18 @@ probability, the rear axle in the red box; the global plan beside it.
     path = out / "report.md"
     atomic_write_text(path, text)
     return path
+
+
+def train_campus_model(out_dir: str | Path, seed: int = 0, overrides: tuple[str, ...] = ()) -> Path:
+    """The demo's first three steps into ``out_dir`` (``world/``, ``dataset/``, ``run/``; each resumed or
+    reused): a model trained on the synthetic campus with the demo's configuration plus ``overrides`` (e.g.
+    ``train.threads=1``). Returns the run folder. ``tridentnet benchmark real`` pre-trains with it."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = replace(DemoPlan.make(False, seed), train_overrides=tuple(overrides))
+    data_dir = _dataset(out, _world(out, plan), plan)
+    _train(out, data_dir, plan)
+    return out / "run"
 
 
 def run_demo(out_dir: str | Path, quick: bool = False, seed: int = 0) -> Path:
