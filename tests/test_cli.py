@@ -223,3 +223,26 @@ def _library_strings():
         for node in ast.walk(tree):
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
                 yield path, node.lineno, node.value
+
+
+def test_a_nested_call_leaves_the_callers_logging(tmp_path, monkeypatch, capsys):
+    """``benchmark real`` runs other commands in-process: its own log lines after them must still show."""
+    import logging
+
+    from tridentnet import benchmark_real
+    from tridentnet.cli import main
+
+    log = logging.getLogger("tridentnet.benchmark_real")
+
+    def fake_benchmark(*args, **kwargs):
+        log.info("before the nested command")
+        assert main(["dataset", "info", str(tmp_path / "missing"), "--quiet"]) == 2
+        log.info("after the nested command")
+
+    monkeypatch.setattr(benchmark_real, "run_benchmark", fake_benchmark)
+    assert main(["benchmark", "real", "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert "before the nested command" in err and "after the nested command" in err
+    assert logging.getLogger("tridentnet").handlers == [] or all(
+        not getattr(h, "_tridentnet_cli", False) for h in logging.getLogger("tridentnet").handlers
+    )

@@ -109,6 +109,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    logger = logging.getLogger("tridentnet")
+    # a nested call (benchmark real runs other commands in-process) restores its caller's logging when done
+    before = (list(logger.handlers), logger.level, logger.propagate, progress.is_silenced())
     handler = configure_logging(quiet=bool(getattr(args, "quiet", False)))
     try:
         return int(args.func(args) or 0)
@@ -123,11 +126,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("tridentnet: interrupted", file=sys.stderr)
         return 130
     finally:  # leave the process as it was (main is also called in-process, by tests and scripts)
-        logger = logging.getLogger("tridentnet")
         logger.removeHandler(handler)
-        logger.setLevel(logging.NOTSET)
-        logger.propagate = True
-        progress.silence(False)
+        for h in before[0]:
+            if h not in logger.handlers:
+                logger.addHandler(h)
+        logger.setLevel(before[1])
+        logger.propagate = before[2]
+        progress.silence(before[3])
 
 
 if __name__ == "__main__":

@@ -31,6 +31,11 @@ def silence(quiet: bool) -> None:
     _silenced = bool(quiet)
 
 
+def is_silenced() -> bool:
+    """Whether :func:`silence` made every bar silent."""
+    return _silenced
+
+
 def stderr_is_terminal() -> bool:
     """True when stderr is an interactive terminal (where a redrawn bar belongs)."""
     try:
