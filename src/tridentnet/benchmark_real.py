@@ -354,7 +354,7 @@ def pooled(docs: list[dict]) -> dict:
     if all("multimodality" in d for d in docs):
         keys = set.intersection(*(set(d["multimodality"]) for d in docs))
         out["multimodality"] = {k: mean(lambda d, k=k: d["multimodality"][k]) for k in sorted(keys)}
-    manoeuvres = sorted({m for d in docs for m in d.get("per_manoeuvre", {})})
+    manoeuvres = list(dict.fromkeys(m for d in docs for m in d.get("per_manoeuvre", {})))  # the evaluation's order
     out["per_manoeuvre"] = {}
     for man in manoeuvres:
         rows = [d.get("per_manoeuvre", {}).get(man, {}) for d in docs]
