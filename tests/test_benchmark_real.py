@@ -133,6 +133,7 @@ def test_benchmark_end_to_end(layout, tiny_run, tmp_path):
     stamp = (out / "run" / "checkpoints" / "last.pt").stat().st_mtime_ns
     run_benchmark(out, tmp_path / "shared", tiny, finetune_epochs=1, **kwargs)
     assert (out / "run" / "checkpoints" / "last.pt").stat().st_mtime_ns == stamp
+    assert "- total: " in report.read_text() and (out / "timing.json").is_file()
 
 
 def test_pooled_is_the_sample_weighted_mean():

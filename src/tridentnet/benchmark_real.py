@@ -469,6 +469,7 @@ def write_report(
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figures] + [""]
     lines += ["## Notes", "", *[f"- {n}" for n in notes], "", "## Time per step (s)", ""]
     lines += [f"- {k}: {v:.0f}" for k, v in seconds.items()]
+    lines += [f"- total: {sum(seconds.values()):.0f} (summed over every invocation into this folder: `timing.json`)"]
     atomic_write_json(out / "metrics.json", metrics)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
@@ -561,7 +562,9 @@ def run_benchmark(
         raise TridentnetError(f"presets: {', '.join(presets)}: choose from {', '.join(PAPER)}, h10s3 among them")
     out.mkdir(parents=True, exist_ok=True)
     overrides = (*TRAIN_BUDGET, *overrides)
-    seconds: dict[str, float] = {}
+    # wall-clock seconds per step, summed over every invocation (a resumed run adds what it still had to do)
+    timing = out / "timing.json"
+    seconds: dict[str, float] = json.loads(timing.read_text()) if timing.is_file() else {}
     notes: list[str] = []
 
     def timed(step: str, fn, *args, **kwargs):
@@ -570,6 +573,7 @@ def run_benchmark(
             return fn(*args, **kwargs)
         finally:
             seconds[step] = seconds.get(step, 0.0) + time.perf_counter() - t
+            atomic_write_json(timing, seconds)
 
     for world, why in timed("import", import_worlds, out, shared).items():
         notes.append(f"world {world} not imported: {why}")
