@@ -2,19 +2,18 @@
 
 A query point is snapped to the nearest drivable road segment by perpendicular projection (a KD-tree over
 ≤ 10 m pieces of every segment finds the candidates). The route runs from the start projection to the goal
-projection: the partial edge after the start, whole edges found by a compiled Dijkstra
-(``scipy.sparse.csgraph.dijkstra``, first bounded to 1.5 × the straight-line distance + 300 m, so it stops
-expanding well before the whole graph on most queries) from the start edge's head node, and the partial edge
-before the goal. (Measured against rustworkx's and igraph's goal-stopping searches in ``docs/global-plan.md``: the
-bounded compiled search is faster on all but sub-300 m routes.) A projection within :data:`NODE_SNAP_M` of a
-graph node may also leave (start) or be reached (goal) through that node's other edges, at the cost of the
-distance to the node.
+projection: the partial edge after the start, whole edges found by networkit's compiled bidirectional Dijkstra
+(which stops where its forward and backward frontiers meet, instead of settling every node nearer than the goal)
+from a virtual source joined to the start edges' head nodes to a virtual target joined from the goal edges' tail
+nodes, and the partial edge before the goal. A projection within :data:`NODE_SNAP_M` of a graph node may also
+leave (start) or be reached (goal) through that node's other edges, at the cost of the distance to the node.
 
 No U-turn right after the start: from a start on edge u→v the route may not turn straight back along the twin
 v→u of that road piece at v (and, symmetrically, may not reach a goal on u'→v' by arriving at u' through the
 twin v'→u'), unless that node is a dead end, or the goal cannot be reached otherwise. Each query blocks those
-one or two entries by overriding their cost (restored afterwards); the graph is never rebuilt. If the goal is
-unreachable under these rules the search is repeated without them, so a reachable goal is always routed.
+one or two entries by overriding their cost in the search graph (restored afterwards); the graph is never
+rebuilt. If the goal is unreachable under these rules the search is repeated without them, so a reachable goal is
+always routed.
 """
 
 from __future__ import annotations
@@ -22,9 +21,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import networkit as nk
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
@@ -42,9 +41,8 @@ _HEADING_PREFERENCE_M = 20.0
 #: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
 #: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
 NODE_SNAP_M = 1.0
-#: The first search is bounded to this many times the straight-line distance plus this many metres (a compiled
-#: Dijkstra that stops expanding there); only if the goal lies beyond, an unbounded search follows.
-_FIRST_LIMIT_FACTOR, _FIRST_LIMIT_M = 1.5, 300.0
+#: networkit reports an unreachable target at the largest double; any distance beyond this is "unreachable".
+_UNREACHABLE_M = 1e300
 
 
 @dataclass(frozen=True)
@@ -170,7 +168,7 @@ class Router:
     """Snaps points to the drivable graph and finds shortest routes between them.
 
     Args:
-        graph: the road graph (its CSR matrix and a KD-tree over its segments are built once, here).
+        graph: the road graph (its search graph and a KD-tree over its segments are built once, here).
         snap_radius_m: a start or goal farther than this from every drivable road is refused.
         no_uturn_at_ends: block the U-turn right after the start and right before the goal (see the module
             docstring); False gives the plain shortest route between the snapped points.
@@ -183,11 +181,10 @@ class Router:
         self.snap_radius_m = float(snap_radius_m)
         self.no_uturn_at_ends = bool(no_uturn_at_ends)
         csr, self._csr_edge = graph.csr()
-        self._csr = csr.copy()  # our own: per-query cost overrides never touch the graph's cached matrix
         n = graph.n_nodes
         self._n = n
-        indptr = self._csr.indptr.astype(np.int64)
-        indices = self._csr.indices.astype(np.int64)
+        indptr = csr.indptr.astype(np.int64)
+        indices = csr.indices.astype(np.int64)
         rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
         keys = rows * n + indices  # CSR entries are sorted by (row, column): keys are sorted
         self._csr_key_sorted, self._csr_edge_sorted = keys, self._csr_edge
@@ -198,6 +195,10 @@ class Router:
         self._in_edges = np.argsort(graph.edge_to, kind="stable")
         self._in_ptr = np.searchsorted(graph.edge_to[self._in_edges], np.arange(n + 1))
         self._in_degree = np.bincount(indices, minlength=n)
+        # the search graph: the CSR entries, plus a virtual source (n) and target (n + 1) for the queries
+        self._nk = nk.Graph(n + 2, weighted=True, directed=True)
+        if len(indices):
+            self._nk.addEdges((csr.data.astype(np.float64), (rows.astype(np.uint64), indices.astype(np.uint64))))
         self._build_uturn_tables(keys)
         self._build_segment_index()
 
@@ -381,13 +382,12 @@ class Router:
     def route_between(self, start: Snap, goal: Snap) -> Route:
         """Shortest route between two snapped points (see :meth:`snap`), without a U-turn right after the start.
 
-        Dijkstra runs on the precomputed CSR matrix from the head node v of each start option u→v (one, or two on
-        a two-way road without a heading, more at a junction: see :meth:`_with_node_options`), first bounded by a
-        distance limit (1.5 × the straight-line distance + 300 m), then unbounded if the goal was not reached. For
-        the search the twin v→u of each start edge is blocked (unless v has no other way out), and so is the twin
-        v'→u' of each goal edge u'→v' (unless u' has no other way in). If the goal is then unreachable, the search
-        is repeated with U-turns allowed and every way out of a node near the start, so a goal reachable in the
-        graph is never reported unreachable.
+        One bidirectional Dijkstra (see :meth:`_search`) from the head node v of every start option u→v (one, or
+        two on a two-way road without a heading, more at a junction: see :meth:`_with_node_options`) to the tail
+        node of every goal option. For the search the twin v→u of each start edge is blocked (unless v has no
+        other way out), and so is the twin v'→u' of each goal edge u'→v' (unless u' has no other way in). If the
+        goal is then unreachable, the search is repeated with U-turns allowed and every way out of a node near the
+        start, so a goal reachable in the graph is never reported unreachable.
         """
         goal = self._with_node_options(goal, "goal")
         ruled = self._with_node_options(start, "start")
@@ -423,68 +423,106 @@ class Router:
     def _search(
         self, start: Snap, goal: Snap, blocked_start: list[int], blocked_goal: list[int]
     ) -> tuple[list[int], float, float, float] | None:
-        """The best (edges, s_first_m, s_last_m, length_m) with ``blocked_*`` edges unusable; None: unreachable."""
+        """The best (edges, s_first_m, s_last_m, length_m) with ``blocked_*`` edges unusable; None: unreachable.
+
+        The search is networkit's compiled bidirectional Dijkstra, which stops where its two frontiers meet, from
+        a virtual source node (joined to the head of each start option by an edge of the rest of that option's
+        edge) to a virtual target node (joined from the tail of each goal option by an edge of the goal's arc
+        position on it); those few edges are added for the query and removed afterwards.
+        """
         g = self.graph
-        heads = np.array([g.edge_to[o.edge] for o in start.options], dtype=np.int64)
-        offsets = np.array([g.edge_length_m[o.edge] - o.s_m for o in start.options])
-        tails = np.array([g.edge_from[o.edge] for o in goal.options], dtype=np.int64)
-        s_goal = np.array([o.s_m for o in goal.options])
-        straight_m = float(np.hypot(*(goal.xy_m - start.xy_m)))
         # The start twin can be only a path's first hop (it leaves a source) and the goal twin only its last (it
-        # enters a goal tail), so blocking their CSR entries for the whole search blocks exactly those U-turns.
-        # A parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
-        data = self._csr.data
-        saved: list[tuple[int, float]] = []
+        # enters a goal tail), so blocking their entries for the whole search blocks exactly those U-turns. A
+        # parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
+        nkg = self._nk
+        saved: list[tuple[int, int, float]] = []
         replaced: dict[int, int] = {}
         for e in (*blocked_start, *blocked_goal):
             pos = int(self._csr_pos_of_edge[e])
             if pos >= 0 and pos not in replaced:
-                saved.append((pos, float(data[pos])))
-                data[pos] = self._alt_cost_m[pos]
+                u, v = int(g.edge_from[e]), int(g.edge_to[e])
+                saved.append((u, v, float(nkg.weight(u, v))))
+                if math.isfinite(self._alt_cost_m[pos]):
+                    nkg.setWeight(u, v, float(self._alt_cost_m[pos]))
+                else:
+                    nkg.removeEdge(u, v)
                 replaced[pos] = int(self._alt_edge[pos])
-        best_cost, best = math.inf, None
-        pred = None
         try:
-            for limit in (_FIRST_LIMIT_FACTOR * straight_m + _FIRST_LIMIT_M, math.inf):
-                dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
-                # total[i, j]: start option i → goal option j through the graph
-                total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
-                for i, sopt in enumerate(start.options):
-                    for j, gopt in enumerate(goal.options):
-                        # onto the start edge's own twin at its head: the U-turn itself, without a graph hop
-                        if gopt.edge in blocked_start and int(g.edge_twin[sopt.edge]) == gopt.edge:
-                            total[i, j] = math.inf
-                i, j = np.unravel_index(int(np.argmin(total)), total.shape)
-                best_cost, best = float(total[i, j]), ("graph", int(i), int(j))
-                if math.isfinite(best_cost) and best_cost - offsets.min() <= limit:
-                    break
+            best_cost, best = math.inf, None
+            for i, sopt in enumerate(start.options):
+                for j, gopt in enumerate(goal.options):
+                    if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9 and gopt.s_m - sopt.s_m < best_cost:
+                        best_cost, best = max(0.0, gopt.s_m - sopt.s_m), ([gopt.edge], i, j)
+            # a start option whose head is the tail of the goal on its own twin may not turn there (the U-turn
+            # itself, without a graph hop): such an option is searched on its own, without that goal entry
+            uturn_at_head = [
+                any(gopt.edge in blocked_start and int(g.edge_twin[sopt.edge]) == gopt.edge for gopt in goal.options)
+                for sopt in start.options
+            ]
+            groups = [[i] for i, bad in enumerate(uturn_at_head) if bad]
+            groups += [[i for i, bad in enumerate(uturn_at_head) if not bad]]
+            for group in groups:
+                alone = len(group) == 1 and uturn_at_head[group[0]]
+                found = self._bidirectional(start, goal, group, alone, replaced)
+                if found is not None and found[0] < best_cost:
+                    best_cost, best = found
         finally:
-            for pos, value in saved:
-                data[pos] = value
-        for i, sopt in enumerate(start.options):
-            for j, gopt in enumerate(goal.options):
-                if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9 and gopt.s_m - sopt.s_m < best_cost:
-                    best_cost, best = max(0.0, gopt.s_m - sopt.s_m), ("same", i, j)
-        if best is None or not math.isfinite(best_cost):
+            for u, v, w in saved:
+                if nkg.hasEdge(u, v):
+                    nkg.setWeight(u, v, w)
+                else:
+                    nkg.addEdge(u, v, w)
+        if best is None:
             return None
-        kind, i, j = best
-        sopt, gopt = start.options[i], goal.options[j]
-        if kind == "same":
-            return [gopt.edge], sopt.s_m, gopt.s_m, best_cost
-        assert pred is not None
-        row = pred[i]
-        node, head = int(tails[j]), int(heads[i])
-        nodes = [node]
-        while node != head:
-            node = int(row[node])
-            nodes.append(node)
-        hops = np.asarray(nodes[::-1], dtype=np.int64)
-        pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * self._n + hops[1:])
+        edges, i, j = best
+        return edges, start.options[i].s_m, goal.options[j].s_m, best_cost
+
+    def _bidirectional(
+        self, start: Snap, goal: Snap, group: list[int], no_uturn_goal: bool, replaced: dict[int, int]
+    ) -> tuple[float, tuple[list[int], int, int]] | None:
+        """The shortest (length_m, (edges, i, j)) from the start options ``group`` to any goal option (with
+        ``no_uturn_goal``, not to the goal option on the twin of the group's one start edge)."""
+        if not group:
+            return None
+        g, nkg, n = self.graph, self._nk, self._n
+        src, dst = n, n + 1
+        sources: dict[int, tuple[float, int]] = {}
+        for i in group:
+            o = start.options[i]
+            node, cost = int(g.edge_to[o.edge]), float(g.edge_length_m[o.edge] - o.s_m)
+            if node not in sources or cost < sources[node][0]:
+                sources[node] = (cost, i)
+        targets: dict[int, tuple[float, int]] = {}
+        for j, o in enumerate(goal.options):
+            node = int(g.edge_from[o.edge])
+            if no_uturn_goal and int(g.edge_twin[start.options[group[0]].edge]) == o.edge:
+                continue
+            if node not in targets or o.s_m < targets[node][0]:
+                targets[node] = (o.s_m, j)
+        for node, (cost, _) in sources.items():
+            nkg.addEdge(src, node, cost)
+        for node, (cost, _) in targets.items():
+            nkg.addEdge(node, dst, cost)
+        try:
+            search = nk.distance.BidirectionalDijkstra(nkg, src, dst, True)
+            search.run()
+            dist = float(search.getDistance())
+            path = search.getPath() if dist < _UNREACHABLE_M else []
+        finally:
+            for node in sources:
+                nkg.removeEdge(src, node)
+            for node in targets:
+                nkg.removeEdge(node, dst)
+        if not path:
+            return None
+        i, j = sources[path[0]][1], targets[path[-1]][1]
+        hops = np.asarray(path, dtype=np.int64)
+        pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * n + hops[1:])
         mid = self._csr_edge_sorted[pos]
         for k, p in enumerate(pos.tolist()):
             if p in replaced:
                 mid[k] = replaced[p]
-        return [sopt.edge, *mid.tolist(), gopt.edge], sopt.s_m, gopt.s_m, best_cost
+        return dist, ([start.options[i].edge, *mid.tolist(), goal.options[j].edge], i, j)
 
     def _assemble(
         self, edges: list[int], s_first: float, s_last: float, start: Snap, goal: Snap, length_m: float
