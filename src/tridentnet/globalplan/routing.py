@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import networkit as nk
 import numpy as np
 import numpy.typing as npt
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
@@ -41,6 +42,14 @@ _HEADING_PREFERENCE_M = 20.0
 #: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
 #: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
 NODE_SNAP_M = 1.0
+#: Graphs with at least this many nodes are searched by A* with landmark (ALT) bounds instead of the
+#: bidirectional Dijkstra: on a city-scale graph the bounds steer the search straight to the goal, while on a town
+#: the per-query bound vector costs more than it saves.
+ALT_MIN_NODES = 20_000
+#: Number of ALT landmarks.
+ALT_LANDMARKS = 8
+#: Stored for a landmark distance that does not exist (unreachable): far beyond any road distance, but finite.
+_FAR_M = 1e9
 #: networkit reports an unreachable target at the largest double; any distance beyond this is "unreachable".
 _UNREACHABLE_M = 1e300
 
@@ -172,11 +181,17 @@ class Router:
         snap_radius_m: a start or goal farther than this from every drivable road is refused.
         no_uturn_at_ends: block the U-turn right after the start and right before the goal (see the module
             docstring); False gives the plain shortest route between the snapped points.
+        search: "bidirectional" (networkit's bidirectional Dijkstra), "alt" (A* with landmark bounds, built here)
+            or "auto": "alt" on graphs of at least :data:`ALT_MIN_NODES` nodes. Both give the same routes.
     """
 
-    def __init__(self, graph: RoadGraph, snap_radius_m: float = 50.0, no_uturn_at_ends: bool = True) -> None:
+    def __init__(
+        self, graph: RoadGraph, snap_radius_m: float = 50.0, no_uturn_at_ends: bool = True, search: str = "auto"
+    ) -> None:
         if snap_radius_m <= 0:
             raise TridentnetError(f"snap radius must be positive, got {snap_radius_m}")
+        if search not in ("auto", "bidirectional", "alt"):
+            raise TridentnetError(f"route search must be auto, bidirectional or alt, got {search!r}")
         self.graph = graph
         self.snap_radius_m = float(snap_radius_m)
         self.no_uturn_at_ends = bool(no_uturn_at_ends)
@@ -201,6 +216,43 @@ class Router:
             self._nk.addEdges((csr.data.astype(np.float64), (rows.astype(np.uint64), indices.astype(np.uint64))))
         self._build_uturn_tables(keys)
         self._build_segment_index()
+        self._landmark_from_m: FloatArray | None = None
+        self._landmark_to_m: FloatArray | None = None
+        if search == "alt" or (search == "auto" and n >= ALT_MIN_NODES):
+            self._build_landmarks(csr)
+
+    def _build_landmarks(self, csr) -> None:
+        """Distances from and to :data:`ALT_LANDMARKS` landmarks, spread over the largest strongly connected
+        component by farthest-point selection in the plane (two compiled Dijkstras per landmark, forward on the
+        graph and backward on its transpose); unreachable is stored as :data:`_FAR_M`."""
+        xy = self.graph.node_xy_m
+        _, labels = connected_components(csr, directed=True, connection="strong")
+        pool = np.flatnonzero(labels == np.argmax(np.bincount(labels)))
+        gap_m = np.hypot(*(xy[pool] - xy[pool].mean(axis=0)).T)
+        chosen: list[int] = []
+        for _ in range(min(ALT_LANDMARKS, len(pool))):
+            k = int(np.argmax(gap_m))
+            chosen.append(int(pool[k]))
+            gap_m = np.minimum(gap_m, np.hypot(*(xy[pool] - xy[pool[k]]).T))
+        frm = dijkstra(csr, directed=True, indices=chosen)
+        to = dijkstra(csr.T.tocsr(), directed=True, indices=chosen)
+        self._landmark_from_m = np.where(np.isfinite(frm), frm, _FAR_M)
+        self._landmark_to_m = np.where(np.isfinite(to), to, _FAR_M)
+
+    def _landmark_bound_m(self, tails: list[int]) -> list[float]:
+        """(n + 2,) lower bounds (metres) of every search node's distance to the nearest of ``tails`` (ALT:
+        by the triangle inequality through each landmark ℓ, d(x, t) ≥ d(x, ℓ) − d(t, ℓ) and ≥ d(ℓ, t) − d(ℓ, x));
+        consistent, so A* settles each node once. 0 for the virtual nodes."""
+        assert self._landmark_from_m is not None and self._landmark_to_m is not None
+        to_tail = self._landmark_to_m[:, tails].max(axis=1)
+        from_tail = self._landmark_from_m[:, tails].min(axis=1)
+        bound = np.zeros(self._n)
+        for k in range(len(to_tail)):
+            np.maximum(bound, self._landmark_to_m[k] - to_tail[k], out=bound)
+            np.maximum(bound, from_tail[k] - self._landmark_from_m[k], out=bound)
+        out = bound.tolist()
+        out += [0.0, 0.0]
+        return out
 
     def _build_uturn_tables(self, keys: npt.NDArray[np.int64]) -> None:
         """Per edge, the CSR entry it stands for (-1: a shorter parallel edge does); per CSR entry, the next
@@ -463,7 +515,7 @@ class Router:
             groups += [[i for i, bad in enumerate(uturn_at_head) if not bad]]
             for group in groups:
                 alone = len(group) == 1 and uturn_at_head[group[0]]
-                found = self._bidirectional(start, goal, group, alone, replaced)
+                found = self._shortest(start, goal, group, alone, replaced)
                 if found is not None and found[0] < best_cost:
                     best_cost, best = found
         finally:
@@ -477,7 +529,7 @@ class Router:
         edges, i, j = best
         return edges, start.options[i].s_m, goal.options[j].s_m, best_cost
 
-    def _bidirectional(
+    def _shortest(
         self, start: Snap, goal: Snap, group: list[int], no_uturn_goal: bool, replaced: dict[int, int]
     ) -> tuple[float, tuple[list[int], int, int]] | None:
         """The shortest (length_m, (edges, i, j)) from the start options ``group`` to any goal option (with
@@ -504,7 +556,10 @@ class Router:
         for node, (cost, _) in targets.items():
             nkg.addEdge(node, dst, cost)
         try:
-            search = nk.distance.BidirectionalDijkstra(nkg, src, dst, True)
+            if self._landmark_from_m is None:
+                search = nk.distance.BidirectionalDijkstra(nkg, src, dst, True)
+            else:
+                search = nk.distance.AStar(nkg, self._landmark_bound_m(list(targets)), src, dst, True)
             search.run()
             dist = float(search.getDistance())
             path = search.getPath() if dist < _UNREACHABLE_M else []
