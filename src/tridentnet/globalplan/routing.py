@@ -39,6 +39,8 @@ _INDEX_PIECE_M = 10.0
 #: With a heading, a road whose allowed direction agrees with it is preferred over a nearer one that does
 #: not, if it is at most this much farther (metres) and inside the snap radius (e.g. dual carriageways).
 _HEADING_PREFERENCE_M = 20.0
+#: A snap asks the KD-tree for this many nearest piece midpoints (once; again only if all lie within reach).
+_SNAP_K = 24
 #: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
 #: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
 NODE_SNAP_M = 1.0
@@ -286,7 +288,8 @@ class Router:
         k = np.arange(npieces.sum()) - np.repeat(np.cumsum(npieces) - npieces, npieces)
         t_mid = (k + 0.5) / npieces[seg_of_piece]
         mids = a[seg_of_piece] + t_mid[:, None] * (b - a)[seg_of_piece]
-        self._seg_a, self._seg_b, self._seg_edge, self._seg_s0 = a, b, seg_edge, s0
+        self._seg_a, self._seg_ab, self._seg_edge, self._seg_s0 = a, b - a, seg_edge, s0
+        self._seg_inv_len2 = 1.0 / np.maximum(np.einsum("ij,ij->i", b - a, b - a), 1e-18)
         self._piece_seg = seg_of_piece
         self._piece_half_m = float((length / npieces).max() / 2.0) if len(length) else 0.0
         self._tree = cKDTree(mids)
@@ -296,16 +299,23 @@ class Router:
         lat, lon = self.graph.projection.to_latlon(xy_m)
         return f"{what} ({lat:.6f}, {lon:.6f})"
 
-    def _candidates(self, p: FloatArray, radius_m: float) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
-        """Segments that may lie within ``radius_m`` of p: (segment ids, distances, t along segment)."""
-        pieces = self._tree.query_ball_point(p, radius_m + self._piece_half_m + 1e-6)
-        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)]) if len(pieces) else np.zeros(0, int)
-        a, b = self._seg_a[segs], self._seg_b[segs]
-        ab = b - a
-        len2 = np.einsum("ij,ij->i", ab, ab)
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(len2, 1e-18), 0.0, 1.0)
-        foot = a + t[:, None] * ab
-        d = np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1])
+    def _candidates(
+        self, p: FloatArray, radius_m: float, near: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
+    ) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
+        """Segments that may lie within ``radius_m`` of p: (segment ids, distances, t along segment).
+
+        ``near``: the (distances, piece ids) of p's nearest piece midpoints, sorted; when they reach past the
+        search radius they hold every candidate and the KD-tree is not asked again."""
+        reach = radius_m + self._piece_half_m + 1e-6
+        if near is not None and (near[0][-1] > reach or len(near[0]) == len(self._piece_seg)):
+            pieces = near[1][near[0] <= reach]
+        else:
+            pieces = np.asarray(self._tree.query_ball_point(p, reach), dtype=np.int64)
+        segs = np.unique(self._piece_seg[pieces])
+        a, ab = self._seg_a[segs], self._seg_ab[segs]
+        ax, ay = p[0] - a[:, 0], p[1] - a[:, 1]
+        t = np.minimum(np.maximum((ax * ab[:, 0] + ay * ab[:, 1]) * self._seg_inv_len2[segs], 0.0), 1.0)
+        d = np.hypot(ax - t * ab[:, 0], ay - t * ab[:, 1])
         return segs, d, t
 
     def snap(self, xy_m: npt.ArrayLike, yaw_rad: float | None = None, what: str = "point") -> Snap:
@@ -325,9 +335,11 @@ class Router:
             raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
         # The nearest piece midpoint lies on a segment, so the nearest segment is within that distance; the
         # heading preference looks a little farther.
-        d_mid = float(self._tree.query(p)[0])
+        near_m, near_piece = self._tree.query(p, k=min(_SNAP_K, len(self._piece_seg)))
+        near = (np.atleast_1d(near_m), np.atleast_1d(near_piece).astype(np.int64))
+        d_mid = float(near[0][0])
         reach = min(self.snap_radius_m, d_mid + (_HEADING_PREFERENCE_M if yaw_rad is not None else 0.0))
-        segs, d, t = self._candidates(p, max(reach, 0.0))
+        segs, d, t = self._candidates(p, max(reach, 0.0), near)
         inside = d <= self.snap_radius_m
         if not inside.any():
             _, d_all, _ = self._candidates(p, d_mid)
@@ -338,7 +350,7 @@ class Router:
         segs, d, t = segs[inside], d[inside], t[inside]
         edge = self._seg_edge[segs]
         twin = self.graph.edge_twin[edge]
-        direction = self._seg_b[segs] - self._seg_a[segs]
+        direction = self._seg_ab[segs]
         if yaw_rad is not None:
             heading = np.array([math.cos(yaw_rad), math.sin(yaw_rad)])
             agree = direction @ heading
@@ -604,9 +616,7 @@ class Router:
         step = np.hypot(*(xy[1:] - xy[:-1]).T)
         keep = np.ones(len(xy), dtype=bool)
         keep[1:] = step >= 1e-9
-        merged = np.zeros(int(keep.sum()), dtype=np.uint8)
-        np.bitwise_or.at(merged, np.cumsum(keep) - 1, flags)
-        xy, flags = xy[keep], merged
+        xy, flags = xy[keep], np.bitwise_or.reduceat(flags, np.flatnonzero(keep))  # keep[0] is always True
         cum = arc_length_m(xy)
         return Route(
             length_m=float(length_m),
