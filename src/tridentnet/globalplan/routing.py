@@ -28,7 +28,6 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
-from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan.road_graph import RoadGraph
 
@@ -39,8 +38,8 @@ _INDEX_PIECE_M = 10.0
 #: With a heading, a road whose allowed direction agrees with it is preferred over a nearer one that does
 #: not, if it is at most this much farther (metres) and inside the snap radius (e.g. dual carriageways).
 _HEADING_PREFERENCE_M = 20.0
-#: A snap asks the KD-tree for this many nearest piece midpoints (once; again only if all lie within reach).
-_SNAP_K = 24
+#: A snap first looks for segments within this many metres (then, only if the nearest lies farther, wider).
+_SNAP_FIRST_RADIUS_M = 30.0
 #: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
 #: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
 NODE_SNAP_M = 1.0
@@ -220,7 +219,9 @@ class Router:
         self._build_segment_index()
         self._landmark_from_m: FloatArray | None = None
         self._landmark_to_m: FloatArray | None = None
-        if search == "alt" or (search == "auto" and n >= ALT_MIN_NODES):
+        #: the search in use: "alt" or "bidirectional"
+        self.search = "alt" if search == "alt" or (search == "auto" and n >= ALT_MIN_NODES) else "bidirectional"
+        if self.search == "alt":
             self._build_landmarks(csr)
 
     def _build_landmarks(self, csr) -> None:
@@ -299,19 +300,11 @@ class Router:
         lat, lon = self.graph.projection.to_latlon(xy_m)
         return f"{what} ({lat:.6f}, {lon:.6f})"
 
-    def _candidates(
-        self, p: FloatArray, radius_m: float, near: tuple[FloatArray, npt.NDArray[np.int64]] | None = None
-    ) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
-        """Segments that may lie within ``radius_m`` of p: (segment ids, distances, t along segment).
-
-        ``near``: the (distances, piece ids) of p's nearest piece midpoints, sorted; when they reach past the
-        search radius they hold every candidate and the KD-tree is not asked again."""
-        reach = radius_m + self._piece_half_m + 1e-6
-        if near is not None and (near[0][-1] > reach or len(near[0]) == len(self._piece_seg)):
-            pieces = near[1][near[0] <= reach]
-        else:
-            pieces = np.asarray(self._tree.query_ball_point(p, reach), dtype=np.int64)
-        segs = np.unique(self._piece_seg[pieces])
+    def _candidates(self, p: FloatArray, radius_m: float) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
+        """Segments that may lie within ``radius_m`` of p (all that do, and perhaps a few more): (segment ids,
+        distances, t along segment)."""
+        pieces = self._tree.query_ball_point(p, radius_m + self._piece_half_m + 1e-6)
+        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)])
         a, ab = self._seg_a[segs], self._seg_ab[segs]
         ax, ay = p[0] - a[:, 0], p[1] - a[:, 1]
         t = np.minimum(np.maximum((ax * ab[:, 0] + ay * ab[:, 1]) * self._seg_inv_len2[segs], 0.0), 1.0)
@@ -335,14 +328,19 @@ class Router:
             raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
         # The nearest piece midpoint lies on a segment, so the nearest segment is within that distance; the
         # heading preference looks a little farther.
-        near_m, near_piece = self._tree.query(p, k=min(_SNAP_K, len(self._piece_seg)))
-        near = (np.atleast_1d(near_m), np.atleast_1d(near_piece).astype(np.int64))
-        d_mid = float(near[0][0])
-        reach = min(self.snap_radius_m, d_mid + (_HEADING_PREFERENCE_M if yaw_rad is not None else 0.0))
-        segs, d, t = self._candidates(p, max(reach, 0.0), near)
+        # Every segment within the nearest one's distance (+ the heading preference) must be a candidate: search
+        # a small ball first and widen it only when that reach lies beyond it.
+        prefer_m = _HEADING_PREFERENCE_M if yaw_rad is not None else 0.0
+        radius_m = min(self.snap_radius_m, _SNAP_FIRST_RADIUS_M)
+        while True:
+            segs, d, t = self._candidates(p, radius_m)
+            reach = min(self.snap_radius_m, (float(d.min()) if len(d) else math.inf) + prefer_m)
+            if reach <= radius_m or radius_m >= self.snap_radius_m:
+                break
+            radius_m = min(self.snap_radius_m, max(reach, 4.0 * radius_m))
         inside = d <= self.snap_radius_m
         if not inside.any():
-            _, d_all, _ = self._candidates(p, d_mid)
+            _, d_all, _ = self._candidates(p, float(self._tree.query(p)[0]))
             raise TridentnetError(
                 f"{self._point_name(what, p)}: no drivable road within {self.snap_radius_m:g} m "
                 f"(nearest {float(d_all.min()):.1f} m)"
@@ -613,11 +611,12 @@ class Router:
         xy = np.concatenate(xy_parts)
         flags = np.concatenate(flag_parts)
         # drop zero-length steps (a projection that falls on a node), keeping the node's id and flags
-        step = np.hypot(*(xy[1:] - xy[:-1]).T)
+        step = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
         keep = np.ones(len(xy), dtype=bool)
         keep[1:] = step >= 1e-9
         xy, flags = xy[keep], np.bitwise_or.reduceat(flags, np.flatnonzero(keep))  # keep[0] is always True
-        cum = arc_length_m(xy)
+        cum = np.zeros(len(xy))
+        np.cumsum(step[keep[1:]], out=cum[1:])
         return Route(
             length_m=float(length_m),
             osm_node_ids=ids.tolist(),
