@@ -1,5 +1,7 @@
-"""City-scale road graphs: load + graph build, peak memory, the cached graph's load and cross-region route queries
-on generated regional extracts of three sizes (up to more than a million OSM nodes).
+"""City-scale road graphs: load + graph build, peak memory, the cached graph's load, the router build and
+cross-region route queries (A* with landmarks, the bidirectional Dijkstra on the same pairs, and the previous
+release's one-source scipy Dijkstra) on generated regional extracts of three sizes (up to more than a million OSM
+nodes).
 
 The extract is a generated street grid (jittered junctions ~120 m apart, gently curved streets with a shape node
 every ~12 m as in real OSM, a few one-ways and missing blocks, residential and secondary roads) written as an
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import resource
 import subprocess
 import sys
@@ -27,6 +30,8 @@ SIDES = (120, 170, 245)
 BLOCK_M = 120.0
 SHAPE_STEP_M = 12.0
 N_QUERIES = 200
+#: the previous release's search is timed on this many of the pairs
+N_BASELINE = 50
 
 
 def write_grid_extract(path: Path, side: int, seed: int = 0) -> int:
@@ -77,6 +82,8 @@ def write_grid_extract(path: Path, side: int, seed: int = 0) -> int:
 
 def measure_one(path: Path, cache_dir: Path) -> dict:
     """Runs in a subprocess: parse + build, cache write, cached load, router build, cross-region queries."""
+    from scipy.sparse.csgraph import dijkstra
+
     from tridentnet.errors import TridentnetError
     from tridentnet.globalplan import Router, load_road_graph
 
@@ -88,32 +95,56 @@ def measure_one(path: Path, cache_dir: Path) -> dict:
     t0 = time.perf_counter()
     cached = load_road_graph(path, cache=cache_dir)
     cached_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    router = Router(cached)
-    router_s = time.perf_counter() - t0
+    routers, router_s = {}, {}
+    for search in ("alt", "bidirectional"):
+        t0 = time.perf_counter()
+        routers[search] = Router(cached, search=search)
+        router_s[search] = time.perf_counter() - t0
     rng = np.random.default_rng(1)
     lo, hi = graph.node_xy_m.min(0), graph.node_xy_m.max(0)
     span = hi - lo
-    times, lengths = [], []
-    while len(times) < N_QUERIES:
+    pairs, lengths = [], []
+    while len(pairs) < N_QUERIES:
         # cross-region: start in one quarter of the extract, goal in the opposite one
         s = lo + span * rng.uniform(0.0, 0.25, 2)
         g = hi - span * rng.uniform(0.0, 0.25, 2)
         try:
-            t0 = time.perf_counter()
-            r = router.route(s, g)
-            times.append((time.perf_counter() - t0) * 1e3)
-            lengths.append(r.length_m)
+            lengths.append(routers["alt"].route(s, g).length_m)
         except TridentnetError:
             continue
+        pairs.append((s, g))
+    times: dict[str, list[float]] = {"alt": [], "bidirectional": []}
+    for search, router in routers.items():
+        for (s, g), length in zip(pairs, lengths, strict=True):
+            t0 = time.perf_counter()
+            r = router.route(s, g)
+            times[search].append((time.perf_counter() - t0) * 1e3)
+            assert abs(r.length_m - length) < 1e-6, (search, r.length_m, length)  # both searches: same routes
+    # the previous release's search: a one-source scipy Dijkstra over the graph from the start edge's head
+    csr, _ = cached.csr()
+    scipy_ms = []
+    for s, g in pairs[:N_BASELINE]:
+        r = routers["alt"].route(s, g)
+        head = int(cached.edge_to[r.edges[0]])
+        t0 = time.perf_counter()
+        dijkstra(csr, directed=True, indices=[head], return_predecessors=True)
+        scipy_ms.append((time.perf_counter() - t0) * 1e3)
     return {
         "graph": graph.stats(),
         "load_build_s": build_s,
         "cached_load_s": cached_s,
-        "router_build_s": router_s,
+        "router_build_s": router_s["alt"],
+        "router_build_without_landmarks_s": router_s["bidirectional"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "peak_rss_after_build_mb": rss_after_build,
-        "cross_region_route": {**summary_ms(np.asarray(times)), "mean_length_km": float(np.mean(lengths)) / 1000},
+        "cross_region_route": {
+            **summary_ms(np.asarray(times["alt"])),
+            "search": "alt",
+            "mean_length_km": float(np.mean(lengths)) / 1000,
+        },
+        "cross_region_route_bidirectional": summary_ms(np.asarray(times["bidirectional"])),
+        "baseline_scipy_one_source_dijkstra_search_only": summary_ms(np.asarray(scipy_ms)),
+        "load_average_at_end": list(os.getloadavg()),
     }
 
 
@@ -139,14 +170,16 @@ def main() -> int:
             print(
                 f"{n_osm:>9,} OSM nodes: build {fig['load_build_s']:.2f} s, peak {fig['peak_rss_mb']:.0f} MB, "
                 f"cached {fig['cached_load_s']:.2f} s, route p50/p99 {fig['cross_region_route']['median_ms']:.1f}/"
-                f"{fig['cross_region_route']['p99_ms']:.1f} ms",
+                f"{fig['cross_region_route']['p99_ms']:.1f} ms (bidirectional "
+                f"{fig['cross_region_route_bidirectional']['median_ms']:.1f}/"
+                f"{fig['cross_region_route_bidirectional']['p99_ms']:.1f}), router {fig['router_build_s']:.2f} s",
                 file=sys.stderr,
             )
             sizes.append(fig)
     n = np.array([s["osm_nodes"] for s in sizes], dtype=float)
     growth = {
         key: float(np.polyfit(np.log(n), np.log([s[key] for s in sizes]), 1)[0])
-        for key in ("load_build_s", "peak_rss_mb", "cached_load_s")
+        for key in ("load_build_s", "peak_rss_mb", "cached_load_s", "router_build_s")
     }
     write_result(
         "cityscale",
