@@ -291,6 +291,8 @@ class Router:
         mids = a[seg_of_piece] + t_mid[:, None] * (b - a)[seg_of_piece]
         self._seg_a, self._seg_ab, self._seg_edge, self._seg_s0 = a, b - a, seg_edge, s0
         self._seg_inv_len2 = 1.0 / np.maximum(np.einsum("ij,ij->i", b - a, b - a), 1e-18)
+        self._seg_len = np.hypot(*(b - a).T)
+        self._seg_twin = g.edge_twin[seg_edge]
         self._piece_seg = seg_of_piece
         self._piece_half_m = float((length / npieces).max() / 2.0) if len(length) else 0.0
         self._tree = cKDTree(mids)
@@ -324,10 +326,8 @@ class Router:
             TridentnetError: no drivable road within the snap radius (the message gives the nearest distance).
         """
         p = np.asarray(xy_m, dtype=np.float64).reshape(2)
-        if not np.all(np.isfinite(p)):
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
             raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
-        # The nearest piece midpoint lies on a segment, so the nearest segment is within that distance; the
-        # heading preference looks a little farther.
         # Every segment within the nearest one's distance (+ the heading preference) must be a candidate: search
         # a small ball first and widen it only when that reach lies beyond it.
         prefer_m = _HEADING_PREFERENCE_M if yaw_rad is not None else 0.0
@@ -345,32 +345,30 @@ class Router:
                 f"{self._point_name(what, p)}: no drivable road within {self.snap_radius_m:g} m "
                 f"(nearest {float(d_all.min()):.1f} m)"
             )
-        segs, d, t = segs[inside], d[inside], t[inside]
-        edge = self._seg_edge[segs]
-        twin = self.graph.edge_twin[edge]
-        direction = self._seg_ab[segs]
+        if not inside.all():
+            segs, d, t = segs[inside], d[inside], t[inside]
         if yaw_rad is not None:
-            heading = np.array([math.cos(yaw_rad), math.sin(yaw_rad)])
-            agree = direction @ heading
-            compatible = (agree >= 0.0) | (twin >= 0)
+            cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
+            direction = self._seg_ab[segs]
+            agree = direction[:, 0] * cos_yaw + direction[:, 1] * sin_yaw
+            compatible = (agree >= 0.0) | (self._seg_twin[segs] >= 0)
             penalty = np.where(compatible & (d <= d.min() + _HEADING_PREFERENCE_M), 0.0, 1e6)
             # among equally near segments (e.g. at a node), take the one best aligned with the heading
-            align = np.abs(agree) / np.maximum(np.hypot(*direction.T), 1e-12)
-            score = d + penalty - 1e-6 * align
+            align = np.abs(agree) / np.maximum(self._seg_len[segs], 1e-12)
+            k = int(np.argmin(d + penalty - 1e-6 * align))
         else:
-            score = d
-        k = int(np.argmin(score))
-        seg, e = int(segs[k]), int(edge[k])
-        seg_len = float(np.hypot(*direction[k]))
-        s_fwd = float(self._seg_s0[seg] + t[k] * seg_len)
-        foot = self._seg_a[seg] + t[k] * direction[k]
+            k = int(np.argmin(d))
+        seg, t_k = int(segs[k]), float(t[k])
+        e, twin = int(self._seg_edge[seg]), int(self._seg_twin[seg])
+        dx, dy = self._seg_ab[seg].tolist()
+        s_fwd = float(self._seg_s0[seg]) + t_k * float(self._seg_len[seg])
+        foot = self._seg_a[seg] + t_k * self._seg_ab[seg]
         options: list[SnapOption] = []
-        fwd_ok = yaw_rad is None or float(direction[k] @ heading) >= 0.0 or twin[k] < 0
+        fwd_ok = yaw_rad is None or dx * cos_yaw + dy * sin_yaw >= 0.0 or twin < 0
         if fwd_ok:
             options.append(SnapOption(e, s_fwd))
-        if twin[k] >= 0 and (yaw_rad is None or not fwd_ok):
-            tw = int(twin[k])
-            options.append(SnapOption(tw, float(self.graph.edge_length_m[tw] - s_fwd)))
+        if twin >= 0 and (yaw_rad is None or not fwd_ok):
+            options.append(SnapOption(twin, float(self.graph.edge_length_m[twin]) - s_fwd))
         return Snap(p, foot, float(d[k]), tuple(options), yaw_rad)
 
     # ------------------------------------------------------------------------------------------------ routing
@@ -584,9 +582,8 @@ class Router:
         hops = np.asarray(path, dtype=np.int64)
         pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * n + hops[1:])
         mid = self._csr_edge_sorted[pos]
-        for k, p in enumerate(pos.tolist()):
-            if p in replaced:
-                mid[k] = replaced[p]
+        for p, alt_edge in replaced.items():  # a blocked entry that was used stood for its parallel edge
+            mid[pos == p] = alt_edge
         return dist, ([start.options[i].edge, *mid.tolist(), goal.options[j].edge], i, j)
 
     def _assemble(
