@@ -126,6 +126,8 @@ def _extract(name: str, path: Path, render: bool) -> dict:
     plain_router = Router(graph, no_uturn_at_ends=False)
     with_rules = np.array([pairs[k][3].length_m for k in idx])
     no_rules = np.array([plain_router.route(*pairs[k][:3]).length_m for k in idx])
+    no_heading = np.array([plain_router.route(*pairs[k][:2], None).length_m for k in idx])
+    excess_heading = no_rules / np.maximum(no_heading, 1.0) - 1.0
     excess_total = with_rules / np.maximum(np.asarray(node_to_node_m), 1.0) - 1.0
     excess_uturn = with_rules / np.maximum(no_rules, 1.0) - 1.0
     out = {
@@ -146,6 +148,12 @@ def _extract(name: str, path: Path, render: bool) -> dict:
             "median": float(np.median(excess_total)),
             "p99": float(np.percentile(excess_total, 99)),
             "note": "our route includes the partial start and goal edges that a node-to-node path leaves out",
+        },
+        "route_excess_from_start_heading": {
+            "median": float(np.median(excess_heading)),
+            "p99": float(np.percentile(excess_heading, 99)),
+            "share_of_routes_lengthened": float(np.mean(excess_heading > 1e-9)),
+            "note": "U-turn rule off; the start snapped with its heading vs without (either direction of the road)",
         },
         "route_excess_from_uturn_rule": {
             "median": float(np.median(excess_uturn)),
