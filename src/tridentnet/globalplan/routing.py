@@ -47,8 +47,8 @@ NODE_SNAP_M = 1.0
 #: bidirectional Dijkstra: on a city-scale graph the bounds steer the search straight to the goal, while on a town
 #: the per-query bound vector costs more than it saves.
 ALT_MIN_NODES = 20_000
-#: Number of ALT landmarks.
-ALT_LANDMARKS = 8
+#: Number of ALT landmarks, and how many of them (those that bound the start's distance best) a query uses.
+ALT_LANDMARKS, ALT_ACTIVE = 8, 3
 #: Stored for a landmark distance that does not exist (unreachable): far beyond any road distance, but finite.
 _FAR_M = 1e9
 #: networkit reports an unreachable target at the largest double; any distance beyond this is "unreachable".
@@ -242,17 +242,20 @@ class Router:
         self._landmark_from_m = np.where(np.isfinite(frm), frm, _FAR_M)
         self._landmark_to_m = np.where(np.isfinite(to), to, _FAR_M)
 
-    def _landmark_bound_m(self, tails: list[int]) -> list[float]:
+    def _landmark_bound_m(self, heads: list[int], tails: list[int]) -> list[float]:
         """(n + 2,) lower bounds (metres) of every search node's distance to the nearest of ``tails`` (ALT:
         by the triangle inequality through each landmark ℓ, d(x, t) ≥ d(x, ℓ) − d(t, ℓ) and ≥ d(ℓ, t) − d(ℓ, x));
-        consistent, so A* settles each node once. 0 for the virtual nodes."""
+        consistent, so A* settles each node once. Only the :data:`ALT_ACTIVE` landmarks that bound the distance
+        from ``heads`` best are used (the bound is valid with any subset). 0 for the virtual nodes."""
         assert self._landmark_from_m is not None and self._landmark_to_m is not None
-        to_tail = self._landmark_to_m[:, tails].max(axis=1)
-        from_tail = self._landmark_from_m[:, tails].min(axis=1)
+        frm, to = self._landmark_from_m, self._landmark_to_m
+        to_tail = to[:, tails].max(axis=1)
+        from_tail = frm[:, tails].min(axis=1)
+        at_heads = np.maximum(to[:, heads] - to_tail[:, None], from_tail[:, None] - frm[:, heads]).max(axis=1)
         bound = np.zeros(self._n)
-        for k in range(len(to_tail)):
-            np.maximum(bound, self._landmark_to_m[k] - to_tail[k], out=bound)
-            np.maximum(bound, from_tail[k] - self._landmark_from_m[k], out=bound)
+        for k in np.argsort(-at_heads)[:ALT_ACTIVE].tolist():
+            np.maximum(bound, to[k] - to_tail[k], out=bound)
+            np.maximum(bound, from_tail[k] - frm[k], out=bound)
         out = bound.tolist()
         out += [0.0, 0.0]
         return out
@@ -567,7 +570,7 @@ class Router:
             if self._landmark_from_m is None:
                 search = nk.distance.BidirectionalDijkstra(nkg, src, dst, True)
             else:
-                search = nk.distance.AStar(nkg, self._landmark_bound_m(list(targets)), src, dst, True)
+                search = nk.distance.AStar(nkg, self._landmark_bound_m(list(sources), list(targets)), src, dst, True)
             search.run()
             dist = float(search.getDistance())
             path = search.getPath() if dist < _UNREACHABLE_M else []
