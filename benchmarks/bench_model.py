@@ -2,11 +2,14 @@
 parameters and FLOPs per sample, for the default and the reference configs; and how far from the compute bound.
 
 The image downsampling (class fractions from the uint8 ids) runs inside the model and is included in every
-figure; it is also timed alone. ``python benchmarks/bench_model.py`` → benchmarks/results/model.json.
+figure; it is also timed alone. Batch-1 inference is split into its stages (class fractions, encoders, the decoder
+loop, the mixture's outputs) and also timed in onnxruntime on the same weights.
+``python benchmarks/bench_model.py`` → benchmarks/results/model.json.
 """
 
 from __future__ import annotations
 
+import os
 import resource
 import time
 
@@ -41,6 +44,64 @@ def forward_flops(model: TridentNet, batch: dict[str, torch.Tensor]) -> int:
     return int(counter.get_total_flops())
 
 
+def inference_split(model: TridentNet, one: dict[str, torch.Tensor], calls: int) -> dict[str, float]:
+    """Median milliseconds of each stage of a batch-1 prediction, each timed alone (their sum is close to, not
+    exactly, the whole): class fractions of the two images, the two encoders and the fusion, the decoder (one
+    GRUCell step per waypoint over all K modes at once: a batch of K rows), and the mixture's outputs."""
+    from tridentnet.model.cvae import covariance_from
+
+    with torch.inference_mode():
+        sem_frac = model.semantic_fractions(one["semantic"])
+        plan_in = model.plan_fractions(one["plan"]) if model.plan_fractions is not None else one.get("route_points")
+        map_code = model.encode_map(one)
+        mu, sigma, rho = model.decode(map_code)
+
+        def fractions() -> None:
+            model.semantic_fractions(one["semantic"])
+            if model.plan_fractions is not None:
+                model.plan_fractions(one["plan"])
+
+        def encoders() -> None:
+            feats = [model.semantic_encoder(sem_frac)]
+            if model.plan_encoder is not None:
+                feats.append(model.plan_encoder(plan_in.float()))
+            model.fusion(torch.cat(feats, dim=-1))
+
+        def decoder_step() -> None:  # one step of the loop, for the per-step cost
+            zc = torch.zeros(model.cfg.num_modes, model.decoder.input_size - 2)
+            h = torch.zeros(model.cfg.num_modes, model.decoder.hidden_size)
+            h = model.decoder(torch.cat([zc, torch.zeros(model.cfg.num_modes, 2)], dim=-1), h)
+            model.decoder_out(h)
+
+        def outputs() -> None:
+            torch.softmax(model.prior_logits(map_code), dim=-1).argmax(dim=-1)
+            covariance_from(sigma, rho)
+
+        out = {
+            "class_fractions": time_calls(fractions, calls, warmup=3),
+            "encoders_and_fusion": time_calls(encoders, calls, warmup=3),
+            "decoder_all_steps": time_calls(lambda: model.decode(map_code), calls, warmup=3),
+            "decoder_one_step": time_calls(decoder_step, calls, warmup=3),
+            "mixture_outputs": time_calls(outputs, calls, warmup=3),
+        }
+    return {k: round(float(np.median(v)), 4) for k, v in out.items()} | {"horizon": model.cfg.horizon}
+
+
+def onnx_inference(model: TridentNet, one: dict[str, torch.Tensor], calls: int) -> dict:
+    """Batch-1 latency of the same weights exported to ONNX and run by onnxruntime (2 threads), or why not."""
+    try:
+        from tridentnet.deploy.onnx_export import ExportableTridentNet, export_onnx_bytes
+        from tridentnet.deploy.onnx_runtime import make_session
+    except ImportError as exc:  # the deploy extra is not installed
+        return {"skipped": str(exc)}
+    session = make_session(export_onnx_bytes(model.float(), check=False), threads=2)
+    names = ExportableTridentNet(model).input_names()
+    feeds = {"semantic": one["semantic"].numpy()}
+    if len(names) > 1:
+        feeds[names[1]] = one[names[1]].numpy()
+    return summary_ms(time_calls(lambda: session.run(None, feeds), calls, warmup=5))
+
+
 def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     cfg = resolve_config(name)
     torch.manual_seed(0)
@@ -70,6 +131,8 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     bound_ms = infer_flops / (MACHINE_GFLOPS * 1e9) * 1e3
     frac = model.semantic_fractions
     ds_ms = summary_ms(time_calls(lambda: frac(batch["semantic"]), 5, warmup=1))["median_ms"]
+    split = inference_split(model, one, infer_calls)
+    onnx = onnx_inference(model, one, infer_calls)
     fig = {
         "parameters": n_params,
         "forward_mflop_per_sample": round(fwd_flops / 1e6, 1),
@@ -83,6 +146,9 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         "inference_mflop": round(infer_flops / 1e6, 1),
         "inference_compute_bound_ms": round(bound_ms, 3),
         "inference_x_over_bound": round(infer["median_ms"] / bound_ms, 2),
+        "inference_split_median_ms": split,
+        "inference_onnxruntime_batch1": onnx,
+        "inference_onnxruntime_x_over_bound": round(onnx["median_ms"] / bound_ms, 2) if "median_ms" in onnx else None,
         "num_modes": cfg.model.num_modes,
         "inputs": {
             "semantic_px": cfg.model.semantic_input_px,
@@ -94,7 +160,8 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         f"[{name}] {n_params / 1e6:.2f} M params, {train_flops / 1e6:.0f} MFLOP/train sample: "
         f"{sps:.0f} samples/s (compute bound {bound_sps:.0f}/s at {MACHINE_GFLOPS:.0f} GFLOP/s, "
         f"{100 * sps / bound_sps:.0f}% of it); inference batch 1 median {infer['median_ms']:.2f} ms "
-        f"p99 {infer['p99_ms']:.2f} ms (bound {bound_ms:.2f} ms, {infer['median_ms'] / bound_ms:.1f}x)"
+        f"p99 {infer['p99_ms']:.2f} ms (bound {bound_ms:.2f} ms, {infer['median_ms'] / bound_ms:.1f}x); onnxruntime "
+        f"{onnx.get('median_ms', float('nan')):.2f} ms; split {split}"
     )
     return fig
 
@@ -109,6 +176,7 @@ def main() -> None:
     figures["targets"] = {"train_samples_per_s": 150, "inference_median_ms": 8}
     figures["torch_threads"] = torch.get_num_threads()
     figures["wall_s"] = round(time.perf_counter() - t0, 1)
+    figures["load_average_at_end"] = list(os.getloadavg())
     write_result("model", figures)
 
 
