@@ -2,19 +2,18 @@
 
 A query point is snapped to the nearest drivable road segment by perpendicular projection (a KD-tree over
 ≤ 10 m pieces of every segment finds the candidates). The route runs from the start projection to the goal
-projection: the partial edge after the start, whole edges found by a compiled Dijkstra
-(``scipy.sparse.csgraph.dijkstra``, first bounded to 1.5 × the straight-line distance + 300 m, so it stops
-expanding well before the whole graph on most queries) from the start edge's head node, and the partial edge
-before the goal. (Measured against rustworkx's and igraph's goal-stopping searches in ``docs/global-plan.md``: the
-bounded compiled search is faster on all but sub-300 m routes.) A projection within :data:`NODE_SNAP_M` of a
-graph node may also leave (start) or be reached (goal) through that node's other edges, at the cost of the
-distance to the node.
+projection: the partial edge after the start, whole edges found by networkit's compiled bidirectional Dijkstra
+(which stops where its forward and backward frontiers meet, instead of settling every node nearer than the goal)
+from a virtual source joined to the start edges' head nodes to a virtual target joined from the goal edges' tail
+nodes, and the partial edge before the goal. A projection within :data:`NODE_SNAP_M` of a graph node may also
+leave (start) or be reached (goal) through that node's other edges, at the cost of the distance to the node.
 
 No U-turn right after the start: from a start on edge u→v the route may not turn straight back along the twin
 v→u of that road piece at v (and, symmetrically, may not reach a goal on u'→v' by arriving at u' through the
 twin v'→u'), unless that node is a dead end, or the goal cannot be reached otherwise. Each query blocks those
-one or two entries by overriding their cost (restored afterwards); the graph is never rebuilt. If the goal is
-unreachable under these rules the search is repeated without them, so a reachable goal is always routed.
+one or two entries by overriding their cost in the search graph (restored afterwards); the graph is never
+rebuilt. If the goal is unreachable under these rules the search is repeated without them, so a reachable goal is
+always routed.
 """
 
 from __future__ import annotations
@@ -22,13 +21,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import networkit as nk
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
-from tridentnet.geometry.polyline import arc_length_m
 from tridentnet.geometry.projection import LocalProjection
 from tridentnet.globalplan.road_graph import RoadGraph
 
@@ -39,12 +38,21 @@ _INDEX_PIECE_M = 10.0
 #: With a heading, a road whose allowed direction agrees with it is preferred over a nearer one that does
 #: not, if it is at most this much farther (metres) and inside the snap radius (e.g. dual carriageways).
 _HEADING_PREFERENCE_M = 20.0
+#: A snap first looks for segments within this many metres (then, only if the nearest lies farther, wider).
+_SNAP_FIRST_RADIUS_M = 30.0
 #: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
 #: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
 NODE_SNAP_M = 1.0
-#: The first search is bounded to this many times the straight-line distance plus this many metres (a compiled
-#: Dijkstra that stops expanding there); only if the goal lies beyond, an unbounded search follows.
-_FIRST_LIMIT_FACTOR, _FIRST_LIMIT_M = 1.5, 300.0
+#: Graphs with at least this many nodes are searched by A* with landmark (ALT) bounds instead of the
+#: bidirectional Dijkstra: on a city-scale graph the bounds steer the search straight to the goal, while on a town
+#: the per-query bound vector costs more than it saves.
+ALT_MIN_NODES = 20_000
+#: Number of ALT landmarks, and how many of them (those that bound the start's distance best) a query uses.
+ALT_LANDMARKS, ALT_ACTIVE = 8, 3
+#: Stored for a landmark distance that does not exist (unreachable): far beyond any road distance, but finite.
+_FAR_M = 1e9
+#: networkit reports an unreachable target at the largest double; any distance beyond this is "unreachable".
+_UNREACHABLE_M = 1e300
 
 
 @dataclass(frozen=True)
@@ -170,24 +178,29 @@ class Router:
     """Snaps points to the drivable graph and finds shortest routes between them.
 
     Args:
-        graph: the road graph (its CSR matrix and a KD-tree over its segments are built once, here).
+        graph: the road graph (its search graph and a KD-tree over its segments are built once, here).
         snap_radius_m: a start or goal farther than this from every drivable road is refused.
         no_uturn_at_ends: block the U-turn right after the start and right before the goal (see the module
             docstring); False gives the plain shortest route between the snapped points.
+        search: "bidirectional" (networkit's bidirectional Dijkstra), "alt" (A* with landmark bounds, built here)
+            or "auto": "alt" on graphs of at least :data:`ALT_MIN_NODES` nodes. Both give the same routes.
     """
 
-    def __init__(self, graph: RoadGraph, snap_radius_m: float = 50.0, no_uturn_at_ends: bool = True) -> None:
+    def __init__(
+        self, graph: RoadGraph, snap_radius_m: float = 50.0, no_uturn_at_ends: bool = True, search: str = "auto"
+    ) -> None:
         if snap_radius_m <= 0:
             raise TridentnetError(f"snap radius must be positive, got {snap_radius_m}")
+        if search not in ("auto", "bidirectional", "alt"):
+            raise TridentnetError(f"route search must be auto, bidirectional or alt, got {search!r}")
         self.graph = graph
         self.snap_radius_m = float(snap_radius_m)
         self.no_uturn_at_ends = bool(no_uturn_at_ends)
         csr, self._csr_edge = graph.csr()
-        self._csr = csr.copy()  # our own: per-query cost overrides never touch the graph's cached matrix
         n = graph.n_nodes
         self._n = n
-        indptr = self._csr.indptr.astype(np.int64)
-        indices = self._csr.indices.astype(np.int64)
+        indptr = csr.indptr.astype(np.int64)
+        indices = csr.indices.astype(np.int64)
         rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
         keys = rows * n + indices  # CSR entries are sorted by (row, column): keys are sorted
         self._csr_key_sorted, self._csr_edge_sorted = keys, self._csr_edge
@@ -198,8 +211,54 @@ class Router:
         self._in_edges = np.argsort(graph.edge_to, kind="stable")
         self._in_ptr = np.searchsorted(graph.edge_to[self._in_edges], np.arange(n + 1))
         self._in_degree = np.bincount(indices, minlength=n)
+        # the search graph: the CSR entries, plus a virtual source (n) and target (n + 1) for the queries
+        self._nk = nk.Graph(n + 2, weighted=True, directed=True)
+        if len(indices):
+            self._nk.addEdges((csr.data.astype(np.float64), (rows.astype(np.uint64), indices.astype(np.uint64))))
         self._build_uturn_tables(keys)
         self._build_segment_index()
+        self._landmark_from_m: FloatArray | None = None
+        self._landmark_to_m: FloatArray | None = None
+        #: the search in use: "alt" or "bidirectional"
+        self.search = "alt" if search == "alt" or (search == "auto" and n >= ALT_MIN_NODES) else "bidirectional"
+        if self.search == "alt":
+            self._build_landmarks(csr)
+
+    def _build_landmarks(self, csr) -> None:
+        """Distances from and to :data:`ALT_LANDMARKS` landmarks, spread over the largest strongly connected
+        component by farthest-point selection in the plane (two compiled Dijkstras per landmark, forward on the
+        graph and backward on its transpose); unreachable is stored as :data:`_FAR_M`."""
+        xy = self.graph.node_xy_m
+        _, labels = connected_components(csr, directed=True, connection="strong")
+        pool = np.flatnonzero(labels == np.argmax(np.bincount(labels)))
+        gap_m = np.hypot(*(xy[pool] - xy[pool].mean(axis=0)).T)
+        chosen: list[int] = []
+        for _ in range(min(ALT_LANDMARKS, len(pool))):
+            k = int(np.argmax(gap_m))
+            chosen.append(int(pool[k]))
+            gap_m = np.minimum(gap_m, np.hypot(*(xy[pool] - xy[pool[k]]).T))
+        frm = dijkstra(csr, directed=True, indices=chosen)
+        to = dijkstra(csr.T.tocsr(), directed=True, indices=chosen)
+        self._landmark_from_m = np.where(np.isfinite(frm), frm, _FAR_M)
+        self._landmark_to_m = np.where(np.isfinite(to), to, _FAR_M)
+
+    def _landmark_bound_m(self, heads: list[int], tails: list[int]) -> list[float]:
+        """(n + 2,) lower bounds (metres) of every search node's distance to the nearest of ``tails`` (ALT:
+        by the triangle inequality through each landmark ℓ, d(x, t) ≥ d(x, ℓ) − d(t, ℓ) and ≥ d(ℓ, t) − d(ℓ, x));
+        consistent, so A* settles each node once. Only the :data:`ALT_ACTIVE` landmarks that bound the distance
+        from ``heads`` best are used (the bound is valid with any subset). 0 for the virtual nodes."""
+        assert self._landmark_from_m is not None and self._landmark_to_m is not None
+        frm, to = self._landmark_from_m, self._landmark_to_m
+        to_tail = to[:, tails].max(axis=1)
+        from_tail = frm[:, tails].min(axis=1)
+        at_heads = np.maximum(to[:, heads] - to_tail[:, None], from_tail[:, None] - frm[:, heads]).max(axis=1)
+        bound = np.zeros(self._n)
+        for k in np.argsort(-at_heads)[:ALT_ACTIVE].tolist():
+            np.maximum(bound, to[k] - to_tail[k], out=bound)
+            np.maximum(bound, from_tail[k] - frm[k], out=bound)
+        out = bound.tolist()
+        out += [0.0, 0.0]
+        return out
 
     def _build_uturn_tables(self, keys: npt.NDArray[np.int64]) -> None:
         """Per edge, the CSR entry it stands for (-1: a shorter parallel edge does); per CSR entry, the next
@@ -233,7 +292,10 @@ class Router:
         k = np.arange(npieces.sum()) - np.repeat(np.cumsum(npieces) - npieces, npieces)
         t_mid = (k + 0.5) / npieces[seg_of_piece]
         mids = a[seg_of_piece] + t_mid[:, None] * (b - a)[seg_of_piece]
-        self._seg_a, self._seg_b, self._seg_edge, self._seg_s0 = a, b, seg_edge, s0
+        self._seg_a, self._seg_ab, self._seg_edge, self._seg_s0 = a, b - a, seg_edge, s0
+        self._seg_inv_len2 = 1.0 / np.maximum(np.einsum("ij,ij->i", b - a, b - a), 1e-18)
+        self._seg_len = np.hypot(*(b - a).T)
+        self._seg_twin = g.edge_twin[seg_edge]
         self._piece_seg = seg_of_piece
         self._piece_half_m = float((length / npieces).max() / 2.0) if len(length) else 0.0
         self._tree = cKDTree(mids)
@@ -244,15 +306,14 @@ class Router:
         return f"{what} ({lat:.6f}, {lon:.6f})"
 
     def _candidates(self, p: FloatArray, radius_m: float) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
-        """Segments that may lie within ``radius_m`` of p: (segment ids, distances, t along segment)."""
+        """Segments that may lie within ``radius_m`` of p (all that do, and perhaps a few more): (segment ids,
+        distances, t along segment)."""
         pieces = self._tree.query_ball_point(p, radius_m + self._piece_half_m + 1e-6)
-        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)]) if len(pieces) else np.zeros(0, int)
-        a, b = self._seg_a[segs], self._seg_b[segs]
-        ab = b - a
-        len2 = np.einsum("ij,ij->i", ab, ab)
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(len2, 1e-18), 0.0, 1.0)
-        foot = a + t[:, None] * ab
-        d = np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1])
+        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)])
+        a, ab = self._seg_a[segs], self._seg_ab[segs]
+        ax, ay = p[0] - a[:, 0], p[1] - a[:, 1]
+        t = np.minimum(np.maximum((ax * ab[:, 0] + ay * ab[:, 1]) * self._seg_inv_len2[segs], 0.0), 1.0)
+        d = np.hypot(ax - t * ab[:, 0], ay - t * ab[:, 1])
         return segs, d, t
 
     def snap(self, xy_m: npt.ArrayLike, yaw_rad: float | None = None, what: str = "point") -> Snap:
@@ -268,46 +329,49 @@ class Router:
             TridentnetError: no drivable road within the snap radius (the message gives the nearest distance).
         """
         p = np.asarray(xy_m, dtype=np.float64).reshape(2)
-        if not np.all(np.isfinite(p)):
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
             raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
-        # The nearest piece midpoint lies on a segment, so the nearest segment is within that distance; the
-        # heading preference looks a little farther.
-        d_mid = float(self._tree.query(p)[0])
-        reach = min(self.snap_radius_m, d_mid + (_HEADING_PREFERENCE_M if yaw_rad is not None else 0.0))
-        segs, d, t = self._candidates(p, max(reach, 0.0))
+        # Every segment within the nearest one's distance (+ the heading preference) must be a candidate: search
+        # a small ball first and widen it only when that reach lies beyond it.
+        prefer_m = _HEADING_PREFERENCE_M if yaw_rad is not None else 0.0
+        radius_m = min(self.snap_radius_m, _SNAP_FIRST_RADIUS_M)
+        while True:
+            segs, d, t = self._candidates(p, radius_m)
+            reach = min(self.snap_radius_m, (float(d.min()) if len(d) else math.inf) + prefer_m)
+            if reach <= radius_m or radius_m >= self.snap_radius_m:
+                break
+            radius_m = min(self.snap_radius_m, max(reach, 4.0 * radius_m))
         inside = d <= self.snap_radius_m
         if not inside.any():
-            _, d_all, _ = self._candidates(p, d_mid)
+            _, d_all, _ = self._candidates(p, float(self._tree.query(p)[0]))
             raise TridentnetError(
                 f"{self._point_name(what, p)}: no drivable road within {self.snap_radius_m:g} m "
                 f"(nearest {float(d_all.min()):.1f} m)"
             )
-        segs, d, t = segs[inside], d[inside], t[inside]
-        edge = self._seg_edge[segs]
-        twin = self.graph.edge_twin[edge]
-        direction = self._seg_b[segs] - self._seg_a[segs]
+        if not inside.all():
+            segs, d, t = segs[inside], d[inside], t[inside]
         if yaw_rad is not None:
-            heading = np.array([math.cos(yaw_rad), math.sin(yaw_rad)])
-            agree = direction @ heading
-            compatible = (agree >= 0.0) | (twin >= 0)
+            cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
+            direction = self._seg_ab[segs]
+            agree = direction[:, 0] * cos_yaw + direction[:, 1] * sin_yaw
+            compatible = (agree >= 0.0) | (self._seg_twin[segs] >= 0)
             penalty = np.where(compatible & (d <= d.min() + _HEADING_PREFERENCE_M), 0.0, 1e6)
             # among equally near segments (e.g. at a node), take the one best aligned with the heading
-            align = np.abs(agree) / np.maximum(np.hypot(*direction.T), 1e-12)
-            score = d + penalty - 1e-6 * align
+            align = np.abs(agree) / np.maximum(self._seg_len[segs], 1e-12)
+            k = int(np.argmin(d + penalty - 1e-6 * align))
         else:
-            score = d
-        k = int(np.argmin(score))
-        seg, e = int(segs[k]), int(edge[k])
-        seg_len = float(np.hypot(*direction[k]))
-        s_fwd = float(self._seg_s0[seg] + t[k] * seg_len)
-        foot = self._seg_a[seg] + t[k] * direction[k]
+            k = int(np.argmin(d))
+        seg, t_k = int(segs[k]), float(t[k])
+        e, twin = int(self._seg_edge[seg]), int(self._seg_twin[seg])
+        dx, dy = self._seg_ab[seg].tolist()
+        s_fwd = float(self._seg_s0[seg]) + t_k * float(self._seg_len[seg])
+        foot = self._seg_a[seg] + t_k * self._seg_ab[seg]
         options: list[SnapOption] = []
-        fwd_ok = yaw_rad is None or float(direction[k] @ heading) >= 0.0 or twin[k] < 0
+        fwd_ok = yaw_rad is None or dx * cos_yaw + dy * sin_yaw >= 0.0 or twin < 0
         if fwd_ok:
             options.append(SnapOption(e, s_fwd))
-        if twin[k] >= 0 and (yaw_rad is None or not fwd_ok):
-            tw = int(twin[k])
-            options.append(SnapOption(tw, float(self.graph.edge_length_m[tw] - s_fwd)))
+        if twin >= 0 and (yaw_rad is None or not fwd_ok):
+            options.append(SnapOption(twin, float(self.graph.edge_length_m[twin]) - s_fwd))
         return Snap(p, foot, float(d[k]), tuple(options), yaw_rad)
 
     # ------------------------------------------------------------------------------------------------ routing
@@ -381,13 +445,12 @@ class Router:
     def route_between(self, start: Snap, goal: Snap) -> Route:
         """Shortest route between two snapped points (see :meth:`snap`), without a U-turn right after the start.
 
-        Dijkstra runs on the precomputed CSR matrix from the head node v of each start option u→v (one, or two on
-        a two-way road without a heading, more at a junction: see :meth:`_with_node_options`), first bounded by a
-        distance limit (1.5 × the straight-line distance + 300 m), then unbounded if the goal was not reached. For
-        the search the twin v→u of each start edge is blocked (unless v has no other way out), and so is the twin
-        v'→u' of each goal edge u'→v' (unless u' has no other way in). If the goal is then unreachable, the search
-        is repeated with U-turns allowed and every way out of a node near the start, so a goal reachable in the
-        graph is never reported unreachable.
+        One bidirectional Dijkstra (see :meth:`_search`) from the head node v of every start option u→v (one, or
+        two on a two-way road without a heading, more at a junction: see :meth:`_with_node_options`) to the tail
+        node of every goal option. For the search the twin v→u of each start edge is blocked (unless v has no
+        other way out), and so is the twin v'→u' of each goal edge u'→v' (unless u' has no other way in). If the
+        goal is then unreachable, the search is repeated with U-turns allowed and every way out of a node near the
+        start, so a goal reachable in the graph is never reported unreachable.
         """
         goal = self._with_node_options(goal, "goal")
         ruled = self._with_node_options(start, "start")
@@ -423,68 +486,108 @@ class Router:
     def _search(
         self, start: Snap, goal: Snap, blocked_start: list[int], blocked_goal: list[int]
     ) -> tuple[list[int], float, float, float] | None:
-        """The best (edges, s_first_m, s_last_m, length_m) with ``blocked_*`` edges unusable; None: unreachable."""
+        """The best (edges, s_first_m, s_last_m, length_m) with ``blocked_*`` edges unusable; None: unreachable.
+
+        The search is networkit's compiled bidirectional Dijkstra, which stops where its two frontiers meet, from
+        a virtual source node (joined to the head of each start option by an edge of the rest of that option's
+        edge) to a virtual target node (joined from the tail of each goal option by an edge of the goal's arc
+        position on it); those few edges are added for the query and removed afterwards.
+        """
         g = self.graph
-        heads = np.array([g.edge_to[o.edge] for o in start.options], dtype=np.int64)
-        offsets = np.array([g.edge_length_m[o.edge] - o.s_m for o in start.options])
-        tails = np.array([g.edge_from[o.edge] for o in goal.options], dtype=np.int64)
-        s_goal = np.array([o.s_m for o in goal.options])
-        straight_m = float(np.hypot(*(goal.xy_m - start.xy_m)))
         # The start twin can be only a path's first hop (it leaves a source) and the goal twin only its last (it
-        # enters a goal tail), so blocking their CSR entries for the whole search blocks exactly those U-turns.
-        # A parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
-        data = self._csr.data
-        saved: list[tuple[int, float]] = []
+        # enters a goal tail), so blocking their entries for the whole search blocks exactly those U-turns. A
+        # parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
+        nkg = self._nk
+        saved: list[tuple[int, int, float]] = []
         replaced: dict[int, int] = {}
         for e in (*blocked_start, *blocked_goal):
             pos = int(self._csr_pos_of_edge[e])
             if pos >= 0 and pos not in replaced:
-                saved.append((pos, float(data[pos])))
-                data[pos] = self._alt_cost_m[pos]
+                u, v = int(g.edge_from[e]), int(g.edge_to[e])
+                saved.append((u, v, float(nkg.weight(u, v))))
+                if math.isfinite(self._alt_cost_m[pos]):
+                    nkg.setWeight(u, v, float(self._alt_cost_m[pos]))
+                else:
+                    nkg.removeEdge(u, v)
                 replaced[pos] = int(self._alt_edge[pos])
-        best_cost, best = math.inf, None
-        pred = None
         try:
-            for limit in (_FIRST_LIMIT_FACTOR * straight_m + _FIRST_LIMIT_M, math.inf):
-                dist, pred = dijkstra(self._csr, directed=True, indices=heads, return_predecessors=True, limit=limit)
-                # total[i, j]: start option i → goal option j through the graph
-                total = offsets[:, None] + dist[:, tails] + s_goal[None, :]
-                for i, sopt in enumerate(start.options):
-                    for j, gopt in enumerate(goal.options):
-                        # onto the start edge's own twin at its head: the U-turn itself, without a graph hop
-                        if gopt.edge in blocked_start and int(g.edge_twin[sopt.edge]) == gopt.edge:
-                            total[i, j] = math.inf
-                i, j = np.unravel_index(int(np.argmin(total)), total.shape)
-                best_cost, best = float(total[i, j]), ("graph", int(i), int(j))
-                if math.isfinite(best_cost) and best_cost - offsets.min() <= limit:
-                    break
+            best_cost, best = math.inf, None
+            for i, sopt in enumerate(start.options):
+                for j, gopt in enumerate(goal.options):
+                    if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9 and gopt.s_m - sopt.s_m < best_cost:
+                        best_cost, best = max(0.0, gopt.s_m - sopt.s_m), ([gopt.edge], i, j)
+            # a start option whose head is the tail of the goal on its own twin may not turn there (the U-turn
+            # itself, without a graph hop): such an option is searched on its own, without that goal entry
+            uturn_at_head = [
+                any(gopt.edge in blocked_start and int(g.edge_twin[sopt.edge]) == gopt.edge for gopt in goal.options)
+                for sopt in start.options
+            ]
+            groups = [[i] for i, bad in enumerate(uturn_at_head) if bad]
+            groups += [[i for i, bad in enumerate(uturn_at_head) if not bad]]
+            for group in groups:
+                alone = len(group) == 1 and uturn_at_head[group[0]]
+                found = self._shortest(start, goal, group, alone, replaced)
+                if found is not None and found[0] < best_cost:
+                    best_cost, best = found
         finally:
-            for pos, value in saved:
-                data[pos] = value
-        for i, sopt in enumerate(start.options):
-            for j, gopt in enumerate(goal.options):
-                if sopt.edge == gopt.edge and gopt.s_m >= sopt.s_m - 1e-9 and gopt.s_m - sopt.s_m < best_cost:
-                    best_cost, best = max(0.0, gopt.s_m - sopt.s_m), ("same", i, j)
-        if best is None or not math.isfinite(best_cost):
+            for u, v, w in saved:
+                if nkg.hasEdge(u, v):
+                    nkg.setWeight(u, v, w)
+                else:
+                    nkg.addEdge(u, v, w)
+        if best is None:
             return None
-        kind, i, j = best
-        sopt, gopt = start.options[i], goal.options[j]
-        if kind == "same":
-            return [gopt.edge], sopt.s_m, gopt.s_m, best_cost
-        assert pred is not None
-        row = pred[i]
-        node, head = int(tails[j]), int(heads[i])
-        nodes = [node]
-        while node != head:
-            node = int(row[node])
-            nodes.append(node)
-        hops = np.asarray(nodes[::-1], dtype=np.int64)
-        pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * self._n + hops[1:])
+        edges, i, j = best
+        return edges, start.options[i].s_m, goal.options[j].s_m, best_cost
+
+    def _shortest(
+        self, start: Snap, goal: Snap, group: list[int], no_uturn_goal: bool, replaced: dict[int, int]
+    ) -> tuple[float, tuple[list[int], int, int]] | None:
+        """The shortest (length_m, (edges, i, j)) from the start options ``group`` to any goal option (with
+        ``no_uturn_goal``, not to the goal option on the twin of the group's one start edge)."""
+        if not group:
+            return None
+        g, nkg, n = self.graph, self._nk, self._n
+        src, dst = n, n + 1
+        sources: dict[int, tuple[float, int]] = {}
+        for i in group:
+            o = start.options[i]
+            node, cost = int(g.edge_to[o.edge]), float(g.edge_length_m[o.edge] - o.s_m)
+            if node not in sources or cost < sources[node][0]:
+                sources[node] = (cost, i)
+        targets: dict[int, tuple[float, int]] = {}
+        for j, o in enumerate(goal.options):
+            node = int(g.edge_from[o.edge])
+            if no_uturn_goal and int(g.edge_twin[start.options[group[0]].edge]) == o.edge:
+                continue
+            if node not in targets or o.s_m < targets[node][0]:
+                targets[node] = (o.s_m, j)
+        for node, (cost, _) in sources.items():
+            nkg.addEdge(src, node, cost)
+        for node, (cost, _) in targets.items():
+            nkg.addEdge(node, dst, cost)
+        try:
+            if self._landmark_from_m is None:
+                search = nk.distance.BidirectionalDijkstra(nkg, src, dst, True)
+            else:
+                search = nk.distance.AStar(nkg, self._landmark_bound_m(list(sources), list(targets)), src, dst, True)
+            search.run()
+            dist = float(search.getDistance())
+            path = search.getPath() if dist < _UNREACHABLE_M else []
+        finally:
+            for node in sources:
+                nkg.removeEdge(src, node)
+            for node in targets:
+                nkg.removeEdge(node, dst)
+        if not path:
+            return None
+        i, j = sources[path[0]][1], targets[path[-1]][1]
+        hops = np.asarray(path, dtype=np.int64)
+        pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * n + hops[1:])
         mid = self._csr_edge_sorted[pos]
-        for k, p in enumerate(pos.tolist()):
-            if p in replaced:
-                mid[k] = replaced[p]
-        return [sopt.edge, *mid.tolist(), gopt.edge], sopt.s_m, gopt.s_m, best_cost
+        for p, alt_edge in replaced.items():  # a blocked entry that was used stood for its parallel edge
+            mid[pos == p] = alt_edge
+        return dist, ([start.options[i].edge, *mid.tolist(), goal.options[j].edge], i, j)
 
     def _assemble(
         self, edges: list[int], s_first: float, s_last: float, start: Snap, goal: Snap, length_m: float
@@ -508,13 +611,12 @@ class Router:
         xy = np.concatenate(xy_parts)
         flags = np.concatenate(flag_parts)
         # drop zero-length steps (a projection that falls on a node), keeping the node's id and flags
-        step = np.hypot(*(xy[1:] - xy[:-1]).T)
+        step = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
         keep = np.ones(len(xy), dtype=bool)
         keep[1:] = step >= 1e-9
-        merged = np.zeros(int(keep.sum()), dtype=np.uint8)
-        np.bitwise_or.at(merged, np.cumsum(keep) - 1, flags)
-        xy, flags = xy[keep], merged
-        cum = arc_length_m(xy)
+        xy, flags = xy[keep], np.bitwise_or.reduceat(flags, np.flatnonzero(keep))  # keep[0] is always True
+        cum = np.zeros(len(xy))
+        np.cumsum(step[keep[1:]], out=cum[1:])
         return Route(
             length_m=float(length_m),
             osm_node_ids=ids.tolist(),
