@@ -10,6 +10,12 @@ The update is additive, so the mapper stores only per-cell counts of each observ
 and the log-posterior is ``log_prior + counts @ log(confusion).T``: exact, order-independent, cheap to merge
 (maps from several drives add), and integer (so re-running is bit-identical).
 
+A cell's class is its most probable one *with spatial support*: among the classes observed at least
+``min_support`` times in the ``support_px`` × ``support_px`` cells around it. A segmenter's mistakes come in
+image blobs; one blob puts a few points of one ring, all with the same wrong label, into one or two cells, which
+the per-cell update alone would accept (a thin class's confusion row makes one wrong crosswalk label outweigh
+several right road labels). A real structure is seen by several rings and scans, so it has support.
+
 Counts live in square tiles of ``TILE_PX`` cells allocated when a point first lands in them, so memory grows with
 the area observed, not with the map's extent (a 2 × 2 km campus at 0.2 m/px would need 2.4 GB dense).
 :meth:`SemanticMapper.save_counts` / :meth:`SemanticMapper.load_counts` store them (``.npz``, atomic) and
@@ -53,6 +59,9 @@ class SemanticMapper:
         resolution_m_per_px: cell size, metres.
         confusion: (C, C) P(observed label | true class), rows sum to 1. Default: :func:`default_confusion`.
         prior: (C,) prior over true classes; default uniform over the known classes.
+        support_px: side of the square neighbourhood of the support rule, cells (odd).
+        min_support: observations of a class a cell's neighbourhood must hold for the cell to take that class;
+            when no class has them, the most probable class. 0 (default): no support rule.
     """
 
     def __init__(
@@ -64,9 +73,15 @@ class SemanticMapper:
         resolution_m_per_px: float = 0.2,
         confusion: np.ndarray | None = None,
         prior: np.ndarray | None = None,
+        support_px: int = 1,
+        min_support: int = 0,
     ) -> None:
         if x_max_m <= x_min_m or y_max_m <= y_min_m:
             raise ValueError("map extent is empty")
+        if support_px < 1 or support_px % 2 == 0 or support_px > 2 * TILE_PX + 1 or min_support < 0:
+            raise ValueError(f"need an odd support_px in [1, {2 * TILE_PX + 1}] and min_support >= 0")
+        self.support_px = int(support_px)
+        self.min_support = int(min_support)
         self.resolution_m_per_px = float(resolution_m_per_px)
         conf = default_confusion() if confusion is None else np.asarray(confusion, dtype=np.float64)
         c = conf.shape[0]
@@ -85,6 +100,7 @@ class SemanticMapper:
         self.pixel_from_local = self._template.pixel_from_local
         self._shape_hw = (h, w)
         self._tiles_x = (w + TILE_PX - 1) // TILE_PX
+        self._tiles_y = (h + TILE_PX - 1) // TILE_PX
         #: tile index (row * tiles_x + column) → (TILE_PX, TILE_PX, C) uint32 counts.
         self.tiles: dict[int, np.ndarray] = {}
 
@@ -177,30 +193,57 @@ class SemanticMapper:
         ids, _ = self.class_and_confidence(min_observations, min_probability)
         return SemanticMap(ids, self.pixel_from_local.copy(), self.resolution_m_per_px)
 
-    def _per_tile(self, fn) -> np.ndarray:
-        """Assemble an (H, W) uint8 layer from ``fn(counts_tile) -> (T, T) uint8`` (zero where no tile)."""
-        h, w = self._shape_hw
-        out = np.zeros((h, w), dtype=np.uint8)
-        for key in sorted(self.tiles):
-            ty, tx = divmod(key, self._tiles_x)
-            v0, u0 = ty * TILE_PX, tx * TILE_PX
-            out[v0 : v0 + TILE_PX, u0 : u0 + TILE_PX] = fn(self.tiles[key])[: h - v0, : w - u0]
-        return out
+    def support(self, key: int) -> np.ndarray:
+        """(TILE_PX, TILE_PX, C) int64: per cell of tile ``key``, the observations of each class in the
+        ``support_px`` × ``support_px`` cells around it (the neighbouring tiles included)."""
+        r, t = self.support_px // 2, TILE_PX
+        ty, tx = divmod(key, self._tiles_x)
+        pad = np.zeros((t + 2 * r, t + 2 * r, self.num_classes), dtype=np.int64)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                ny, nx = ty + dy, tx + dx
+                tile = (
+                    self.tiles.get(ny * self._tiles_x + nx)
+                    if 0 <= ny < self._tiles_y and 0 <= nx < self._tiles_x
+                    else None
+                )
+                if tile is None:
+                    continue
+                # the neighbour's rows/columns in pad coordinates start at r + d * t; keep those inside pad
+                v0, u0 = r + dy * t, r + dx * t
+                a0, a1 = max(v0, 0), min(v0 + t, t + 2 * r)
+                b0, b1 = max(u0, 0), min(u0 + t, t + 2 * r)
+                if a0 < a1 and b0 < b1:
+                    pad[a0:a1, b0:b1] = tile[a0 - v0 : a1 - v0, b0 - u0 : b1 - u0]
+        s = np.zeros((t + 2 * r + 1, t + 2 * r + 1, self.num_classes), dtype=np.int64)
+        s[1:, 1:] = pad.cumsum(axis=0).cumsum(axis=1)
+        k = 2 * r + 1
+        return s[k:, k:] - s[:-k, k:] - s[k:, :-k] + s[:-k, :-k]
+
+    def _best(self, key: int, score: np.ndarray) -> np.ndarray:
+        """(T, T) the best class of each cell of tile ``key`` by ``score`` (T, T, C), among the classes with
+        spatial support where any has it."""
+        if self.min_support <= 0:
+            return score.argmax(axis=-1)
+        ok = self.support(key) >= self.min_support
+        supported = np.where(ok, score, -np.inf).argmax(axis=-1)
+        return np.where(ok.any(axis=-1), supported, score.argmax(axis=-1))
 
     def class_and_confidence(
         self, min_observations: int = 1, min_probability: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(H, W) uint8 MAP class (as :meth:`to_semantic_map`) and (H, W) uint8 its posterior probability × 255
-        (0 where nothing was observed), computed tile by tile."""
+        """(H, W) uint8 MAP class (as :meth:`to_semantic_map`; with spatial support when ``min_support`` > 0)
+        and (H, W) uint8 its posterior probability × 255 (0 where nothing was observed), computed tile by tile."""
         h, w = self._shape_hw
         ids = np.zeros((h, w), dtype=np.uint8)
         conf = np.zeros((h, w), dtype=np.uint8)
         for key in sorted(self.tiles):
             counts = self.tiles[key]
             lp = self.log_prior + counts.astype(np.float64) @ self.log_confusion.T
-            best = lp.argmax(axis=-1)
+            best = self._best(key, lp)
             lp -= lp.max(axis=-1, keepdims=True)
-            p_best = 1.0 / np.exp(lp).sum(axis=-1)
+            p = np.exp(lp)
+            p_best = np.take_along_axis(p, best[..., None], axis=-1)[..., 0] / p.sum(axis=-1)
             n_obs = counts.sum(axis=-1)
             keep = (n_obs >= max(min_observations, 1)) & (p_best >= min_probability)
             ty, tx = divmod(key, self._tiles_x)
@@ -212,14 +255,21 @@ class SemanticMapper:
         return ids, conf
 
     def majority_vote_map(self, min_observations: int = 1) -> SemanticMap:
-        """The most frequent observed label per cell (ties to the lower id), ignoring the confusion matrix and
-        the prior: the baseline the Bayes update is measured against."""
-
-        def fn(counts: np.ndarray) -> np.ndarray:
-            best = counts.argmax(axis=-1)
-            return np.where(counts.sum(axis=-1) >= max(min_observations, 1), best, UNKNOWN).astype(np.uint8)
-
-        return SemanticMap(self._per_tile(fn), self.pixel_from_local.copy(), self.resolution_m_per_px)
+        """The most frequent observed label per cell (ties to the lower id; with the same spatial support rule),
+        ignoring the confusion matrix and the prior: the baseline the Bayes update is measured against."""
+        h, w = self._shape_hw
+        out = np.zeros((h, w), dtype=np.uint8)
+        tie_break = 1e-3 * np.arange(self.num_classes)[::-1]  # ties to the lower id
+        for key in sorted(self.tiles):
+            counts = self.tiles[key]
+            best = self._best(key, counts.astype(np.float64) + tie_break)
+            ty, tx = divmod(key, self._tiles_x)
+            v0, u0 = ty * TILE_PX, tx * TILE_PX
+            keep = counts.sum(axis=-1) >= max(min_observations, 1)
+            out[v0 : v0 + TILE_PX, u0 : u0 + TILE_PX] = np.where(keep, best, UNKNOWN).astype(np.uint8)[
+                : h - v0, : w - u0
+            ]
+        return SemanticMap(out, self.pixel_from_local.copy(), self.resolution_m_per_px)
 
     def _check_same_grid(self, other: SemanticMapper, where: str) -> None:
         same = (

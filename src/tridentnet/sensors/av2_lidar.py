@@ -182,7 +182,7 @@ def map_av2_log(
     city_from_ego = [poses.at(s.timestamp_ns) for s in data]
     ego_xy = np.array([p.translation_m[:2] for p in city_from_ego])
     truth = city_truth_map(log_dir, np.vstack([ego_xy - config.max_range_m, ego_xy + config.max_range_m]))
-    mapper = mapper_like(truth, confusion)
+    mapper = mapper_like(truth, confusion, config=config)
     stats = ScanStats()
     all_xy, all_lab = [], []
     for k, (sweep, pose) in enumerate(zip(data, city_from_ego, strict=True)):

@@ -66,6 +66,11 @@ class MappingConfig:
         blur_sigma_px, error_blob_px: the default noisy segmenter's border blur and error-blob size, pixels.
         once_per_cell: a scan adds each (cell, label) once (its points in one cell see the same pixels, so
             their labels are not independent observations).
+        support_px, min_support: the map's spatial support rule (:class:`~tridentnet.scene.mapping.SemanticMapper`):
+            a cell takes the most probable class observed at least ``min_support`` times in the
+            ``support_px`` × ``support_px`` cells around it (5 cells = 1 m at 0.2 m/px). 8 is two of the default
+            segmenter's error blobs: an 8 px blob spans ``8 / (fx · azimuth step)`` ≈ 3.6 points of one ring at any
+            range (1 / 640 rad per pixel, 0.2° between points). 0: no support rule.
         seed: randomness of objects, LiDAR noise and segmenter errors.
     """
 
@@ -76,6 +81,8 @@ class MappingConfig:
     blur_sigma_px: float = 1.0
     error_blob_px: int = 8
     once_per_cell: bool = False
+    support_px: int = 5
+    min_support: int = 8
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -83,6 +90,8 @@ class MappingConfig:
             raise TridentnetError(
                 "mapping settings: need max_range_m > 0, ground_tolerance_m > 0, min_travel_m >= 0, scan_stride >= 1"
             )
+        if self.support_px < 1 or self.support_px % 2 == 0 or self.support_px > 513 or self.min_support < 0:
+            raise TridentnetError("mapping settings: need an odd support_px in [1, 513] and min_support >= 0")
 
 
 @dataclass
@@ -242,10 +251,15 @@ def keyframes(drive: DriveLog, min_travel_m: float, stride: int = 1) -> npt.NDAr
 
 
 def mapper_like(
-    smap: SemanticMap, confusion: np.ndarray | None = None, prior: np.ndarray | None = None
+    smap: SemanticMap,
+    confusion: np.ndarray | None = None,
+    prior: np.ndarray | None = None,
+    config: MappingConfig | None = None,
 ) -> SemanticMapper:
     """A :class:`SemanticMapper` on exactly the grid of the north-up map ``smap``, with the street-scene
-    ``prior`` (default :func:`~tridentnet.sensors.segmenter.street_class_prior`; "other" included)."""
+    ``prior`` (default :func:`~tridentnet.sensors.segmenter.street_class_prior`; "other" included) and the
+    spatial support rule of ``config`` (default :class:`MappingConfig`'s)."""
+    config = config or MappingConfig()
     m = smap.pixel_from_local
     if abs(m[0, 1]) > 1e-12 or abs(m[1, 0]) > 1e-12 or m[0, 0] <= 0 or m[1, 1] >= 0:
         raise TridentnetError("the world's semantic map is not north-up; the mapper builds north-up maps only")
@@ -261,6 +275,8 @@ def mapper_like(
         res,
         confusion=confusion,
         prior=street_class_prior() if prior is None else prior,
+        support_px=config.support_px,
+        min_support=config.min_support,
     )
     if mapper.shape_hw != (h, w) or not np.allclose(mapper.pixel_from_local, m, atol=1e-9):
         raise TridentnetError("could not reproduce the world's map grid")
@@ -283,9 +299,9 @@ def map_drives(
 ) -> tuple[SemanticMapper, ScanStats]:
     """Map ``drives`` through ``scene``; each drive gets its own pipeline (``pipeline_for(seed)``) and random
     stream, so its counts do not depend on the other drives. Returns the merged mapper and the scan counts."""
-    total = mapper_like(scene.truth, confusion)
-    stats = ScanStats()
     cfg = pipeline_for(0).config
+    total = mapper_like(scene.truth, confusion, config=cfg)
+    stats = ScanStats()
     frames = {d.drive_id: keyframes(d, cfg.min_travel_m, cfg.scan_stride) for d in drives}
     bar = progress_bar(
         total=int(sum(len(f) for f in frames.values())), desc="map build", unit="scan", disable=not progress
@@ -296,7 +312,7 @@ def map_drives(
             drive_seed = _stable_int(f"{seed}/{d.drive_id}")
             pipe = pipeline_for(drive_seed)
             rng = np.random.default_rng([seed, drive_seed])
-            mine = mapper_like(scene.truth, confusion)
+            mine = mapper_like(scene.truth, confusion, config=cfg)
             ds = ScanStats()
             for i in frames[d.drive_id]:
                 ds.add(pipe.simulate_scan(scene, mine, Pose2(*d.xy_m[i], float(d.yaw_rad[i])), rng))
@@ -421,7 +437,7 @@ def build_map(
             return None
         if doc.get("fingerprint") != _fingerprint(world, d.drive_id, config, rig, lidar_model):
             return None
-        m = mapper_like(truth, confusion)
+        m = mapper_like(truth, confusion, config=config)
         m.load_counts(partial / f"{d.drive_id}.npz")
         resumed.append(d.drive_id)
         return m

@@ -35,6 +35,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--stride", type=positive_int, default=1, metavar="N", help="scan at most every N-th frame (default 1)"
     )
+    b.add_argument(
+        "--min-support",
+        type=non_negative_int,
+        default=None,
+        metavar="N",
+        help="observations of a class within the 1 m square around a cell it needs to take that class "
+        "(default 8; 0: off)",
+    )
     b.add_argument("--seed", type=non_negative_int, default=0, metavar="N", help="random seed (default 0)")
     add_quiet(b)
     b.set_defaults(func=_build)
@@ -57,6 +65,8 @@ def _build(args: argparse.Namespace) -> int:
     config = MappingConfig(scan_stride=args.stride, seed=args.seed)
     if args.max_range is not None:
         config = replace(config, max_range_m=args.max_range)
+    if args.min_support is not None:
+        config = replace(config, min_support=args.min_support)
     drives = [d for d in args.drives.split(",") if d] if args.drives else None
     r = build_map(args.world, args.out, drives, rig=rig, config=config)
     observed = int((r.confidence > 0).sum())
