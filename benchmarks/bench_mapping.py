@@ -5,12 +5,20 @@
    with the campus's true geometry drawn without map noise. Per-class IoU and mIoU over the cells the sensors
    observed (a class predicted where the truth is "other" counts against it), for the confusion-matrix Bayes
    update and for a majority vote over the same labelled points; the coverage of a 10 m corridor around the
-   drives; scans/s (pipeline time per scan, one process); count memory against the dense equivalent.
+   drives; scans/s (pipeline time per scan, one process); count memory against the dense equivalent. Each map is
+   decided twice from the same counts: with the spatial support rule (the default, ``MappingConfig.min_support``)
+   and without it (``without_support``, the previous release's rule), and the crosswalk's errors are sorted by
+   cause (``crosswalk_errors``: false crosswalk cells by their distance to a true one, missed crosswalk cells by
+   what the map says there).
 2. Real LiDAR: the two sweeps of AV2 log 7fab2350 (real extrinsics, real ground surface), labelled through the
    seven ring cameras by the noisy oracle from the rasterised vector map; IoU against that raster, and
    ``docs/figures/mapping_av2_lidar.png`` (vector map | labelled points | built patch).
 
-Usage: ``python benchmarks/bench_mapping.py [--crop-m 500]``. The machine's load average is recorded: figures
+``--ablate`` (with ``--no-av2 --name mapping_ablation``) maps the same crop once per suspected cause of lost
+crosswalk cells — no border blur, a perfect crosswalk confusion row, a perfect segmenter with and without blur, a
+10 m range, one count per (scan, cell, label) — and reports each one's IoU with and without the support rule.
+
+Usage: ``python benchmarks/bench_mapping.py [--crop-m 500] [--ablate]``. The machine's load average is recorded: figures
 measured on a loaded machine are slower than on a quiet one.
 """
 
@@ -27,7 +35,7 @@ import cv2
 import numpy as np
 
 from _common import SHARED_DATA, write_result
-from tridentnet.scene.classes import CLASS_NAMES, NUM_CLASSES, UNKNOWN, colorize
+from tridentnet.scene.classes import CLASS_NAMES, CROSSWALK, NUM_CLASSES, UNKNOWN, colorize
 from tridentnet.scene.semantic_map import SemanticMap
 from tridentnet.sensors.build import MappingConfig, sensor_map
 from tridentnet.world.format import DriveLog
@@ -76,11 +84,11 @@ def corridor(smap: SemanticMap, drives: list[DriveLog], radius_m: float) -> np.n
     return cv2.distanceTransform(mask, cv2.DIST_L2, 5) * smap.resolution_m_per_px <= radius_m
 
 
-def campus(crop_m: float, config: MappingConfig) -> dict:
+def campus_crop(crop_m: float) -> tuple[SemanticMap, list[DriveLog]]:
+    """The true map of the campus's central ``crop_m`` square and the drives' frames well inside it."""
     from tridentnet.world.synth import _rng, generate_world
     from tridentnet.world.synth.semantic_raster import rasterize
 
-    t0 = time.perf_counter()
     world = generate_world("campus", seed=0, progress=False)
     truth_full = rasterize(world.network, world.preset, _rng(0, 2), world.manifest.world_id, noise=False)
     x0, y0, x1, y1 = truth_full.extent_local_m()
@@ -90,15 +98,18 @@ def campus(crop_m: float, config: MappingConfig) -> dict:
     bx0, by0, bx1, by1 = truth.extent_local_m()
     box = (bx0 + 25.0, by0 + 25.0, bx1 - 25.0, by1 - 25.0)  # poses whose 20 m range stays on the crop
     drives = [c for c in (clip_drive(d, box) for d in world.drives) if c is not None]
+    return truth, drives
+
+
+def campus(crop_m: float, config: MappingConfig) -> dict:
+    t0 = time.perf_counter()
+    truth, drives = campus_crop(crop_m)
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     built, mapper, stats = sensor_map(truth, drives, config, progress=True)
     wall_s = time.perf_counter() - t0
-    majority = mapper.majority_vote_map().class_ids
+    q = map_quality(mapper, truth)
     observed = mapper.counts.sum(axis=-1) > 0
-    classes = [c for c in range(1, NUM_CLASSES)]
-    bayes_iou = iou_per_class(built.class_ids, truth.class_ids, observed, classes)
-    vote_iou = iou_per_class(majority, truth.class_ids, observed, classes)
     near = corridor(truth, drives, 10.0)
     _figure_campus(truth, built, mapper, drives)
     dense_bytes = int(np.prod(mapper.shape_hw)) * NUM_CLASSES * 4
@@ -115,10 +126,7 @@ def campus(crop_m: float, config: MappingConfig) -> dict:
         "ms_per_scan_pipeline": round(1e3 * stats.seconds / stats.scans, 1),
         "wall_s_incl_object_placement": round(wall_s, 1),
         "setup_s": round(setup_s, 1),
-        "iou_bayes": bayes_iou,
-        "miou_bayes": round(float(np.mean([v for v in bayes_iou.values() if v is not None])), 4),
-        "iou_majority_vote": vote_iou,
-        "miou_majority_vote": round(float(np.mean([v for v in vote_iou.values() if v is not None])), 4),
+        **q,
         "goals": GOALS,
         "observed_cells": int(observed.sum()),
         "corridor_10m_coverage": round(float((observed & near).sum() / near.sum()), 4),
@@ -126,6 +134,102 @@ def campus(crop_m: float, config: MappingConfig) -> dict:
         "dense_count_memory_mib": round(dense_bytes / 2**20, 1),
         "config": {k: getattr(config, k) for k in config.__dataclass_fields__},
     }
+
+
+def _miou(iou: dict[str, float | None]) -> float:
+    return round(float(np.mean([v for v in iou.values() if v is not None])), 4)
+
+
+def crosswalk_errors(pred: np.ndarray, truth: np.ndarray, observed: np.ndarray) -> dict:
+    """Where crosswalk cells are lost or invented: false crosswalk cells by distance to the nearest true crosswalk
+    cell (≤ 0.25 m: at a stripe's border; 0.25–5 m: in or beside a crossing, e.g. the road between stripes;
+    > 5 m: nowhere near one), and the map's class at missed crosswalk cells."""
+    cw = truth == CROSSWALK
+    dist_m = cv2.distanceTransform((~cw).astype(np.uint8), cv2.DIST_L2, 5) * 0.2
+    fp = (pred == CROSSWALK) & ~cw & observed
+    fn = cw & (pred != CROSSWALK) & observed
+    return {
+        "true_positive_cells": int(((pred == CROSSWALK) & cw & observed).sum()),
+        "false_cells_at_border_le_0.25m": int((fp & (dist_m <= 0.25)).sum()),
+        "false_cells_0.25_to_5m": int((fp & (dist_m > 0.25) & (dist_m <= 5.0)).sum()),
+        "false_cells_beyond_5m": int((fp & (dist_m > 5.0)).sum()),
+        "false_cells_by_true_class": {CLASS_NAMES[c]: int((fp & (truth == c)).sum()) for c in range(NUM_CLASSES)},
+        "missed_cells_by_map_class": {CLASS_NAMES[c]: int((fn & (pred == c)).sum()) for c in range(NUM_CLASSES)},
+    }
+
+
+def map_quality(mapper, truth: SemanticMap) -> dict:
+    """IoU of the Bayes update and of the majority vote, with and without the support rule, from one set of
+    counts; the crosswalk's errors for both Bayes maps."""
+    observed = mapper.counts.sum(axis=-1) > 0
+    classes = list(range(1, NUM_CLASSES))
+    out: dict = {}
+    keep = mapper.min_support
+    for key, k in (("", keep), ("without_support", 0)):
+        mapper.min_support = k
+        bayes = mapper.to_semantic_map().class_ids
+        vote = mapper.majority_vote_map().class_ids
+        b_iou = iou_per_class(bayes, truth.class_ids, observed, classes)
+        v_iou = iou_per_class(vote, truth.class_ids, observed, classes)
+        part = {
+            "iou_bayes": b_iou,
+            "miou_bayes": _miou(b_iou),
+            "iou_majority_vote": v_iou,
+            "miou_majority_vote": _miou(v_iou),
+            "crosswalk_errors": crosswalk_errors(bayes, truth.class_ids, observed),
+        }
+        if key:
+            out[key] = {"min_support": 0, **part}
+        else:
+            out.update({"support_px": mapper.support_px, "min_support": k, **part})
+    mapper.min_support = keep
+    return out
+
+
+def ablate(crop_m: float, config: MappingConfig) -> dict:
+    """One map of the crop per suspected cause of lost crosswalk cells (see the module docstring)."""
+    from tridentnet.scene.classes import NUM_CLASSES as C
+    from tridentnet.sensors.build import map_drives, oracle_pipelines, scene_for_world
+    from tridentnet.sensors.segmenter import segmenter_confusion
+
+    truth, drives = campus_crop(crop_m)
+    base = segmenter_confusion()
+    perfect_row = base.copy()
+    perfect_row[CROSSWALK] = np.eye(C)[CROSSWALK]
+    perfect = np.eye(C) * 0.999 + 0.001 / C
+    perfect /= perfect.sum(axis=1, keepdims=True)
+    variants = {
+        "default": (config, base),
+        "no_border_blur": (replace(config, blur_sigma_px=0.0), base),
+        "perfect_crosswalk_row": (config, perfect_row),
+        "perfect_segmenter": (config, perfect),
+        "perfect_segmenter_no_blur": (replace(config, blur_sigma_px=0.0), perfect),
+        "range_10m": (replace(config, max_range_m=10.0), base),
+        "once_per_scan_cell_label": (replace(config, once_per_cell=True), base),
+    }
+    out: dict = {
+        "crop_m": crop_m,
+        "note": "segmenter variants change the labels drawn; the map's update always "
+        "uses the default confusion matrix and prior",
+    }
+    for name, (cfg, seg_confusion) in variants.items():
+        scene = scene_for_world(truth, drives, cfg.seed)
+        mapper, stats = map_drives(
+            scene, drives, oracle_pipelines(None, None, cfg, seg_confusion), base, progress=False, seed=cfg.seed
+        )
+        q = map_quality(mapper, truth)
+        cw = truth.class_ids == CROSSWALK
+        near = corridor(truth, drives, 10.0)
+        observed = mapper.counts.sum(axis=-1) > 0
+        out[name] = {
+            "scans": stats.scans,
+            "crosswalk_coverage_10m_corridor": round(
+                float((cw & near & observed).sum() / max((cw & near).sum(), 1)), 4
+            ),
+            **q,
+        }
+        print(name, q["iou_bayes"], "without support", q["without_support"]["iou_bayes"], flush=True)
+    return out
 
 
 def _figure_campus(truth: SemanticMap, built: SemanticMap, mapper, drives: list[DriveLog]) -> None:
@@ -172,6 +276,11 @@ def av2(config: MappingConfig) -> dict | None:
     observed = r.mapper.counts.sum(axis=-1) > 0
     iou = iou_per_class(built.class_ids, r.truth.class_ids, observed, [1, 2, 3])
     iou["other"] = iou_per_class(built.class_ids, r.truth.class_ids, observed, [UNKNOWN])["unknown"]
+    keep, r.mapper.min_support = r.mapper.min_support, 0
+    plain = r.mapper.to_semantic_map().class_ids
+    r.mapper.min_support = keep
+    iou_plain = iou_per_class(plain, r.truth.class_ids, observed, [1, 2, 3])
+    iou_plain["other"] = iou_per_class(plain, r.truth.class_ids, observed, [UNKNOWN])["unknown"]
     _figure_av2(r, built)
     return {
         "log": AV2_LOG.name,
@@ -183,6 +292,7 @@ def av2(config: MappingConfig) -> dict | None:
         "observed_cells": int(observed.sum()),
         "ms_per_sweep": round(1e3 * r.stats.seconds / r.stats.scans, 1),
         "iou_vs_rasterised_vector_map": iou,
+        "iou_vs_rasterised_vector_map_without_support": iou_plain,
         "agreement": round(float((built.class_ids == r.truth.class_ids)[observed].mean()), 4),
     }
 
@@ -250,6 +360,7 @@ def main() -> None:
     ap.add_argument("--max-range", type=float, default=None, help="mapping range, metres (default: the pipeline's)")
     ap.add_argument("--blur", type=float, default=None, help="segmenter border blur, pixels (default: the pipeline's)")
     ap.add_argument("--no-av2", action="store_true", help="skip the real-LiDAR part")
+    ap.add_argument("--ablate", action="store_true", help="map the crop once per suspected cause (no campus figures)")
     ap.add_argument("--name", default="mapping", help="result name (benchmarks/results/NAME.json)")
     args = ap.parse_args()
     config = MappingConfig()
@@ -259,8 +370,11 @@ def main() -> None:
         config = replace(config, blur_sigma_px=args.blur)
     load_before = os.getloadavg()
     figures = {"load_average_1_5_15_before": [round(v, 2) for v in load_before]}
-    figures["campus"] = campus(args.crop_m, config)
-    figures["av2_real_lidar"] = None if args.no_av2 else av2(config)
+    if args.ablate:
+        figures["ablation"] = ablate(args.crop_m, config)
+    else:
+        figures["campus"] = campus(args.crop_m, config)
+        figures["av2_real_lidar"] = None if args.no_av2 else av2(config)
     figures["load_average_1_5_15_after"] = [round(v, 2) for v in os.getloadavg()]
     figures["peak_rss_mib"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     figures["note"] = (
