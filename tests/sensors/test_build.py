@@ -95,7 +95,12 @@ def _counts(map_dir: Path, drive: str, like: SemanticMapper) -> np.ndarray:
 
 def test_drives_merge_exactly_and_builds_resume(tiny_world: Path, tmp_path: Path):
     cfg = MappingConfig(scan_stride=3)
-    both = build_map(tiny_world, tmp_path / "both", config=cfg, progress=False)
+    both = build_map(tiny_world, tmp_path / "both", config=cfg, progress=False, workers=1)
+    # Two drives mapped at once in forked workers give the same bytes as one after the other.
+    forked = build_map(tiny_world, tmp_path / "forked", config=cfg, progress=False, workers=2)
+    assert sorted(forked.drives_built) == ["east", "west"] and forked.stats.scans == both.stats.scans
+    for name in ("semantic.png", "confidence.png", "partial/east.npz", "partial/west.npz"):
+        assert (tmp_path / "forked" / name).read_bytes() == (tmp_path / "both" / name).read_bytes()
     east = build_map(tiny_world, tmp_path / "east", ["east"], config=cfg, progress=False)
     west = build_map(tiny_world, tmp_path / "west", ["west"], config=cfg, progress=False)
     assert both.stats.scans == east.stats.scans + west.stats.scans > 0

@@ -22,8 +22,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -287,6 +290,39 @@ def _stable_int(text: str) -> int:
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")
 
 
+def _map_drive(
+    scene: SimScene,
+    d: DriveLog,
+    pipeline_for: Callable[[int], ScanPipeline],
+    confusion: np.ndarray,
+    frames: npt.NDArray[np.int64],
+    seed: int,
+    on_scan: Callable[[], None] | None = None,
+) -> tuple[SemanticMapper, ScanStats]:
+    """One drive's counts: its own pipeline (``pipeline_for(seed)``) and random stream, nothing shared."""
+    drive_seed = _stable_int(f"{seed}/{d.drive_id}")
+    pipe = pipeline_for(drive_seed)
+    rng = np.random.default_rng([seed, drive_seed])
+    mine = mapper_like(scene.truth, confusion, config=pipe.config)
+    ds = ScanStats()
+    for i in frames:
+        ds.add(pipe.simulate_scan(scene, mine, Pose2(*d.xy_m[i], float(d.yaw_rad[i])), rng))
+        if on_scan is not None:
+            on_scan()
+    return mine, ds
+
+
+#: What forked workers read (set by :func:`map_drives` just before it forks them).
+_FORK_JOB: tuple | None = None
+
+
+def _map_drive_in_worker(k: int) -> tuple[int, dict[int, np.ndarray], ScanStats]:
+    assert _FORK_JOB is not None
+    scene, drives, pipeline_for, confusion, frames, seed = _FORK_JOB
+    mine, ds = _map_drive(scene, drives[k], pipeline_for, confusion, frames[drives[k].drive_id], seed)
+    return k, mine.tiles, ds
+
+
 def map_drives(
     scene: SimScene,
     drives: Sequence[DriveLog],
@@ -296,9 +332,15 @@ def map_drives(
     cached: Callable[[DriveLog], SemanticMapper | None] | None = None,
     progress: bool = True,
     seed: int = 0,
+    workers: int = 1,
 ) -> tuple[SemanticMapper, ScanStats]:
     """Map ``drives`` through ``scene``; each drive gets its own pipeline (``pipeline_for(seed)``) and random
-    stream, so its counts do not depend on the other drives. Returns the merged mapper and the scan counts."""
+    stream, so its counts do not depend on the other drives. Returns the merged mapper and the scan counts.
+
+    ``workers`` > 1 maps that many drives at once in forked processes (where the platform forks; serially
+    elsewhere); the counts are integers and add exactly, so the map is the same bytes whatever ``workers``.
+    """
+    global _FORK_JOB
     cfg = pipeline_for(0).config
     total = mapper_like(scene.truth, confusion, config=cfg)
     stats = ScanStats()
@@ -306,25 +348,47 @@ def map_drives(
     bar = progress_bar(
         total=int(sum(len(f) for f in frames.values())), desc="map build", unit="scan", disable=not progress
     )
-    for d in drives:
+    todo: list[int] = []
+    for k, d in enumerate(drives):
         mine = cached(d) if cached is not None else None
         if mine is None:
-            drive_seed = _stable_int(f"{seed}/{d.drive_id}")
-            pipe = pipeline_for(drive_seed)
-            rng = np.random.default_rng([seed, drive_seed])
-            mine = mapper_like(scene.truth, confusion, config=cfg)
-            ds = ScanStats()
-            for i in frames[d.drive_id]:
-                ds.add(pipe.simulate_scan(scene, mine, Pose2(*d.xy_m[i], float(d.yaw_rad[i])), rng))
-                bar.update(1)
-            stats.add(ds)
-            if on_drive_done is not None:
-                on_drive_done(d, mine, ds)
+            todo.append(k)
         else:
             bar.update(len(frames[d.drive_id]))
+            total.merge(mine)
+
+    def finish(d: DriveLog, mine: SemanticMapper, ds: ScanStats) -> None:
+        stats.add(ds)
+        if on_drive_done is not None:
+            on_drive_done(d, mine, ds)
         total.merge(mine)
+
+    if workers > 1 and len(todo) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        _FORK_JOB = (scene, drives, pipeline_for, confusion, frames, seed)
+        try:
+            ctx = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+                longest_first = sorted(todo, key=lambda k: -len(frames[drives[k].drive_id]))
+                for fut in as_completed([pool.submit(_map_drive_in_worker, k) for k in longest_first]):
+                    k, tiles, ds = fut.result()
+                    mine = mapper_like(scene.truth, confusion, config=cfg)
+                    mine.tiles = tiles
+                    bar.update(len(frames[drives[k].drive_id]))
+                    finish(drives[k], mine, ds)
+        finally:
+            _FORK_JOB = None
+    else:
+        for k in todo:
+            d = drives[k]
+            mine, ds = _map_drive(scene, d, pipeline_for, confusion, frames[d.drive_id], seed, lambda: bar.update(1))
+            finish(d, mine, ds)
     bar.close()
     return total, stats
+
+
+def default_workers() -> int:
+    """Drives mapped at once by default: ``min(2, CPUs)``."""
+    return max(1, min(2, os.cpu_count() or 1))
 
 
 def scene_for_world(truth: SemanticMap, drives: Sequence[DriveLog], seed: int) -> SimScene:
@@ -352,13 +416,18 @@ def sensor_map(
     rig: Rig | None = None,
     lidar_model: LidarModel | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> tuple[SemanticMap, SemanticMapper, ScanStats]:
-    """The map the sensors build of a world whose true ground is ``truth`` along ``drives`` (in memory)."""
+    """The map the sensors build of a world whose true ground is ``truth`` along ``drives`` (in memory), mapping
+    ``workers`` drives at once (default :func:`default_workers`; the result does not depend on it)."""
     config = config or MappingConfig()
     confusion = segmenter_confusion()
     scene = scene_for_world(truth, drives, config.seed)
     pipeline_for = oracle_pipelines(rig, lidar_model, config, confusion)
-    mapper, stats = map_drives(scene, drives, pipeline_for, confusion, progress=progress, seed=config.seed)
+    workers = default_workers() if workers is None else workers
+    mapper, stats = map_drives(
+        scene, drives, pipeline_for, confusion, progress=progress, seed=config.seed, workers=workers
+    )
     return mapper.to_semantic_map(), mapper, stats
 
 
@@ -397,6 +466,7 @@ def build_map(
     lidar_model: LidarModel | None = None,
     config: MappingConfig | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> BuildResult:
     """Map a world's drives with the simulated sensors and write ``out_dir`` (see the module docstring).
 
@@ -405,6 +475,7 @@ def build_map(
         out_dir: the map folder to write (created; resumes from ``partial/`` when the settings match).
         drive_ids: drives to map (default all).
         rig, lidar_model, config: sensors and settings (defaults: :func:`default_rig`, VLP-16, :class:`MappingConfig`).
+        workers: drives mapped at once (default :func:`default_workers`; the map does not depend on it).
     """
     world = World(world_dir)
     rig = rig or default_rig()
@@ -458,7 +529,8 @@ def build_map(
 
     out.mkdir(parents=True, exist_ok=True)
     pipeline_for = oracle_pipelines(rig, lidar_model, config, confusion)
-    mapper, stats = map_drives(scene, drives, pipeline_for, confusion, done, cached, progress, config.seed)
+    workers = default_workers() if workers is None else workers
+    mapper, stats = map_drives(scene, drives, pipeline_for, confusion, done, cached, progress, config.seed, workers)
     smap = write_map(out, mapper, world.manifest.world_id)
     _, conf = mapper.class_and_confidence()
     atomic_write_json(
