@@ -158,6 +158,41 @@ def crosswalk_errors(pred: np.ndarray, truth: np.ndarray, observed: np.ndarray) 
     }
 
 
+def labelled_quality(pred: np.ndarray, truth: np.ndarray) -> dict[str, float | None]:
+    """IoU of each class over the cells the map labels (not "other"): what a map file alone allows (a world's
+    semantic.png does not say which "other" cells were observed)."""
+    return iou_per_class(pred, truth, pred != UNKNOWN, list(range(1, NUM_CLASSES)))
+
+
+def campus_world(world_dir: Path) -> dict:
+    """A whole campus world built with ``world synth --preset campus --seed 0 --map-source sensors``: its map
+    against the campus's true geometry drawn without map noise (same grid), over the labelled cells."""
+    from tridentnet.world.format import World
+    from tridentnet.world.synth import _rng, generate_world
+    from tridentnet.world.synth.semantic_raster import rasterize
+
+    world = World(world_dir)
+    built = world.semantic_map
+    synth = generate_world("campus", seed=0, progress=False)
+    truth = rasterize(synth.network, synth.preset, _rng(0, 2), synth.manifest.world_id, noise=False)
+    if built.shape_hw != truth.shape_hw or not np.allclose(built.pixel_from_local, truth.pixel_from_local):
+        raise SystemExit(f"{world_dir}: not the campus seed 0 grid")
+    drives = [world.load_drive(d) for d in world.drive_ids()]
+    iou = labelled_quality(built.class_ids, truth.class_ids)
+    near = corridor(truth, drives, 10.0)
+    return {
+        "world": str(world_dir),
+        "map_px": list(built.shape_hw),
+        "drives": len(drives),
+        "frames": int(sum(len(d) for d in drives)),
+        "sensor_scans": world.manifest.extra.get("sensor_scans"),
+        "iou_over_labelled_cells": iou,
+        "miou_over_labelled_cells": _miou(iou),
+        "labelled_cells": int((built.class_ids != UNKNOWN).sum()),
+        "corridor_10m_labelled": round(float(((built.class_ids != UNKNOWN) & near).sum() / near.sum()), 4),
+    }
+
+
 def map_quality(mapper, truth: SemanticMap) -> dict:
     """IoU of the Bayes update and of the majority vote, with and without the support rule, from one set of
     counts; the crosswalk's errors for both Bayes maps."""
@@ -172,6 +207,7 @@ def map_quality(mapper, truth: SemanticMap) -> dict:
         b_iou = iou_per_class(bayes, truth.class_ids, observed, classes)
         v_iou = iou_per_class(vote, truth.class_ids, observed, classes)
         part = {
+            "iou_bayes_over_labelled_cells": labelled_quality(bayes, truth.class_ids),
             "iou_bayes": b_iou,
             "miou_bayes": _miou(b_iou),
             "iou_majority_vote": v_iou,
@@ -361,6 +397,12 @@ def main() -> None:
     ap.add_argument("--blur", type=float, default=None, help="segmenter border blur, pixels (default: the pipeline's)")
     ap.add_argument("--no-av2", action="store_true", help="skip the real-LiDAR part")
     ap.add_argument("--ablate", action="store_true", help="map the crop once per suspected cause (no campus figures)")
+    ap.add_argument(
+        "--campus-world",
+        type=Path,
+        default=None,
+        help="only score this world (world synth --preset campus --seed 0 --map-source sensors) against the truth",
+    )
     ap.add_argument("--name", default="mapping", help="result name (benchmarks/results/NAME.json)")
     args = ap.parse_args()
     config = MappingConfig()
@@ -370,7 +412,9 @@ def main() -> None:
         config = replace(config, blur_sigma_px=args.blur)
     load_before = os.getloadavg()
     figures = {"load_average_1_5_15_before": [round(v, 2) for v in load_before]}
-    if args.ablate:
+    if args.campus_world is not None:
+        figures["campus_world"] = campus_world(args.campus_world)
+    elif args.ablate:
         figures["ablation"] = ablate(args.crop_m, config)
     else:
         figures["campus"] = campus(args.crop_m, config)

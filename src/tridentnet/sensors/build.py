@@ -9,7 +9,8 @@ Per scan (one per drive frame, keyframes at least ``min_travel_m`` apart):
    segmenter; each ground point within ``max_range_m`` is projected into it and takes the label under it —
    points outside the camera's view, or labelled "other", keep no label;
 4. the labelled points, placed by the vehicle's pose (``world_from_vehicle``), update the per-cell counts of
-   :class:`~tridentnet.scene.mapping.SemanticMapper` (the confusion-matrix Bayes update).
+   :class:`~tridentnet.scene.mapping.SemanticMapper` (the confusion-matrix Bayes update); each cell then takes its
+   most probable class among those with spatial support (``MappingConfig.min_support``).
 
 :func:`build_map` runs this over a world's drives and writes ``MAP/semantic.png`` (+ ``.json`` sidecar, preview)
 on the world's own grid, ``MAP/confidence.png`` (the posterior probability of each cell's class × 255, 0 where
