@@ -3,13 +3,14 @@
 1. Campus (a crop of the built-in campus, seed 0): every drive's frames inside the crop are scanned by the default
    rig (VLP-16-like LiDAR, 1280 × 720 forward camera) with the default noisy segmenter; the built map is compared
    with the campus's true geometry drawn without map noise. Per-class IoU and mIoU over the cells the sensors
-   observed (a class predicted where the truth is "other" counts against it), for the confusion-matrix Bayes
-   update and for a majority vote over the same labelled points; the coverage of a 10 m corridor around the
-   drives; scans/s (pipeline time per scan, one process); count memory against the dense equivalent. Each map is
-   decided twice from the same counts: with the spatial support rule (the default, ``MappingConfig.min_support``)
-   and without it (``without_support``, the previous release's rule), and the crosswalk's errors are sorted by
-   cause (``crosswalk_errors``: false crosswalk cells by their distance to a true one, missed crosswalk cells by
-   what the map says there).
+   observed (a class predicted where the truth is "other" counts against it), for the confusion-matrix Bayes update
+   and for a majority vote over the same labelled points; the coverage of a 10 m corridor around the drives; scans/s
+   (pipeline time per scan, each mapping process) and scans per CPU-second (the rate one dedicated core sustains,
+   which the wall clock of a shared machine hides); count memory against the dense equivalent. Each map is decided
+   twice from the same counts: with the spatial support rule (the default, ``MappingConfig.min_support``) and without
+   it (``without_support``, the previous release's rule), and the crosswalk's errors are sorted by cause
+   (``crosswalk_errors``: false crosswalk cells by their distance to a true one, missed crosswalk cells by what the
+   map says there).
 2. Real LiDAR: the two sweeps of AV2 log 7fab2350 (real extrinsics, real ground surface), labelled through the
    seven ring cameras by the noisy oracle from the rasterised vector map; IoU against that raster, and
    ``docs/figures/mapping_av2_lidar.png`` (vector map | labelled points | built patch).
@@ -124,6 +125,8 @@ def campus(crop_m: float, config: MappingConfig) -> dict:
         "labelled_points_per_scan": round(stats.labelled_points / max(stats.scans, 1)),
         "scans_per_s_pipeline": round(stats.scans / stats.seconds, 2),
         "ms_per_scan_pipeline": round(1e3 * stats.seconds / stats.scans, 1),
+        "scans_per_cpu_s_pipeline": round(stats.scans / stats.cpu_seconds, 2),
+        "cpu_ms_per_scan_pipeline": round(1e3 * stats.cpu_seconds / stats.scans, 1),
         "wall_s_incl_object_placement": round(wall_s, 1),
         "setup_s": round(setup_s, 1),
         **q,
@@ -327,6 +330,7 @@ def av2(config: MappingConfig) -> dict | None:
         "cameras": list(r.cameras),
         "observed_cells": int(observed.sum()),
         "ms_per_sweep": round(1e3 * r.stats.seconds / r.stats.scans, 1),
+        "cpu_ms_per_sweep": round(1e3 * r.stats.cpu_seconds / r.stats.scans, 1),
         "iou_vs_rasterised_vector_map": iou,
         "iou_vs_rasterised_vector_map_without_support": iou_plain,
         "agreement": round(float((built.class_ids == r.truth.class_ids)[observed].mean()), 4),

@@ -186,7 +186,7 @@ def map_av2_log(
     stats = ScanStats()
     all_xy, all_lab = [], []
     for k, (sweep, pose) in enumerate(zip(data, city_from_ego, strict=True)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         seg = NoisyOracleSegmenter(confusion, config.blur_sigma_px, config.error_blob_px, seed=config.seed * 1000 + k)
         pts_city = pose.transform_points(sweep.points_ego_m)
         g = ground.at(pts_city[:, :2])
@@ -218,7 +218,11 @@ def map_av2_log(
         mapper.integrate(xy, labels[keep], once_per_cell=config.once_per_cell)
         all_xy.append(xy)
         all_lab.append(labels[keep].astype(np.uint8))
-        stats.add(ScanStats(1, len(pts_city), int(near.sum()), int(keep.sum()), time.perf_counter() - t0))
+        stats.add(
+            ScanStats(
+                1, len(pts_city), int(near.sum()), int(keep.sum()), time.perf_counter() - t0, time.process_time() - c0
+            )
+        )
     return Av2MappingResult(
         truth, mapper, stats, ego_xy, np.concatenate(all_xy), np.concatenate(all_lab), tuple(cameras)
     )

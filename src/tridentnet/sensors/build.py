@@ -100,18 +100,21 @@ class MappingConfig:
 
 @dataclass
 class ScanStats:
-    """Counts over the scans a pipeline processed."""
+    """Counts over the scans a pipeline processed; ``seconds`` wall-clock and ``cpu_seconds`` CPU time of the
+    process that ran them (on a shared machine the wall clock includes waiting for a core)."""
 
     scans: int = 0
     points: int = 0
     ground_points: int = 0
     labelled_points: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
 
     def add(self, other: ScanStats) -> None:
         for k in ("scans", "points", "ground_points", "labelled_points"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         self.seconds += other.seconds
+        self.cpu_seconds += other.cpu_seconds
 
 
 @dataclass
@@ -228,7 +231,7 @@ class ScanPipeline:
         self, scene: SimScene, mapper: SemanticMapper, pose: Pose2, rng: np.random.Generator
     ) -> ScanStats:
         """Sweep the LiDAR and take a camera image at ``pose`` (rear axle, world frame) in ``scene``; integrate."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         world_from_vehicle = SE3.from_pose2(pose, scene.ground_z_m)
         reach = self.config.max_range_m + 10.0
         boxes = scene.boxes_near(world_from_vehicle.translation_m[:2], reach)
@@ -240,6 +243,7 @@ class ScanPipeline:
         view = self.camera.view(world_from_camera, scene.truth, boxes, scene.ground_z_m, reach)
         stats = self.integrate(mapper, pts, ground, view, world_from_vehicle)
         stats.seconds = time.perf_counter() - t0
+        stats.cpu_seconds = time.process_time() - c0
         return stats
 
 
