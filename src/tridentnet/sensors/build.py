@@ -9,7 +9,8 @@ Per scan (one per drive frame, keyframes at least ``min_travel_m`` apart):
    segmenter; each ground point within ``max_range_m`` is projected into it and takes the label under it —
    points outside the camera's view, or labelled "other", keep no label;
 4. the labelled points, placed by the vehicle's pose (``world_from_vehicle``), update the per-cell counts of
-   :class:`~tridentnet.scene.mapping.SemanticMapper` (the confusion-matrix Bayes update).
+   :class:`~tridentnet.scene.mapping.SemanticMapper` (the confusion-matrix Bayes update); each cell then takes its
+   most probable class among those with spatial support (``MappingConfig.min_support``).
 
 :func:`build_map` runs this over a world's drives and writes ``MAP/semantic.png`` (+ ``.json`` sidecar, preview)
 on the world's own grid, ``MAP/confidence.png`` (the posterior probability of each cell's class × 255, 0 where
@@ -22,8 +23,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -66,6 +70,11 @@ class MappingConfig:
         blur_sigma_px, error_blob_px: the default noisy segmenter's border blur and error-blob size, pixels.
         once_per_cell: a scan adds each (cell, label) once (its points in one cell see the same pixels, so
             their labels are not independent observations).
+        support_px, min_support: the map's spatial support rule (:class:`~tridentnet.scene.mapping.SemanticMapper`):
+            a cell takes the most probable class observed at least ``min_support`` times in the
+            ``support_px`` × ``support_px`` cells around it (5 cells = 1 m at 0.2 m/px). 8 is two of the default
+            segmenter's error blobs: an 8 px blob spans ``8 / (fx · azimuth step)`` ≈ 3.6 points of one ring at any
+            range (1 / 640 rad per pixel, 0.2° between points). 0: no support rule.
         seed: randomness of objects, LiDAR noise and segmenter errors.
     """
 
@@ -76,6 +85,8 @@ class MappingConfig:
     blur_sigma_px: float = 1.0
     error_blob_px: int = 8
     once_per_cell: bool = False
+    support_px: int = 5
+    min_support: int = 8
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -83,22 +94,27 @@ class MappingConfig:
             raise TridentnetError(
                 "mapping settings: need max_range_m > 0, ground_tolerance_m > 0, min_travel_m >= 0, scan_stride >= 1"
             )
+        if self.support_px < 1 or self.support_px % 2 == 0 or self.support_px > 513 or self.min_support < 0:
+            raise TridentnetError("mapping settings: need an odd support_px in [1, 513] and min_support >= 0")
 
 
 @dataclass
 class ScanStats:
-    """Counts over the scans a pipeline processed."""
+    """Counts over the scans a pipeline processed; ``seconds`` wall-clock and ``cpu_seconds`` CPU time of the
+    process that ran them (on a shared machine the wall clock includes waiting for a core)."""
 
     scans: int = 0
     points: int = 0
     ground_points: int = 0
     labelled_points: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
 
     def add(self, other: ScanStats) -> None:
         for k in ("scans", "points", "ground_points", "labelled_points"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         self.seconds += other.seconds
+        self.cpu_seconds += other.cpu_seconds
 
 
 @dataclass
@@ -215,7 +231,7 @@ class ScanPipeline:
         self, scene: SimScene, mapper: SemanticMapper, pose: Pose2, rng: np.random.Generator
     ) -> ScanStats:
         """Sweep the LiDAR and take a camera image at ``pose`` (rear axle, world frame) in ``scene``; integrate."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         world_from_vehicle = SE3.from_pose2(pose, scene.ground_z_m)
         reach = self.config.max_range_m + 10.0
         boxes = scene.boxes_near(world_from_vehicle.translation_m[:2], reach)
@@ -227,6 +243,7 @@ class ScanPipeline:
         view = self.camera.view(world_from_camera, scene.truth, boxes, scene.ground_z_m, reach)
         stats = self.integrate(mapper, pts, ground, view, world_from_vehicle)
         stats.seconds = time.perf_counter() - t0
+        stats.cpu_seconds = time.process_time() - c0
         return stats
 
 
@@ -242,10 +259,15 @@ def keyframes(drive: DriveLog, min_travel_m: float, stride: int = 1) -> npt.NDAr
 
 
 def mapper_like(
-    smap: SemanticMap, confusion: np.ndarray | None = None, prior: np.ndarray | None = None
+    smap: SemanticMap,
+    confusion: np.ndarray | None = None,
+    prior: np.ndarray | None = None,
+    config: MappingConfig | None = None,
 ) -> SemanticMapper:
     """A :class:`SemanticMapper` on exactly the grid of the north-up map ``smap``, with the street-scene
-    ``prior`` (default :func:`~tridentnet.sensors.segmenter.street_class_prior`; "other" included)."""
+    ``prior`` (default :func:`~tridentnet.sensors.segmenter.street_class_prior`; "other" included) and the
+    spatial support rule of ``config`` (default :class:`MappingConfig`'s)."""
+    config = config or MappingConfig()
     m = smap.pixel_from_local
     if abs(m[0, 1]) > 1e-12 or abs(m[1, 0]) > 1e-12 or m[0, 0] <= 0 or m[1, 1] >= 0:
         raise TridentnetError("the world's semantic map is not north-up; the mapper builds north-up maps only")
@@ -261,6 +283,8 @@ def mapper_like(
         res,
         confusion=confusion,
         prior=street_class_prior() if prior is None else prior,
+        support_px=config.support_px,
+        min_support=config.min_support,
     )
     if mapper.shape_hw != (h, w) or not np.allclose(mapper.pixel_from_local, m, atol=1e-9):
         raise TridentnetError("could not reproduce the world's map grid")
@@ -269,6 +293,39 @@ def mapper_like(
 
 def _stable_int(text: str) -> int:
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little")
+
+
+def _map_drive(
+    scene: SimScene,
+    d: DriveLog,
+    pipeline_for: Callable[[int], ScanPipeline],
+    confusion: np.ndarray,
+    frames: npt.NDArray[np.int64],
+    seed: int,
+    on_scan: Callable[[], None] | None = None,
+) -> tuple[SemanticMapper, ScanStats]:
+    """One drive's counts: its own pipeline (``pipeline_for(seed)``) and random stream, nothing shared."""
+    drive_seed = _stable_int(f"{seed}/{d.drive_id}")
+    pipe = pipeline_for(drive_seed)
+    rng = np.random.default_rng([seed, drive_seed])
+    mine = mapper_like(scene.truth, confusion, config=pipe.config)
+    ds = ScanStats()
+    for i in frames:
+        ds.add(pipe.simulate_scan(scene, mine, Pose2(*d.xy_m[i], float(d.yaw_rad[i])), rng))
+        if on_scan is not None:
+            on_scan()
+    return mine, ds
+
+
+#: What forked workers read (set by :func:`map_drives` just before it forks them).
+_FORK_JOB: tuple | None = None
+
+
+def _map_drive_in_worker(k: int) -> tuple[int, dict[int, np.ndarray], ScanStats]:
+    assert _FORK_JOB is not None
+    scene, drives, pipeline_for, confusion, frames, seed = _FORK_JOB
+    mine, ds = _map_drive(scene, drives[k], pipeline_for, confusion, frames[drives[k].drive_id], seed)
+    return k, mine.tiles, ds
 
 
 def map_drives(
@@ -280,35 +337,63 @@ def map_drives(
     cached: Callable[[DriveLog], SemanticMapper | None] | None = None,
     progress: bool = True,
     seed: int = 0,
+    workers: int = 1,
 ) -> tuple[SemanticMapper, ScanStats]:
     """Map ``drives`` through ``scene``; each drive gets its own pipeline (``pipeline_for(seed)``) and random
-    stream, so its counts do not depend on the other drives. Returns the merged mapper and the scan counts."""
-    total = mapper_like(scene.truth, confusion)
-    stats = ScanStats()
+    stream, so its counts do not depend on the other drives. Returns the merged mapper and the scan counts.
+
+    ``workers`` > 1 maps that many drives at once in forked processes (where the platform forks; serially
+    elsewhere); the counts are integers and add exactly, so the map is the same bytes whatever ``workers``.
+    """
+    global _FORK_JOB
     cfg = pipeline_for(0).config
+    total = mapper_like(scene.truth, confusion, config=cfg)
+    stats = ScanStats()
     frames = {d.drive_id: keyframes(d, cfg.min_travel_m, cfg.scan_stride) for d in drives}
     bar = progress_bar(
         total=int(sum(len(f) for f in frames.values())), desc="map build", unit="scan", disable=not progress
     )
-    for d in drives:
+    todo: list[int] = []
+    for k, d in enumerate(drives):
         mine = cached(d) if cached is not None else None
         if mine is None:
-            drive_seed = _stable_int(f"{seed}/{d.drive_id}")
-            pipe = pipeline_for(drive_seed)
-            rng = np.random.default_rng([seed, drive_seed])
-            mine = mapper_like(scene.truth, confusion)
-            ds = ScanStats()
-            for i in frames[d.drive_id]:
-                ds.add(pipe.simulate_scan(scene, mine, Pose2(*d.xy_m[i], float(d.yaw_rad[i])), rng))
-                bar.update(1)
-            stats.add(ds)
-            if on_drive_done is not None:
-                on_drive_done(d, mine, ds)
+            todo.append(k)
         else:
             bar.update(len(frames[d.drive_id]))
+            total.merge(mine)
+
+    def finish(d: DriveLog, mine: SemanticMapper, ds: ScanStats) -> None:
+        stats.add(ds)
+        if on_drive_done is not None:
+            on_drive_done(d, mine, ds)
         total.merge(mine)
+
+    if workers > 1 and len(todo) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        _FORK_JOB = (scene, drives, pipeline_for, confusion, frames, seed)
+        try:
+            ctx = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+                longest_first = sorted(todo, key=lambda k: -len(frames[drives[k].drive_id]))
+                for fut in as_completed([pool.submit(_map_drive_in_worker, k) for k in longest_first]):
+                    k, tiles, ds = fut.result()
+                    mine = mapper_like(scene.truth, confusion, config=cfg)
+                    mine.tiles = tiles
+                    bar.update(len(frames[drives[k].drive_id]))
+                    finish(drives[k], mine, ds)
+        finally:
+            _FORK_JOB = None
+    else:
+        for k in todo:
+            d = drives[k]
+            mine, ds = _map_drive(scene, d, pipeline_for, confusion, frames[d.drive_id], seed, lambda: bar.update(1))
+            finish(d, mine, ds)
     bar.close()
     return total, stats
+
+
+def default_workers() -> int:
+    """Drives mapped at once by default: ``min(2, CPUs)``."""
+    return max(1, min(2, os.cpu_count() or 1))
 
 
 def scene_for_world(truth: SemanticMap, drives: Sequence[DriveLog], seed: int) -> SimScene:
@@ -336,13 +421,18 @@ def sensor_map(
     rig: Rig | None = None,
     lidar_model: LidarModel | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> tuple[SemanticMap, SemanticMapper, ScanStats]:
-    """The map the sensors build of a world whose true ground is ``truth`` along ``drives`` (in memory)."""
+    """The map the sensors build of a world whose true ground is ``truth`` along ``drives`` (in memory), mapping
+    ``workers`` drives at once (default :func:`default_workers`; the result does not depend on it)."""
     config = config or MappingConfig()
     confusion = segmenter_confusion()
     scene = scene_for_world(truth, drives, config.seed)
     pipeline_for = oracle_pipelines(rig, lidar_model, config, confusion)
-    mapper, stats = map_drives(scene, drives, pipeline_for, confusion, progress=progress, seed=config.seed)
+    workers = default_workers() if workers is None else workers
+    mapper, stats = map_drives(
+        scene, drives, pipeline_for, confusion, progress=progress, seed=config.seed, workers=workers
+    )
     return mapper.to_semantic_map(), mapper, stats
 
 
@@ -381,6 +471,7 @@ def build_map(
     lidar_model: LidarModel | None = None,
     config: MappingConfig | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> BuildResult:
     """Map a world's drives with the simulated sensors and write ``out_dir`` (see the module docstring).
 
@@ -389,6 +480,7 @@ def build_map(
         out_dir: the map folder to write (created; resumes from ``partial/`` when the settings match).
         drive_ids: drives to map (default all).
         rig, lidar_model, config: sensors and settings (defaults: :func:`default_rig`, VLP-16, :class:`MappingConfig`).
+        workers: drives mapped at once (default :func:`default_workers`; the map does not depend on it).
     """
     world = World(world_dir)
     rig = rig or default_rig()
@@ -421,7 +513,7 @@ def build_map(
             return None
         if doc.get("fingerprint") != _fingerprint(world, d.drive_id, config, rig, lidar_model):
             return None
-        m = mapper_like(truth, confusion)
+        m = mapper_like(truth, confusion, config=config)
         m.load_counts(partial / f"{d.drive_id}.npz")
         resumed.append(d.drive_id)
         return m
@@ -442,7 +534,8 @@ def build_map(
 
     out.mkdir(parents=True, exist_ok=True)
     pipeline_for = oracle_pipelines(rig, lidar_model, config, confusion)
-    mapper, stats = map_drives(scene, drives, pipeline_for, confusion, done, cached, progress, config.seed)
+    workers = default_workers() if workers is None else workers
+    mapper, stats = map_drives(scene, drives, pipeline_for, confusion, done, cached, progress, config.seed, workers)
     smap = write_map(out, mapper, world.manifest.world_id)
     _, conf = mapper.class_and_confidence()
     atomic_write_json(
