@@ -148,7 +148,7 @@ def _make_planner(name: str, ctx: dict):
     if name == "tridentnet":
         return ctx["model"]
     if name == "best_of_modes":
-        return cp.BestOfModesPlanner(ctx["model"], ctx["drivable"])
+        return cp.BestOfModesPlanner(ctx["model"], ctx["drivable"], controller=ctx["tracker"])
     raise TridentnetError(f"--planners: unknown planner {name!r} (choose from {', '.join(PLANNERS)})")
 
 
@@ -164,6 +164,7 @@ def run_drive(
     gifs: int = 1,
     threads: int = 0,
     progress: bool = True,
+    controller: str = "pure_pursuit",
 ) -> dict:
     """Run closed-loop episodes and write ``metrics.json``, ``report.md`` and the figures into ``out_dir``.
 
@@ -180,11 +181,13 @@ def run_drive(
         threads: torch CPU threads (0: leave as is; ``tridentnet drive`` uses 1: one model call at a time gains
             little from a second thread, and on a loaded machine two threads made each call ~20× slower).
         progress: show a progress bar on stderr.
+        controller: the tracker, "pure_pursuit" or "lqr" (:mod:`tridentnet.closedloop.controllers`).
 
     Returns:
         The metrics dict written to ``metrics.json``.
     """
     from tridentnet.closedloop import figures
+    from tridentnet.closedloop.controllers import TRACKERS, make_tracker
     from tridentnet.closedloop.harness import (
         SimConfig,
         episode_from_drive,
@@ -201,6 +204,9 @@ def run_drive(
     from tridentnet.world.format import World
 
     sim = sim or SimConfig()
+    if controller not in TRACKERS:
+        raise TridentnetError(f"--controller: unknown tracker {controller!r} (choose from {', '.join(TRACKERS)})")
+    tracker = make_tracker(controller, sim.dt_s)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise TridentnetError(f"{out}: exists and is not a folder")
@@ -214,15 +220,16 @@ def run_drive(
     ids = select_drive_ids(world, drives, episodes, run, Path(data) if data is not None else None)
     out.mkdir(parents=True, exist_ok=True)
     graph = load_road_graph(world.osm_path, projection=world.projection)
-    ctx: dict = {"router": Router(graph), "horizon": 10, "spacing_m": 3.0}
+    ctx: dict = {"router": Router(graph), "horizon": 10, "spacing_m": 3.0, "tracker": tracker}
     if run is not None:
         model = TridentNetPlanner.from_run(run, world.root, threads=threads)
         meta = model.online.generator.meta
         spacing = meta.get("dataset", {}).get("spacing_m", meta.get("data_spec", {}).get("spacing_m", 3.0))
         ctx.update(model=model, horizon=model.horizon, spacing_m=float(spacing), input_spec=model.online.spec)
     smap = world.semantic_map
-    drivable = DrivableArea.from_semantic_map(smap)
-    ctx["drivable"] = drivable
+    # Planners (best of modes) see the semantic map; DAC is judged on the world's true map where it has one.
+    ctx["drivable"] = DrivableArea.from_semantic_map(smap)
+    drivable, drivable_source = DrivableArea.from_world(world)
     junctions = junction_nodes_xy_m(graph)
     eps = [episode_from_drive(world.load_drive(d), i, junctions) for i, d in enumerate(ids)]
     gif_planner = next((p for p in planners if p in MODEL_PLANNERS), planners[0])
@@ -234,7 +241,7 @@ def run_drive(
         planner = _make_planner(p_name, ctx)
         for i, ep in enumerate(eps):
             want_gif = p_name == gif_planner and i < gifs
-            res = run_episode(ep, planner, sim, keep_modes=want_gif)
+            res = run_episode(ep, planner, sim, controller=tracker, keep_modes=want_gif)
             rec = score_episode(res, ep, drivable, sim)
             records[p_name].append(rec)
             if want_gif:
@@ -284,9 +291,10 @@ def run_drive(
             "gps_sigma_m": sim.gps_sigma_m,
             "seed": sim.seed,
             "vehicle": "nuPlan Pacifica (wheelbase 3.089 m, 2.297 x 5.176 m)",
-            "tracker": "pure pursuit",
+            "tracker": controller,
         },
         "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min": [round(v, 2) for v in os.getloadavg()]},
+        "drivable_area_source": drivable_source,
         "expert_log_drivable_area_compliance": _mean(log_dac),
         "planners": planners_out,
         "planner_latency_ms": {"planner": lat_planner, **planners_out[lat_planner]["summary"]["latency_ms"]},
@@ -352,14 +360,16 @@ def report_markdown(metrics: dict, figures_paths: list[Path], out: Path) -> str:
     return f"""# Closed-loop driving: {metrics["world"]["name"]}
 
 {len(metrics["episodes"])} episodes (start and destination of each drive: {", ".join(metrics["episodes"])}); planner at
-{1 / s["dt_s"]:.0f} Hz of simulated time, pure pursuit, kinematic bicycle ({s["vehicle"]}); episode ends: within
-{s["goal_radius_m"]:g} m of the destination, > {s["max_deviation_m"]:g} m from the expert path, no progress for
-{s["blocked_s"]:g} s, or {s["time_limit_factor"]:g}× the expert's time. Run: `{metrics["run"]}`.
+{1 / s["dt_s"]:.0f} Hz of simulated time, tracker {s["tracker"].replace("_", " ")}, kinematic bicycle
+({s["vehicle"]}); episode ends: within {s["goal_radius_m"]:g} m of the destination, > {s["max_deviation_m"]:g} m
+from the expert path, no progress for {s["blocked_s"]:g} s, or {s["time_limit_factor"]:g}× the expert's time.
+Run: `{metrics["run"]}`.
 
 {_TABLE_HEADER}
 {chr(10).join(rows)}
 
-The logged drives themselves (the expert's footprint, not simulated) keep every corner on the drivable area in
+Drivable area (DAC): {metrics["drivable_area_source"]}. The logged drives themselves (the expert's footprint, not
+simulated) keep every corner on the drivable area in
 {_fmt(metrics["expert_log_drivable_area_compliance"], True)} of these episodes: the ceiling for DAC in this world.
 The composite is DAC·DDC·MP·(5·EP + 2·C)/7, nuPlan's score without the terms that need other traffic; it is not
 comparable with published nuPlan scores. Collisions and TTC: N/A (no other traffic).
@@ -384,9 +394,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "drive",
         help="closed-loop driving: the model and the baselines drive the world's episodes",
-        description="Closed-loop episodes (start and destination of each drive): the planner at 10 Hz, pure "
-        "pursuit, a kinematic bicycle; nuPlan-style metrics for the model, best-of-modes, expert replay, route "
-        "following and constant heading. Writes OUT/metrics.json, OUT/report.md, OUT/summary.png and GIFs.",
+        description="Closed-loop episodes (start and destination of each drive): the planner at 10 Hz, a "
+        "tracker (pure pursuit or LQR), a kinematic bicycle; nuPlan-style metrics for the model, best-of-modes, "
+        "expert replay, route following and constant heading. Writes OUT/metrics.json, OUT/report.md, "
+        "OUT/summary.png and GIFs.",
     )
     p.add_argument("--run", type=Path, default=None, help="training run folder (or checkpoint file)")
     p.add_argument("--world", required=True, type=Path, help="world folder")
@@ -406,6 +417,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=1,
         help="torch CPU threads (default 1: the loop is sequential, and on a busy machine more threads are slower)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("pure_pursuit", "lqr"),
+        default="pure_pursuit",
+        help="tracker: pure pursuit (default) or nuPlan-style LQR",
     )
     add_quiet(p)
     p.set_defaults(func=_run)
@@ -433,6 +450,7 @@ def _run(args: argparse.Namespace) -> int:
         args.gifs,
         args.threads,
         progress=not args.quiet,
+        controller=args.controller,
     )
     brief = {
         n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in p["summary"].items() if k in SUMMARY_KEYS}

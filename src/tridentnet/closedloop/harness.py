@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tridentnet.closedloop import metrics as cm
-from tridentnet.closedloop.controllers import DEFAULT_TRACKER, PurePursuit
+from tridentnet.closedloop.controllers import DEFAULT_TRACKER, LQRTracker, PurePursuit
 from tridentnet.closedloop.planners import EpisodeSpec, Planner
 from tridentnet.closedloop.speed_profile import SpeedLimits, speed_profile_mps
 from tridentnet.closedloop.vehicle import PACIFICA, VehicleParams, VehicleState, footprint_corners_local_m, step
@@ -202,7 +202,7 @@ def run_episode(
     episode: Episode,
     planner: Planner,
     cfg: SimConfig = SimConfig(),
-    controller: PurePursuit = DEFAULT_TRACKER,
+    controller: PurePursuit | LQRTracker = DEFAULT_TRACKER,
     params: VehicleParams = PACIFICA,
     keep_modes: bool = False,
 ) -> EpisodeResult:

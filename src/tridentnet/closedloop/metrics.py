@@ -8,7 +8,7 @@ expert's path and its direction of travel.
 - ``route_completion``: the share of the expert path's length covered (1 when the destination was reached).
 - ``drivable_area_compliance`` (nuPlan DAC): 0 if any footprint corner is ever 0.3 m or more from the nearest
   drivable pixel (road, lane marking, crosswalk, and the map's unknown holes inside them: see
-  :class:`DrivableArea`) of the semantic map, else 1.
+  :class:`DrivableArea`) of the world's true map (:meth:`DrivableArea.from_world`), else 1.
 - ``driving_direction_compliance`` (nuPlan DDC): the largest backward progress along the lane over 1 s windows
   (each step's displacement along the path's local direction, :func:`lane_progress_m`); < 2 m → 1, < 6 m → 0.5,
   else 0.
@@ -206,6 +206,56 @@ class DrivableArea:
         return cls(
             drivable, np.asarray(semantic_map.pixel_from_local, dtype=np.float64), semantic_map.resolution_m_per_px
         )
+
+    @classmethod
+    def from_world(cls, world) -> tuple[DrivableArea, str]:
+        """The drivable area DAC is judged on in a world, and where it came from (one line for the report).
+
+        nuPlan judges DAC on its map's true polygons. A synthetic world's semantic map is its true geometry *plus*
+        the noise of an automatically built map (blobs of wrong labels, some of them sidewalk or vegetation on
+        the road, worn paint; ``world synth``), which is what the model sees but not where the kerbs are: there
+        the logged drives themselves left the "drivable area" in 5 of the campus's 7 test drives, over blobs.
+        For a synthetic world whose generator version, preset and seed are in its manifest, the true geometry
+        is drawn again without the noise (deterministic; the map's frame and size are checked) and DAC is
+        judged on it. Any other world (imported vector maps: no mapping noise) uses its semantic map.
+
+        Args:
+            world: a :class:`tridentnet.world.format.World`.
+
+        Returns:
+            ``(area, source)``.
+        """
+        smap = world.semantic_map
+        truth = _synthetic_truth_map(world)
+        if truth is not None:
+            extra = world.manifest.extra
+            return (
+                cls.from_semantic_map(truth),
+                f"true geometry of the synthetic world (preset {extra['preset']}, seed {extra['seed']}, "
+                "drawn again without mapping noise)",
+            )
+        return cls.from_semantic_map(smap), "the world's semantic map"
+
+
+def _synthetic_truth_map(world) -> SemanticMap | None:
+    """The noise-free semantic map of a synthetic world (None: not synthetic, or not reproducible here)."""
+    extra = world.manifest.extra or {}
+    if world.manifest.source != "synthetic" or extra.get("generator") != "tridentnet.world.synth":
+        return None
+    from tridentnet.world.synth import GENERATOR_VERSION, PRESETS, _rng
+    from tridentnet.world.synth.road_network import build_road_network
+    from tridentnet.world.synth.semantic_raster import rasterize
+
+    preset, seed = extra.get("preset"), extra.get("seed")
+    if extra.get("generator_version") != GENERATOR_VERSION or preset not in PRESETS or not isinstance(seed, int):
+        return None
+    p = PRESETS[preset]
+    truth = rasterize(build_road_network(p, _rng(seed, 0)), p, _rng(seed, 2), world.manifest.world_id, noise=False)
+    smap = world.semantic_map
+    same_frame = truth.class_ids.shape == smap.class_ids.shape and np.allclose(
+        truth.pixel_from_local, smap.pixel_from_local
+    )
+    return truth if same_frame else None
 
 
 def corners_off_drivable(

@@ -26,7 +26,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from tridentnet.closedloop.controllers import DEFAULT_TRACKER, PurePursuit, interp_rows, project_onto_path
+from tridentnet.closedloop.controllers import DEFAULT_TRACKER, LQRTracker, PurePursuit, interp_rows, project_onto_path
 from tridentnet.closedloop.metrics import NUPLAN_COMFORT, ComfortBounds, corners_off_drivable
 from tridentnet.closedloop.speed_profile import DEFAULT_LIMITS, SpeedLimits, arc_lengths_m, speed_profile_mps
 from tridentnet.closedloop.vehicle import PACIFICA, VehicleParams, VehicleState, footprint_corners_local_m, step
@@ -268,7 +268,7 @@ class BestOfModesPlanner:
         model_planner: TridentNetPlanner,
         drivable,
         limits: SpeedLimits = DEFAULT_LIMITS,
-        controller: PurePursuit = DEFAULT_TRACKER,
+        controller: PurePursuit | LQRTracker = DEFAULT_TRACKER,
         params: VehicleParams = PACIFICA,
         rollout: RolloutConfig | None = None,
         bounds: ComfortBounds = NUPLAN_COMFORT,
