@@ -80,3 +80,15 @@ def test_drive_rejects_bad_input_in_one_line(tiny_drive_run, tmp_path, capsys):
         == 2
     )
     assert "world folder not found" in capsys.readouterr().err
+
+
+def test_drive_with_the_lqr_tracker_judges_dac_on_the_true_geometry(tiny_drive_run, tmp_path):
+    out = tmp_path / "lqr"
+    args = ["drive", "--world", str(tiny_drive_run.world), "--out", str(out), "--drives", "all", "--episodes", "2"]
+    assert main([*args, "--planners", "expert,constant_heading", "--controller", "lqr", "--gifs", "0", "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["settings"]["tracker"] == "lqr"
+    assert m["drivable_area_source"].startswith("true geometry of the synthetic world (preset small")
+    expert = m["planners"]["expert"]["summary"]
+    assert expert["reached_share"] == 1.0 and expert["lateral_mean_m"] < 0.3
+    assert "tracker lqr" in (out / "report.md").read_text()

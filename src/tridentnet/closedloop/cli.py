@@ -165,6 +165,7 @@ def run_drive(
     threads: int = 0,
     progress: bool = True,
     controller: str = "pure_pursuit",
+    backend: str = "torch",
 ) -> dict:
     """Run closed-loop episodes and write ``metrics.json``, ``report.md`` and the figures into ``out_dir``.
 
@@ -182,6 +183,8 @@ def run_drive(
             little from a second thread, and on a loaded machine two threads made each call ~20× slower).
         progress: show a progress bar on stderr.
         controller: the tracker, "pure_pursuit" or "lqr" (:mod:`tridentnet.closedloop.controllers`).
+        backend: the model's runtime, "torch" or "onnx" (onnxruntime, ``threads`` intra-op threads; the export is
+            made beside the checkpoint once, see :meth:`tridentnet.inference.TrajectoryGenerator.from_checkpoint`).
 
     Returns:
         The metrics dict written to ``metrics.json``.
@@ -222,13 +225,14 @@ def run_drive(
     graph = load_road_graph(world.osm_path, projection=world.projection)
     ctx: dict = {"router": Router(graph), "horizon": 10, "spacing_m": 3.0, "tracker": tracker}
     if run is not None:
-        model = TridentNetPlanner.from_run(run, world.root, threads=threads)
+        model = TridentNetPlanner.from_run(run, world.root, threads=threads, backend=backend)
         meta = model.online.generator.meta
         spacing = meta.get("dataset", {}).get("spacing_m", meta.get("data_spec", {}).get("spacing_m", 3.0))
         ctx.update(model=model, horizon=model.horizon, spacing_m=float(spacing), input_spec=model.online.spec)
     smap = world.semantic_map
     # Planners (best of modes) see the semantic map; DAC is judged on the world's true map where it has one.
-    ctx["drivable"] = DrivableArea.from_semantic_map(smap)
+    if "best_of_modes" in planners:
+        ctx["drivable"] = DrivableArea.from_semantic_map(smap)
     drivable, drivable_source = DrivableArea.from_world(world)
     junctions = junction_nodes_xy_m(graph)
     eps = [episode_from_drive(world.load_drive(d), i, junctions) for i, d in enumerate(ids)]
@@ -292,6 +296,7 @@ def run_drive(
             "seed": sim.seed,
             "vehicle": "nuPlan Pacifica (wheelbase 3.089 m, 2.297 x 5.176 m)",
             "tracker": controller,
+            "model_backend": backend if run is not None else None,
         },
         "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min": [round(v, 2) for v in os.getloadavg()]},
         "drivable_area_source": drivable_source,
@@ -424,6 +429,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="pure_pursuit",
         help="tracker: pure pursuit (default) or nuPlan-style LQR",
     )
+    p.add_argument(
+        "--backend",
+        choices=("torch", "onnx"),
+        default="torch",
+        help="model runtime: torch (default) or onnx (onnxruntime; exports the checkpoint beside it once)",
+    )
     add_quiet(p)
     p.set_defaults(func=_run)
 
@@ -451,6 +462,7 @@ def _run(args: argparse.Namespace) -> int:
         args.threads,
         progress=not args.quiet,
         controller=args.controller,
+        backend=args.backend,
     )
     brief = {
         n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in p["summary"].items() if k in SUMMARY_KEYS}

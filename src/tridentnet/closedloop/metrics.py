@@ -195,7 +195,9 @@ class DrivableArea:
         are not a kerb. Unknown pixels that a morphological closing of the drivable pixels with a square of half-side
         ``fill_holes_m`` covers count as drivable; sidewalk, vegetation and the map's outside never do.
         """
-        drivable = np.isin(semantic_map.class_ids, DRIVABLE_CLASSES)
+        lut = np.zeros(256, dtype=bool)
+        lut[list(DRIVABLE_CLASSES)] = True
+        drivable = lut[semantic_map.class_ids]  # a lookup table: ~10× faster than np.isin on a 10⁸-pixel map
         if fill_holes_m > 0:
             import cv2
 

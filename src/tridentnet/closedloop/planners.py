@@ -211,11 +211,14 @@ class TridentNetPlanner:
         self.last_route_points: np.ndarray | None = None
 
     @classmethod
-    def from_run(cls, run: str | Path, world_dir: str | Path, threads: int = 0) -> TridentNetPlanner:
+    def from_run(
+        cls, run: str | Path, world_dir: str | Path, threads: int = 0, backend: str = "torch"
+    ) -> TridentNetPlanner:
+        """The planner of a run in a world; ``backend`` "torch" or "onnx" (``threads`` its intra-op threads)."""
         from tridentnet.inference import OnlinePlanner
 
-        online = OnlinePlanner.from_world(run, world_dir, device="cpu")
-        if threads:
+        online = OnlinePlanner.from_world(run, world_dir, device="cpu", backend=backend, threads=threads)
+        if threads and backend == "torch":
             import torch
 
             torch.set_num_threads(threads)
