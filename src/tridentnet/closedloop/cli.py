@@ -197,6 +197,7 @@ def run_drive(
         junction_nodes_xy_m,
         run_episode,
         score_episode,
+        trim_log_to_map,
     )
     from tridentnet.closedloop.metrics import DrivableArea, corners_off_drivable
     from tridentnet.closedloop.planners import TridentNetPlanner
@@ -235,7 +236,12 @@ def run_drive(
         ctx["drivable"] = DrivableArea.from_semantic_map(smap)
     drivable, drivable_source = DrivableArea.from_world(world)
     junctions = junction_nodes_xy_m(graph)
-    eps = [episode_from_drive(world.load_drive(d), i, junctions) for i, d in enumerate(ids)]
+    eps, trimmed = [], {}
+    for i, d in enumerate(ids):
+        log, lead, trail = trim_log_to_map(world.load_drive(d), drivable)
+        if lead or trail:
+            trimmed[d] = {"start_poses": lead, "end_poses": trail}
+        eps.append(episode_from_drive(log, i, junctions))
     gif_planner = next((p for p in planners if p in MODEL_PLANNERS), planners[0])
     results: dict[str, list] = {p: [] for p in planners}
     records: dict[str, list] = {p: [] for p in planners}
@@ -300,6 +306,7 @@ def run_drive(
         },
         "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min": [round(v, 2) for v in os.getloadavg()]},
         "drivable_area_source": drivable_source,
+        "logs_trimmed_to_map": trimmed,
         "expert_log_drivable_area_compliance": _mean(log_dac),
         "planners": planners_out,
         "planner_latency_ms": {"planner": lat_planner, **planners_out[lat_planner]["summary"]["latency_ms"]},
@@ -373,8 +380,9 @@ Run: `{metrics["run"]}`.
 {_TABLE_HEADER}
 {chr(10).join(rows)}
 
-Drivable area (DAC): {metrics["drivable_area_source"]}. The logged drives themselves (the expert's footprint, not
-simulated) keep every corner on the drivable area in
+Drivable area (DAC): {metrics["drivable_area_source"]}; {len(metrics["logs_trimmed_to_map"])} of the drives began or
+ended with their footprint off the mapped road (a map clipped to the scene) and were cut to where it is on it. The
+logged drives themselves (the expert's footprint, not simulated) keep every corner on the drivable area in
 {_fmt(metrics["expert_log_drivable_area_compliance"], True)} of these episodes: the ceiling for DAC in this world.
 The composite is DAC·DDC·MP·(5·EP + 2·C)/7, nuPlan's score without the terms that need other traffic; it is not
 comparable with published nuPlan scores. Collisions and TTC: N/A (no other traffic).

@@ -115,6 +115,47 @@ def junction_nodes_xy_m(graph) -> FloatArray:
     return graph.node_xy_m[degree >= 3]
 
 
+def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[object, int, int]:
+    """Cut the leading and trailing poses of a drive whose footprint is off the drivable area.
+
+    A recorded world's map is clipped to the scene, and its tracks run on past the mapped road's end (MONA: the
+    last ~5 m of every track, the vehicle wholly beyond the map); those poses say nothing about kerbs. Poses off
+    the drivable area *inside* the drive are kept (they are what DAC measures). The destination becomes the last
+    pose kept, times restart at 0. A drive that would keep fewer than 2 poses is returned whole.
+
+    Args:
+        log: a :class:`tridentnet.world.format.DriveLog`.
+        drivable: a :class:`tridentnet.closedloop.metrics.DrivableArea`.
+        params: the vehicle whose footprint is tested.
+
+    Returns:
+        ``(log, poses cut at the start, poses cut at the end)``.
+    """
+    from dataclasses import replace
+
+    corners = footprint_corners_local_m(np.asarray(log.xy_m), np.asarray(log.yaw_rad), params)
+    ok = ~cm.corners_off_drivable(corners, drivable).any(axis=-1)
+    keep = np.flatnonzero(ok)
+    if len(keep) < 2:
+        return log, 0, 0
+    lo, hi = int(keep[0]), int(keep[-1]) + 1
+    if lo == 0 and hi == len(ok):
+        return log, 0, 0
+    sl = slice(lo, hi)
+    t = np.asarray(log.t_s, dtype=np.float64)[sl]
+    cut = replace(
+        log,
+        t_s=t - t[0],
+        xy_m=np.asarray(log.xy_m)[sl],
+        yaw_rad=np.asarray(log.yaw_rad)[sl],
+        speed_mps=np.asarray(log.speed_mps)[sl],
+        gps_xy_m=np.asarray(log.gps_xy_m)[sl],
+        gps_yaw_rad=np.asarray(log.gps_yaw_rad)[sl],
+        destination_xy_m=np.asarray(log.xy_m)[hi - 1] if hi < len(ok) else np.asarray(log.destination_xy_m),
+    )
+    return cut, lo, len(ok) - hi
+
+
 def episode_from_drive(log, index: int = 0, junctions_xy_m: FloatArray | None = None) -> Episode:
     """An episode from a :class:`tridentnet.world.format.DriveLog` (start, destination, the expert)."""
     xy = np.asarray(log.xy_m, dtype=np.float64)
