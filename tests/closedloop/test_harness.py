@@ -45,3 +45,16 @@ def test_a_detour_off_the_road_inside_the_drive_is_kept():
     log = _log(x, y)
     cut, lead, trail = trim_log_to_map(log, _road())
     assert cut is log and lead == trail == 0
+
+
+def test_the_expert_longest_stop_counts_waits_but_not_the_final_stop():
+    from tridentnet.closedloop.harness import episode_from_drive
+
+    # 20 m at 5 m/s, 12 s at a light, 20 m more, then 8 s standing at the destination.
+    t = np.arange(0.0, 28.0 + 1e-9, 0.1)
+    x = np.interp(t, [0.0, 4.0, 16.0, 20.0, 28.0], [0.0, 20.0, 20.0, 40.0, 40.0])
+    log = _log(x, np.zeros_like(x))
+    log.t_s[:] = t
+    ep = episode_from_drive(log)
+    # 0.5 m of progress takes 0.1 s at 5 m/s on either side of the wait.
+    assert abs(ep.expert_longest_stop_s - 12.1) < 0.11

@@ -9,11 +9,12 @@ speed) and its destination is the drive's (its last logged position, where the r
 2. the planner returns H spatial waypoints (its wall-clock latency is recorded; a call longer than the step is
    a missed deadline);
 3. a speed profile (:mod:`~tridentnet.closedloop.speed_profile`) gives target speeds along them, the tracker
-   (pure pursuit) gives acceleration and steering commands, and the bicycle integrates (sub-stepped).
+   (pure pursuit, or LQR) gives acceleration and steering commands, and the bicycle integrates (sub-stepped).
 
 The episode ends when the rear axle is within ``goal_radius_m`` of the destination (``reached``), farther than
 ``max_deviation_m`` from the expert's path (``deviated``), when it made no progress along that path for
-``blocked_s`` (``blocked``), or after ``time_limit_factor`` × the expert's duration (``timeout``).
+``blocked_s`` longer than the expert's own longest stop (``blocked``), or after ``time_limit_factor`` × the
+expert's duration (``timeout``).
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ class SimConfig:
         start_speed: "rest" or "logged" (the drive's first logged speed).
         goal_radius_m: the destination counts as reached within this distance, metres.
         max_deviation_m: farther than this from the expert path ends the episode, metres.
-        blocked_s: no progress (< 0.5 m along the expert path) for this long ends it, seconds.
+        blocked_s: no progress (< 0.5 m along the expert path) for this long *more than the expert's longest stop*
+            ends it, seconds (the logged vehicle may wait at a red light for longer: SinD's wait up to ~25 s).
         time_limit_factor: the episode may last this many times the expert's duration.
         road_speed_mps: the road's speed limit, m/s; None: the expert's top speed in the drive (worlds carry
             no limits; their drives were generated under one).
@@ -98,6 +100,19 @@ class Episode:
     @property
     def expert_duration_s(self) -> float:
         return float(self.spec.expert_t_s[-1] - self.spec.expert_t_s[0])
+
+    @property
+    def expert_longest_stop_s(self) -> float:
+        """The longest time the logged vehicle made less than 0.5 m of progress (waiting at a light), seconds."""
+        xy, t = self.spec.expert_xy_m, self.spec.expert_t_s
+        if len(t) < 2:
+            return 0.0
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+        moves_on = dist[-1] > dist + 0.5  # a stop the log ends with is not a wait
+        if not moves_on.any():
+            return 0.0
+        j = np.searchsorted(dist, dist[moves_on] + 0.5, side="right")
+        return float(max(np.max(t[j] - t[moves_on]), 0.0))
 
     @property
     def route_length_m(self) -> float:
@@ -256,7 +271,7 @@ def run_episode(
     t_limit = cfg.time_limit_factor * max(episode.expert_duration_s, 10.0)
     n_max = int(np.ceil(t_limit / cfg.dt_s)) + 1
     e_xy, e_yaw = _gps_errors(n_max, cfg, episode.index)
-    blocked_steps = int(round(cfg.blocked_s / cfg.dt_s))
+    blocked_steps = int(round((cfg.blocked_s + episode.expert_longest_stop_s) / cfg.dt_s))
     path = spec.expert_path_xy_m
     tracker = _PathTracker(path)
     s0, d0 = tracker.update(state.xy_m)
