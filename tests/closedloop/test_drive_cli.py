@@ -42,17 +42,19 @@ def test_drive_writes_the_documented_metrics_and_the_expert_scores_near_one(tiny
     assert len(list(out.glob("tridentnet_*.gif"))) == 1
 
 
-def test_drive_is_deterministic_for_a_seed(tiny_drive_run, tmp_path):
+def test_drive_is_deterministic_for_a_seed_and_the_same_in_parallel_workers(tiny_drive_run, tmp_path):
     runs = []
-    for name in ("a", "b"):
+    for name, workers in (("a", "1"), ("b", "1"), ("c", "2")):
         out = tmp_path / name
         args = ["drive", "--run", str(tiny_drive_run.run), "--world", str(tiny_drive_run.world), "--out", str(out)]
-        assert (
-            main([*args, "--episodes", "1", "--planners", "tridentnet,route_following", "--gifs", "0", "--quiet"]) == 0
-        )
+        opts = ["--episodes", "2", "--planners", "tridentnet,route_following", "--gifs", "0", "--workers", workers]
+        assert main([*args, *opts, "--quiet"]) == 0
         runs.append(json.loads((out / "metrics.json").read_text()))
     for p in ("tridentnet", "route_following"):
-        assert _strip_timing(runs[0]["planners"][p]["episodes"]) == _strip_timing(runs[1]["planners"][p]["episodes"])
+        a, b, c = (_strip_timing(r["planners"][p]["episodes"]) for r in runs)
+        assert a == b  # the same episodes twice: identical metrics
+        assert a == c  # two worker processes: the same metrics, in the same order
+    assert runs[2]["planners"]["tridentnet"]["summary"]["workers"] == 2
 
 
 def test_drive_rejects_bad_input_in_one_line(tiny_drive_run, tmp_path, capsys):

@@ -152,6 +152,51 @@ def _make_planner(name: str, ctx: dict):
     raise TridentnetError(f"--planners: unknown planner {name!r} (choose from {', '.join(PLANNERS)})")
 
 
+#: What :func:`_run_job` needs: set in the parent (one process) or inherited by forked workers.
+_WORKER_STATE: dict | None = None
+
+
+def _set_state(state: dict) -> None:
+    global _WORKER_STATE
+    _WORKER_STATE = state
+
+
+def _planner_for(name: str):
+    """The planner ``name`` of this process (built once; a forked worker loads its own model)."""
+    st = _WORKER_STATE
+    cache = st.setdefault("planners", {})
+    if name not in cache:
+        ctx = dict(st["ctx"])
+        if name in MODEL_PLANNERS:
+            if st.get("model") is None:
+                from tridentnet.closedloop.planners import TridentNetPlanner
+
+                run, root, threads, backend = st["model_args"]
+                st["model"] = TridentNetPlanner.from_run(run, root, threads=threads, backend=backend)
+            ctx["model"] = st["model"]
+        cache[name] = _make_planner(name, ctx)
+    return cache[name]
+
+
+def _run_job(job: tuple[str, int]):
+    """One episode of one planner: (its metrics record, its result without the modes, its GIF path or None)."""
+    from tridentnet.closedloop import figures
+    from tridentnet.closedloop.harness import run_episode, score_episode
+
+    p_name, i = job
+    st = _WORKER_STATE
+    ep = st["eps"][i]
+    want_gif = p_name == st["gif_planner"] and i < st["gifs"]
+    res = run_episode(ep, _planner_for(p_name), st["sim"], controller=st["tracker"], keep_modes=want_gif)
+    rec = score_episode(res, ep, st["drivable"], st["sim"])
+    gif = None
+    if want_gif:
+        frames = figures.episode_frames(res, st["smap"], ep.spec.expert_path_xy_m)
+        gif = figures.write_gif(st["out"] / f"{p_name}_{ep.episode_id}.gif", frames)
+    res.modes_xy_m = res.mode_probs = None  # keep only what the summary figure needs
+    return rec, res, gif
+
+
 def run_drive(
     world_dir: str | Path,
     out_dir: str | Path,
@@ -166,6 +211,7 @@ def run_drive(
     progress: bool = True,
     controller: str = "pure_pursuit",
     backend: str = "torch",
+    workers: int = 1,
 ) -> dict:
     """Run closed-loop episodes and write ``metrics.json``, ``report.md`` and the figures into ``out_dir``.
 
@@ -185,18 +231,20 @@ def run_drive(
         controller: the tracker, "pure_pursuit" or "lqr" (:mod:`tridentnet.closedloop.controllers`).
         backend: the model's runtime, "torch" or "onnx" (onnxruntime, ``threads`` intra-op threads; the export is
             made beside the checkpoint once, see :meth:`tridentnet.inference.TrajectoryGenerator.from_checkpoint`).
+        workers: episodes run in this many processes at once (forked; each loads its own model). The metrics
+            are the same for any number (each episode is seeded by its index); ``realtime_factor_throughput``
+            is the planner's simulated seconds over the wall-clock time all its episodes took together.
 
     Returns:
         The metrics dict written to ``metrics.json``.
     """
+    global _WORKER_STATE
     from tridentnet.closedloop import figures
     from tridentnet.closedloop.controllers import TRACKERS, make_tracker
     from tridentnet.closedloop.harness import (
         SimConfig,
         episode_from_drive,
         junction_nodes_xy_m,
-        run_episode,
-        score_episode,
         trim_log_to_map,
     )
     from tridentnet.closedloop.metrics import DrivableArea, corners_off_drivable
@@ -245,22 +293,48 @@ def run_drive(
     gif_planner = next((p for p in planners if p in MODEL_PLANNERS), planners[0])
     results: dict[str, list] = {p: [] for p in planners}
     records: dict[str, list] = {p: [] for p in planners}
+    elapsed: dict[str, float] = {}
     bar = progress_bar(total=len(eps) * len(planners), desc="drive", unit="episode", disable=not progress)
     gif_paths = []
-    for p_name in planners:
-        planner = _make_planner(p_name, ctx)
-        for i, ep in enumerate(eps):
-            want_gif = p_name == gif_planner and i < gifs
-            res = run_episode(ep, planner, sim, controller=tracker, keep_modes=want_gif)
-            rec = score_episode(res, ep, drivable, sim)
-            records[p_name].append(rec)
-            if want_gif:
-                frames = figures.episode_frames(res, smap, ep.spec.expert_path_xy_m)
-                gif_paths.append(figures.write_gif(out / f"{p_name}_{ep.episode_id}.gif", frames))
-            res.modes_xy_m = res.mode_probs = None  # keep only what the summary figure needs
-            results[p_name].append(res)
-            bar.set_postfix_str(f"{p_name} {ep.episode_id}: {rec['end_reason']}")
-            bar.update(1)
+    state = {
+        "ctx": {k: v for k, v in ctx.items() if k != "model"},
+        "model": ctx.get("model"),
+        "model_args": (run, world.root, threads, backend),
+        "eps": eps,
+        "sim": sim,
+        "tracker": tracker,
+        "drivable": drivable,
+        "smap": smap,
+        "out": out,
+        "gif_planner": gif_planner,
+        "gifs": gifs,
+    }
+    pool = None
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        _WORKER_STATE = {**state, "model": None}  # each worker loads its own model (onnxruntime is not fork-safe)
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
+    else:
+        _set_state(state)
+    try:
+        for p_name in planners:
+            t0 = time.perf_counter()
+            jobs = [(p_name, i) for i in range(len(eps))]
+            outs = pool.map(_run_job, jobs) if pool is not None else map(_run_job, jobs)
+            for rec, res, gif in outs:
+                records[p_name].append(rec)
+                results[p_name].append(res)
+                if gif is not None:
+                    gif_paths.append(gif)
+                bar.set_postfix_str(f"{p_name} {rec['episode']}: {rec['end_reason']}")
+                bar.update(1)
+            elapsed[p_name] = time.perf_counter() - t0
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        _WORKER_STATE = None
     bar.close()
     # The logged drives' own footprint on the drivable area: the ceiling DAC can reach in this world.
     log_dac = []
@@ -276,6 +350,9 @@ def run_drive(
         wall = sum(r.wall_s for r in results[p_name])
         cpu = sum(r.cpu_s for r in results[p_name])
         summary = summarise(eps_rec, lat, sim_s, wall, sim.dt_s, cpu)
+        summary["workers"] = workers
+        summary["elapsed_s"] = round(elapsed[p_name], 2)
+        summary["realtime_factor_throughput"] = sim_s / elapsed[p_name] if elapsed[p_name] > 0 else None
         planners_out[p_name] = {"summary": summary, "episodes": eps_rec}
     lat_planner = next((p for p in planners if p == "tridentnet"), planners[0])
     metrics = {
@@ -443,6 +520,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="torch",
         help="model runtime: torch (default) or onnx (onnxruntime; exports the checkpoint beside it once)",
     )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        help="episodes simulated in parallel processes (default 1; 2 uses both cores of a 2-core machine)",
+    )
     add_quiet(p)
     p.set_defaults(func=_run)
 
@@ -471,6 +554,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         controller=args.controller,
         backend=args.backend,
+        workers=args.workers,
     )
     brief = {
         n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in p["summary"].items() if k in SUMMARY_KEYS}
