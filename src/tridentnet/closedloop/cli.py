@@ -451,7 +451,8 @@ def report_markdown(metrics: dict, figures_paths: list[Path], out: Path) -> str:
 {len(metrics["episodes"])} episodes (start and destination of each drive: {", ".join(metrics["episodes"])}); planner at
 {1 / s["dt_s"]:.0f} Hz of simulated time, tracker {s["tracker"].replace("_", " ")}, kinematic bicycle
 ({s["vehicle"]}); episode ends: within {s["goal_radius_m"]:g} m of the destination, > {s["max_deviation_m"]:g} m
-from the expert path, no progress for {s["blocked_s"]:g} s, or {s["time_limit_factor"]:g}× the expert's time.
+from the expert path, no progress for {s["blocked_s"]:g} s longer than the expert's own longest stop, or
+{s["time_limit_factor"]:g}× the expert's time.
 Run: `{metrics["run"]}`.
 
 {_TABLE_HEADER}
