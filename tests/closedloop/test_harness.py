@@ -58,3 +58,14 @@ def test_the_expert_longest_stop_counts_waits_but_not_the_final_stop():
     ep = episode_from_drive(log)
     # 0.5 m of progress takes 0.1 s at 5 m/s on either side of the wait.
     assert abs(ep.expert_longest_stop_s - 12.1) < 0.11
+
+
+def test_a_track_ending_over_a_kerb_but_on_the_road_is_not_cut():
+    x = np.arange(30.0, 90.0, 0.5)
+    y = np.where(x > 80, 4.5, 0.0)  # the last 10 m with the rear axle on the road, the left corners 0.65 m out
+    log = _log(x, y)
+    cut, lead, trail = trim_log_to_map(log, _road())
+    assert cm.corners_off_drivable(
+        np.array([[x[-1] + PACIFICA.front_length_m, 4.5 + PACIFICA.width_m / 2]]), _road()
+    ).all()  # the footprint is off the road at the end
+    assert cut is log and lead == trail == 0

@@ -131,12 +131,14 @@ def junction_nodes_xy_m(graph) -> FloatArray:
 
 
 def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[object, int, int]:
-    """Cut the leading and trailing poses of a drive whose footprint is off the drivable area.
+    """Cut a drive that runs off the map at its start or end back to where its footprint is on the drivable area.
 
     A recorded world's map is clipped to the scene, and its tracks run on past the mapped road's end (MONA: the
-    last ~5 m of every track, the vehicle wholly beyond the map); those poses say nothing about kerbs. Poses off
-    the drivable area *inside* the drive are kept (they are what DAC measures). The destination becomes the last
-    pose kept, times restart at 0. A drive that would keep fewer than 2 poses is returned whole.
+    last ~5 m of every track, the vehicle wholly beyond the map); those poses say nothing about kerbs. When the
+    first (last) rear-axle position is itself off the drivable area, the leading (trailing) poses whose footprint
+    is off it are cut. Poses off it anywhere else are kept (they are what DAC measures), also at a drive's end
+    over a kerb. The destination becomes the last pose kept, times restart at 0. A drive that would keep fewer
+    than 2 poses is returned whole.
 
     Args:
         log: a :class:`tridentnet.world.format.DriveLog`.
@@ -148,12 +150,17 @@ def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[ob
     """
     from dataclasses import replace
 
-    corners = footprint_corners_local_m(np.asarray(log.xy_m), np.asarray(log.yaw_rad), params)
+    xy = np.asarray(log.xy_m, dtype=np.float64)
+    corners = footprint_corners_local_m(xy, np.asarray(log.yaw_rad), params)
     ok = ~cm.corners_off_drivable(corners, drivable).any(axis=-1)
     keep = np.flatnonzero(ok)
     if len(keep) < 2:
         return log, 0, 0
-    lo, hi = int(keep[0]), int(keep[-1]) + 1
+    # Only a track that leaves the map (its first / last rear-axle position off the drivable area) is cut; one
+    # that ends with its corners over a kerb (a narrow road) keeps those poses: they are what DAC measures.
+    axle_off = cm.corners_off_drivable(xy[[0, -1]], drivable)
+    lo = int(keep[0]) if axle_off[0] else 0
+    hi = int(keep[-1]) + 1 if axle_off[1] else len(ok)
     if lo == 0 and hi == len(ok):
         return log, 0, 0
     sl = slice(lo, hi)
