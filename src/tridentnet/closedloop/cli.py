@@ -148,8 +148,53 @@ def _make_planner(name: str, ctx: dict):
     if name == "tridentnet":
         return ctx["model"]
     if name == "best_of_modes":
-        return cp.BestOfModesPlanner(ctx["model"], ctx["drivable"])
+        return cp.BestOfModesPlanner(ctx["model"], ctx["drivable"], controller=ctx["tracker"])
     raise TridentnetError(f"--planners: unknown planner {name!r} (choose from {', '.join(PLANNERS)})")
+
+
+#: What :func:`_run_job` needs: set in the parent (one process) or inherited by forked workers.
+_WORKER_STATE: dict | None = None
+
+
+def _set_state(state: dict) -> None:
+    global _WORKER_STATE
+    _WORKER_STATE = state
+
+
+def _planner_for(name: str):
+    """The planner ``name`` of this process (built once; a forked worker loads its own model)."""
+    st = _WORKER_STATE
+    cache = st.setdefault("planners", {})
+    if name not in cache:
+        ctx = dict(st["ctx"])
+        if name in MODEL_PLANNERS:
+            if st.get("model") is None:
+                from tridentnet.closedloop.planners import TridentNetPlanner
+
+                run, root, threads, backend = st["model_args"]
+                st["model"] = TridentNetPlanner.from_run(run, root, threads=threads, backend=backend)
+            ctx["model"] = st["model"]
+        cache[name] = _make_planner(name, ctx)
+    return cache[name]
+
+
+def _run_job(job: tuple[str, int]):
+    """One episode of one planner: (its metrics record, its result without the modes, its GIF path or None)."""
+    from tridentnet.closedloop import figures
+    from tridentnet.closedloop.harness import run_episode, score_episode
+
+    p_name, i = job
+    st = _WORKER_STATE
+    ep = st["eps"][i]
+    want_gif = p_name == st["gif_planner"] and i < st["gifs"]
+    res = run_episode(ep, _planner_for(p_name), st["sim"], controller=st["tracker"], keep_modes=want_gif)
+    rec = score_episode(res, ep, st["drivable"], st["sim"])
+    gif = None
+    if want_gif:
+        frames = figures.episode_frames(res, st["smap"], ep.spec.expert_path_xy_m)
+        gif = figures.write_gif(st["out"] / f"{p_name}_{ep.episode_id}.gif", frames)
+    res.modes_xy_m = res.mode_probs = None  # keep only what the summary figure needs
+    return rec, res, gif
 
 
 def run_drive(
@@ -164,6 +209,9 @@ def run_drive(
     gifs: int = 1,
     threads: int = 0,
     progress: bool = True,
+    controller: str = "pure_pursuit",
+    backend: str = "torch",
+    workers: int = 1,
 ) -> dict:
     """Run closed-loop episodes and write ``metrics.json``, ``report.md`` and the figures into ``out_dir``.
 
@@ -180,17 +228,24 @@ def run_drive(
         threads: torch CPU threads (0: leave as is; ``tridentnet drive`` uses 1: one model call at a time gains
             little from a second thread, and on a loaded machine two threads made each call ~20× slower).
         progress: show a progress bar on stderr.
+        controller: the tracker, "pure_pursuit" or "lqr" (:mod:`tridentnet.closedloop.controllers`).
+        backend: the model's runtime, "torch" or "onnx" (onnxruntime, ``threads`` intra-op threads; the export is
+            made beside the checkpoint once, see :meth:`tridentnet.inference.TrajectoryGenerator.from_checkpoint`).
+        workers: episodes run in this many processes at once (forked; each loads its own model). The metrics
+            are the same for any number (each episode is seeded by its index); ``realtime_factor_throughput``
+            is the planner's simulated seconds over the wall-clock time all its episodes took together.
 
     Returns:
         The metrics dict written to ``metrics.json``.
     """
+    global _WORKER_STATE
     from tridentnet.closedloop import figures
+    from tridentnet.closedloop.controllers import TRACKERS, make_tracker
     from tridentnet.closedloop.harness import (
         SimConfig,
         episode_from_drive,
         junction_nodes_xy_m,
-        run_episode,
-        score_episode,
+        trim_log_to_map,
     )
     from tridentnet.closedloop.metrics import DrivableArea, corners_off_drivable
     from tridentnet.closedloop.planners import TridentNetPlanner
@@ -201,6 +256,9 @@ def run_drive(
     from tridentnet.world.format import World
 
     sim = sim or SimConfig()
+    if controller not in TRACKERS:
+        raise TridentnetError(f"--controller: unknown tracker {controller!r} (choose from {', '.join(TRACKERS)})")
+    tracker = make_tracker(controller, sim.dt_s)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise TridentnetError(f"{out}: exists and is not a folder")
@@ -214,36 +272,69 @@ def run_drive(
     ids = select_drive_ids(world, drives, episodes, run, Path(data) if data is not None else None)
     out.mkdir(parents=True, exist_ok=True)
     graph = load_road_graph(world.osm_path, projection=world.projection)
-    ctx: dict = {"router": Router(graph), "horizon": 10, "spacing_m": 3.0}
+    ctx: dict = {"router": Router(graph), "horizon": 10, "spacing_m": 3.0, "tracker": tracker}
     if run is not None:
-        model = TridentNetPlanner.from_run(run, world.root, threads=threads)
+        model = TridentNetPlanner.from_run(run, world.root, threads=threads, backend=backend)
         meta = model.online.generator.meta
         spacing = meta.get("dataset", {}).get("spacing_m", meta.get("data_spec", {}).get("spacing_m", 3.0))
         ctx.update(model=model, horizon=model.horizon, spacing_m=float(spacing), input_spec=model.online.spec)
     smap = world.semantic_map
-    drivable = DrivableArea.from_semantic_map(smap)
-    ctx["drivable"] = drivable
+    # Planners (best of modes) see the semantic map; DAC is judged on the world's true map where it has one.
+    if "best_of_modes" in planners:
+        ctx["drivable"] = DrivableArea.from_semantic_map(smap)
+    drivable, drivable_source = DrivableArea.from_world(world)
     junctions = junction_nodes_xy_m(graph)
-    eps = [episode_from_drive(world.load_drive(d), i, junctions) for i, d in enumerate(ids)]
+    eps, trimmed = [], {}
+    for i, d in enumerate(ids):
+        log, lead, trail = trim_log_to_map(world.load_drive(d), drivable)
+        if lead or trail:
+            trimmed[d] = {"start_poses": lead, "end_poses": trail}
+        eps.append(episode_from_drive(log, i, junctions))
     gif_planner = next((p for p in planners if p in MODEL_PLANNERS), planners[0])
     results: dict[str, list] = {p: [] for p in planners}
     records: dict[str, list] = {p: [] for p in planners}
+    elapsed: dict[str, float] = {}
     bar = progress_bar(total=len(eps) * len(planners), desc="drive", unit="episode", disable=not progress)
     gif_paths = []
-    for p_name in planners:
-        planner = _make_planner(p_name, ctx)
-        for i, ep in enumerate(eps):
-            want_gif = p_name == gif_planner and i < gifs
-            res = run_episode(ep, planner, sim, keep_modes=want_gif)
-            rec = score_episode(res, ep, drivable, sim)
-            records[p_name].append(rec)
-            if want_gif:
-                frames = figures.episode_frames(res, smap, ep.spec.expert_path_xy_m)
-                gif_paths.append(figures.write_gif(out / f"{p_name}_{ep.episode_id}.gif", frames))
-            res.modes_xy_m = res.mode_probs = None  # keep only what the summary figure needs
-            results[p_name].append(res)
-            bar.set_postfix_str(f"{p_name} {ep.episode_id}: {rec['end_reason']}")
-            bar.update(1)
+    state = {
+        "ctx": {k: v for k, v in ctx.items() if k != "model"},
+        "model": ctx.get("model"),
+        "model_args": (run, world.root, threads, backend),
+        "eps": eps,
+        "sim": sim,
+        "tracker": tracker,
+        "drivable": drivable,
+        "smap": smap,
+        "out": out,
+        "gif_planner": gif_planner,
+        "gifs": gifs,
+    }
+    pool = None
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        _WORKER_STATE = {**state, "model": None}  # each worker loads its own model (onnxruntime is not fork-safe)
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
+    else:
+        _set_state(state)
+    try:
+        for p_name in planners:
+            t0 = time.perf_counter()
+            jobs = [(p_name, i) for i in range(len(eps))]
+            outs = pool.map(_run_job, jobs) if pool is not None else map(_run_job, jobs)
+            for rec, res, gif in outs:
+                records[p_name].append(rec)
+                results[p_name].append(res)
+                if gif is not None:
+                    gif_paths.append(gif)
+                bar.set_postfix_str(f"{p_name} {rec['episode']}: {rec['end_reason']}")
+                bar.update(1)
+            elapsed[p_name] = time.perf_counter() - t0
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        _WORKER_STATE = None
     bar.close()
     # The logged drives' own footprint on the drivable area: the ceiling DAC can reach in this world.
     log_dac = []
@@ -259,6 +350,9 @@ def run_drive(
         wall = sum(r.wall_s for r in results[p_name])
         cpu = sum(r.cpu_s for r in results[p_name])
         summary = summarise(eps_rec, lat, sim_s, wall, sim.dt_s, cpu)
+        summary["workers"] = workers
+        summary["elapsed_s"] = round(elapsed[p_name], 2)
+        summary["realtime_factor_throughput"] = sim_s / elapsed[p_name] if elapsed[p_name] > 0 else None
         planners_out[p_name] = {"summary": summary, "episodes": eps_rec}
     lat_planner = next((p for p in planners if p == "tridentnet"), planners[0])
     metrics = {
@@ -284,9 +378,12 @@ def run_drive(
             "gps_sigma_m": sim.gps_sigma_m,
             "seed": sim.seed,
             "vehicle": "nuPlan Pacifica (wheelbase 3.089 m, 2.297 x 5.176 m)",
-            "tracker": "pure pursuit",
+            "tracker": controller,
+            "model_backend": backend if run is not None else None,
         },
         "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min": [round(v, 2) for v in os.getloadavg()]},
+        "drivable_area_source": drivable_source,
+        "logs_trimmed_to_map": trimmed,
         "expert_log_drivable_area_compliance": _mean(log_dac),
         "planners": planners_out,
         "planner_latency_ms": {"planner": lat_planner, **planners_out[lat_planner]["summary"]["latency_ms"]},
@@ -352,14 +449,18 @@ def report_markdown(metrics: dict, figures_paths: list[Path], out: Path) -> str:
     return f"""# Closed-loop driving: {metrics["world"]["name"]}
 
 {len(metrics["episodes"])} episodes (start and destination of each drive: {", ".join(metrics["episodes"])}); planner at
-{1 / s["dt_s"]:.0f} Hz of simulated time, pure pursuit, kinematic bicycle ({s["vehicle"]}); episode ends: within
-{s["goal_radius_m"]:g} m of the destination, > {s["max_deviation_m"]:g} m from the expert path, no progress for
-{s["blocked_s"]:g} s, or {s["time_limit_factor"]:g}× the expert's time. Run: `{metrics["run"]}`.
+{1 / s["dt_s"]:.0f} Hz of simulated time, tracker {s["tracker"].replace("_", " ")}, kinematic bicycle
+({s["vehicle"]}); episode ends: within {s["goal_radius_m"]:g} m of the destination, > {s["max_deviation_m"]:g} m
+from the expert path, no progress for {s["blocked_s"]:g} s longer than the expert's own longest stop, or
+{s["time_limit_factor"]:g}× the expert's time.
+Run: `{metrics["run"]}`.
 
 {_TABLE_HEADER}
 {chr(10).join(rows)}
 
-The logged drives themselves (the expert's footprint, not simulated) keep every corner on the drivable area in
+Drivable area (DAC): {metrics["drivable_area_source"]}; {len(metrics["logs_trimmed_to_map"])} of the drives began or
+ended with their footprint off the mapped road (a map clipped to the scene) and were cut to where it is on it. The
+logged drives themselves (the expert's footprint, not simulated) keep every corner on the drivable area in
 {_fmt(metrics["expert_log_drivable_area_compliance"], True)} of these episodes: the ceiling for DAC in this world.
 The composite is DAC·DDC·MP·(5·EP + 2·C)/7, nuPlan's score without the terms that need other traffic; it is not
 comparable with published nuPlan scores. Collisions and TTC: N/A (no other traffic).
@@ -384,9 +485,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "drive",
         help="closed-loop driving: the model and the baselines drive the world's episodes",
-        description="Closed-loop episodes (start and destination of each drive): the planner at 10 Hz, pure "
-        "pursuit, a kinematic bicycle; nuPlan-style metrics for the model, best-of-modes, expert replay, route "
-        "following and constant heading. Writes OUT/metrics.json, OUT/report.md, OUT/summary.png and GIFs.",
+        description="Closed-loop episodes (start and destination of each drive): the planner at 10 Hz, a "
+        "tracker (pure pursuit or LQR), a kinematic bicycle; nuPlan-style metrics for the model, best-of-modes, "
+        "expert replay, route following and constant heading. Writes OUT/metrics.json, OUT/report.md, "
+        "OUT/summary.png and GIFs.",
     )
     p.add_argument("--run", type=Path, default=None, help="training run folder (or checkpoint file)")
     p.add_argument("--world", required=True, type=Path, help="world folder")
@@ -406,6 +508,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=1,
         help="torch CPU threads (default 1: the loop is sequential, and on a busy machine more threads are slower)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("pure_pursuit", "lqr"),
+        default="pure_pursuit",
+        help="tracker: pure pursuit (default) or nuPlan-style LQR",
+    )
+    p.add_argument(
+        "--backend",
+        choices=("torch", "onnx"),
+        default="torch",
+        help="model runtime: torch (default) or onnx (onnxruntime; exports the checkpoint beside it once)",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        help="episodes simulated in parallel processes (default 1; 2 uses both cores of a 2-core machine)",
     )
     add_quiet(p)
     p.set_defaults(func=_run)
@@ -433,6 +553,9 @@ def _run(args: argparse.Namespace) -> int:
         args.gifs,
         args.threads,
         progress=not args.quiet,
+        controller=args.controller,
+        backend=args.backend,
+        workers=args.workers,
     )
     brief = {
         n: {k: (round(v, 3) if isinstance(v, float) else v) for k, v in p["summary"].items() if k in SUMMARY_KEYS}

@@ -9,11 +9,12 @@ speed) and its destination is the drive's (its last logged position, where the r
 2. the planner returns H spatial waypoints (its wall-clock latency is recorded; a call longer than the step is
    a missed deadline);
 3. a speed profile (:mod:`~tridentnet.closedloop.speed_profile`) gives target speeds along them, the tracker
-   (pure pursuit) gives acceleration and steering commands, and the bicycle integrates (sub-stepped).
+   (pure pursuit, or LQR) gives acceleration and steering commands, and the bicycle integrates (sub-stepped).
 
 The episode ends when the rear axle is within ``goal_radius_m`` of the destination (``reached``), farther than
 ``max_deviation_m`` from the expert's path (``deviated``), when it made no progress along that path for
-``blocked_s`` (``blocked``), or after ``time_limit_factor`` × the expert's duration (``timeout``).
+``blocked_s`` longer than the expert's own longest stop (``blocked``), or after ``time_limit_factor`` × the
+expert's duration (``timeout``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tridentnet.closedloop import metrics as cm
-from tridentnet.closedloop.controllers import DEFAULT_TRACKER, PurePursuit
+from tridentnet.closedloop.controllers import DEFAULT_TRACKER, LQRTracker, PurePursuit
 from tridentnet.closedloop.planners import EpisodeSpec, Planner
 from tridentnet.closedloop.speed_profile import SpeedLimits, speed_profile_mps
 from tridentnet.closedloop.vehicle import PACIFICA, VehicleParams, VehicleState, footprint_corners_local_m, step
@@ -44,7 +45,8 @@ class SimConfig:
         start_speed: "rest" or "logged" (the drive's first logged speed).
         goal_radius_m: the destination counts as reached within this distance, metres.
         max_deviation_m: farther than this from the expert path ends the episode, metres.
-        blocked_s: no progress (< 0.5 m along the expert path) for this long ends it, seconds.
+        blocked_s: no progress (< 0.5 m along the expert path) for this long *more than the expert's longest stop*
+            ends it, seconds (the logged vehicle may wait at a red light for longer: SinD's wait up to ~25 s).
         time_limit_factor: the episode may last this many times the expert's duration.
         road_speed_mps: the road's speed limit, m/s; None: the expert's top speed in the drive (worlds carry
             no limits; their drives were generated under one).
@@ -100,6 +102,19 @@ class Episode:
         return float(self.spec.expert_t_s[-1] - self.spec.expert_t_s[0])
 
     @property
+    def expert_longest_stop_s(self) -> float:
+        """The longest time the logged vehicle made less than 0.5 m of progress (waiting at a light), seconds."""
+        xy, t = self.spec.expert_xy_m, self.spec.expert_t_s
+        if len(t) < 2:
+            return 0.0
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+        moves_on = dist[-1] > dist + 0.5  # a stop the log ends with is not a wait
+        if not moves_on.any():
+            return 0.0
+        j = np.searchsorted(dist, dist[moves_on] + 0.5, side="right")
+        return float(max(np.max(t[j] - t[moves_on]), 0.0))
+
+    @property
     def route_length_m(self) -> float:
         p = self.spec.expert_path_xy_m
         return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
@@ -113,6 +128,54 @@ def junction_nodes_xy_m(graph) -> FloatArray:
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     degree = np.bincount(pairs[:, 0], minlength=graph.n_nodes)
     return graph.node_xy_m[degree >= 3]
+
+
+def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[object, int, int]:
+    """Cut a drive that runs off the map at its start or end back to where its footprint is on the drivable area.
+
+    A recorded world's map is clipped to the scene, and its tracks run on past the mapped road's end (MONA: the
+    last ~5 m of every track, the vehicle wholly beyond the map); those poses say nothing about kerbs. When the
+    first (last) rear-axle position is itself off the drivable area, the leading (trailing) poses whose footprint
+    is off it are cut. Poses off it anywhere else are kept (they are what DAC measures), also at a drive's end
+    over a kerb. The destination becomes the last pose kept, times restart at 0. A drive that would keep fewer
+    than 2 poses is returned whole.
+
+    Args:
+        log: a :class:`tridentnet.world.format.DriveLog`.
+        drivable: a :class:`tridentnet.closedloop.metrics.DrivableArea`.
+        params: the vehicle whose footprint is tested.
+
+    Returns:
+        ``(log, poses cut at the start, poses cut at the end)``.
+    """
+    from dataclasses import replace
+
+    xy = np.asarray(log.xy_m, dtype=np.float64)
+    corners = footprint_corners_local_m(xy, np.asarray(log.yaw_rad), params)
+    ok = ~cm.corners_off_drivable(corners, drivable).any(axis=-1)
+    keep = np.flatnonzero(ok)
+    if len(keep) < 2:
+        return log, 0, 0
+    # Only a track that leaves the map (its first / last rear-axle position off the drivable area) is cut; one
+    # that ends with its corners over a kerb (a narrow road) keeps those poses: they are what DAC measures.
+    axle_off = cm.corners_off_drivable(xy[[0, -1]], drivable)
+    lo = int(keep[0]) if axle_off[0] else 0
+    hi = int(keep[-1]) + 1 if axle_off[1] else len(ok)
+    if lo == 0 and hi == len(ok):
+        return log, 0, 0
+    sl = slice(lo, hi)
+    t = np.asarray(log.t_s, dtype=np.float64)[sl]
+    cut = replace(
+        log,
+        t_s=t - t[0],
+        xy_m=np.asarray(log.xy_m)[sl],
+        yaw_rad=np.asarray(log.yaw_rad)[sl],
+        speed_mps=np.asarray(log.speed_mps)[sl],
+        gps_xy_m=np.asarray(log.gps_xy_m)[sl],
+        gps_yaw_rad=np.asarray(log.gps_yaw_rad)[sl],
+        destination_xy_m=np.asarray(log.xy_m)[hi - 1] if hi < len(ok) else np.asarray(log.destination_xy_m),
+    )
+    return cut, lo, len(ok) - hi
 
 
 def episode_from_drive(log, index: int = 0, junctions_xy_m: FloatArray | None = None) -> Episode:
@@ -202,7 +265,7 @@ def run_episode(
     episode: Episode,
     planner: Planner,
     cfg: SimConfig = SimConfig(),
-    controller: PurePursuit = DEFAULT_TRACKER,
+    controller: PurePursuit | LQRTracker = DEFAULT_TRACKER,
     params: VehicleParams = PACIFICA,
     keep_modes: bool = False,
 ) -> EpisodeResult:
@@ -215,7 +278,7 @@ def run_episode(
     t_limit = cfg.time_limit_factor * max(episode.expert_duration_s, 10.0)
     n_max = int(np.ceil(t_limit / cfg.dt_s)) + 1
     e_xy, e_yaw = _gps_errors(n_max, cfg, episode.index)
-    blocked_steps = int(round(cfg.blocked_s / cfg.dt_s))
+    blocked_steps = int(round((cfg.blocked_s + episode.expert_longest_stop_s) / cfg.dt_s))
     path = spec.expert_path_xy_m
     tracker = _PathTracker(path)
     s0, d0 = tracker.update(state.xy_m)

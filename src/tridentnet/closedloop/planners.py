@@ -26,7 +26,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from tridentnet.closedloop.controllers import DEFAULT_TRACKER, PurePursuit, interp_rows, project_onto_path
+from tridentnet.closedloop.controllers import DEFAULT_TRACKER, LQRTracker, PurePursuit, interp_rows, project_onto_path
 from tridentnet.closedloop.metrics import NUPLAN_COMFORT, ComfortBounds, corners_off_drivable
 from tridentnet.closedloop.speed_profile import DEFAULT_LIMITS, SpeedLimits, arc_lengths_m, speed_profile_mps
 from tridentnet.closedloop.vehicle import PACIFICA, VehicleParams, VehicleState, footprint_corners_local_m, step
@@ -211,11 +211,14 @@ class TridentNetPlanner:
         self.last_route_points: np.ndarray | None = None
 
     @classmethod
-    def from_run(cls, run: str | Path, world_dir: str | Path, threads: int = 0) -> TridentNetPlanner:
+    def from_run(
+        cls, run: str | Path, world_dir: str | Path, threads: int = 0, backend: str = "torch"
+    ) -> TridentNetPlanner:
+        """The planner of a run in a world; ``backend`` "torch" or "onnx" (``threads`` its intra-op threads)."""
         from tridentnet.inference import OnlinePlanner
 
-        online = OnlinePlanner.from_world(run, world_dir, device="cpu")
-        if threads:
+        online = OnlinePlanner.from_world(run, world_dir, device="cpu", backend=backend, threads=threads)
+        if threads and backend == "torch":
             import torch
 
             torch.set_num_threads(threads)
@@ -268,7 +271,7 @@ class BestOfModesPlanner:
         model_planner: TridentNetPlanner,
         drivable,
         limits: SpeedLimits = DEFAULT_LIMITS,
-        controller: PurePursuit = DEFAULT_TRACKER,
+        controller: PurePursuit | LQRTracker = DEFAULT_TRACKER,
         params: VehicleParams = PACIFICA,
         rollout: RolloutConfig | None = None,
         bounds: ComfortBounds = NUPLAN_COMFORT,
