@@ -33,7 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--preset",
         default="small",
         metavar="NAME",
-        help="small (~500 m square, seconds; for tests) or campus (~2 km square, ≥ 9,000 H10-S3 samples)",
+        help="small (~500 m square, seconds; for tests), campus (~2 km square, ≥ 9,000 H10-S3 samples) or fork "
+        "(two junctions where 80 drives split 50/50 and 70/30; docs/multimodality.md)",
     )
     s.add_argument("--seed", type=non_negative_int, default=0, metavar="N", help="random seed (default 0)")
     s.add_argument(

@@ -20,7 +20,8 @@ from tridentnet.scene.classes import CLASS_NAMES, UNKNOWN
 from tridentnet.scene.semantic_map import SemanticMap
 from tridentnet.world.format import DriveLog, WorldManifest, write_world
 from tridentnet.world.synth.drives import DrivePlanner, PlannedDrive, plan_drives, usable_frames
-from tridentnet.world.synth.osm_writer import osm_xml
+from tridentnet.world.synth.fork import build_fork_network, plan_fork_drives, split_record
+from tridentnet.world.synth.osm_writer import OFFSET_RANGE_M, osm_xml
 from tridentnet.world.synth.presets import PRESETS, SynthPreset, get_preset
 from tridentnet.world.synth.road_network import RoadNetwork, build_road_network
 from tridentnet.world.synth.semantic_raster import rasterize
@@ -68,13 +69,19 @@ def generate_world(
 def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar) -> SynthWorld:
     projection = LocalProjection(float(origin_latlon[0]), float(origin_latlon[1]))
     bar.set_postfix_str("roads")
-    net = build_road_network(p, _rng(seed, 0))
+    fork = p.name == "fork"
+    net = build_fork_network(_rng(seed, 0)) if fork else build_road_network(p, _rng(seed, 0))
     bar.set_postfix_str("drives")
-    planner, planned = plan_drives(net, p, _rng(seed, 1))
+    drive_exits: list[list[str]] = []
+    if fork:
+        planner, planned, drive_exits = plan_fork_drives(net, p, _rng(seed, 1))
+    else:
+        planner, planned = plan_drives(net, p, _rng(seed, 1))
     drives = [d.log for d in planned]
     bar.update(1)
     bar.set_postfix_str("OSM")
-    xml = osm_xml(net, projection, _rng(seed, 3))
+    # The fork world's OSM keeps the true node positions (simplified only): its exits are scored within 2 m.
+    xml = osm_xml(net, projection, _rng(seed, 3), offset_range_m=(0.0, 0.0) if fork else OFFSET_RANGE_M)
     config = repr(sorted(asdict(p).items())) + repr((int(seed), tuple(origin_latlon), GENERATOR_VERSION))
     world_id = f"synth-{p.name}-{seed}-{hashlib.sha256(config.encode()).hexdigest()[:12]}"
     bar.update(1)
@@ -97,6 +104,24 @@ def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar
             m: int(sum(d.manoeuvres.count(m) for d in planned)) for m in ("left", "right", "straight", "u_turn")
         },
     }
+    extra: dict = {
+        "generator": "tridentnet.world.synth",
+        "generator_version": GENERATOR_VERSION,
+        "preset": p.name,
+        "seed": int(seed),
+        "stats": stats,
+    }
+    notes = (
+        "Procedural campus of tridentnet world synth: true geometry in the semantic map (plus mapping noise), "
+        "offset and simplified geometry in the OSM file."
+    )
+    if fork:
+        extra["junction_splits"] = split_record(net, drive_exits)
+        extra["drive_exits"] = {d.drive_id: ex for d, ex in zip(drives, drive_exits, strict=True)}
+        notes = (
+            "Fork world of tridentnet world synth: drives split between the exits of two junctions at the known "
+            "rates of extra.junction_splits (tridentnet.world.synth.fork); OSM geometry simplified, not offset."
+        )
     manifest = WorldManifest(
         name=f"synth-{p.name}-seed{seed}",
         source="synthetic",
@@ -104,15 +129,8 @@ def _generate(p: SynthPreset, seed: int, origin_latlon: tuple[float, float], bar
         origin_lon_deg=float(origin_latlon[1]),
         classes_mapped=[v for k, v in sorted(CLASS_NAMES.items()) if k != UNKNOWN],
         world_id=world_id,
-        notes="Procedural campus of tridentnet world synth: true geometry in the semantic map (plus mapping noise), "
-        "offset and simplified geometry in the OSM file.",
-        extra={
-            "generator": "tridentnet.world.synth",
-            "generator_version": GENERATOR_VERSION,
-            "preset": p.name,
-            "seed": int(seed),
-            "stats": stats,
-        },
+        notes=notes,
+        extra=extra,
     )
     return SynthWorld(p, int(seed), net, planner, planned, drives, smap, xml, manifest)
 

@@ -26,8 +26,8 @@ from tridentnet.world.synth.semantic_raster import CROSSWALK_DEPTH_M, CROSSWALK_
 OFFSET_RANGE_M = (0.5, 3.0)
 
 
-def _random_offset(rng: np.random.Generator) -> np.ndarray:
-    mag = float(rng.uniform(*OFFSET_RANGE_M))
+def _random_offset(rng: np.random.Generator, offset_range_m: tuple[float, float] = OFFSET_RANGE_M) -> np.ndarray:
+    mag = float(rng.uniform(*offset_range_m))
     ang = float(rng.uniform(0.0, 2 * np.pi))
     return mag * np.array([np.cos(ang), np.sin(ang)])
 
@@ -42,9 +42,15 @@ def simplify(p: np.ndarray, tolerance_m: float) -> np.ndarray:
     return out
 
 
-def osm_xml(net: RoadNetwork, projection: LocalProjection, rng: np.random.Generator) -> str:
-    """The OSM XML text of ``net`` (local metres → lat/lon by ``projection``), deterministic in ``rng``."""
-    junction_xy = {j.id: j.xy_m + _random_offset(rng) for j in net.junctions}
+def osm_xml(
+    net: RoadNetwork,
+    projection: LocalProjection,
+    rng: np.random.Generator,
+    offset_range_m: tuple[float, float] = OFFSET_RANGE_M,
+) -> str:
+    """The OSM XML text of ``net`` (local metres → lat/lon by ``projection``), deterministic in ``rng``;
+    ``offset_range_m`` bounds the random node offsets (metres; (0, 0) keeps the true positions)."""
+    junction_xy = {j.id: j.xy_m + _random_offset(rng, offset_range_m) for j in net.junctions}
     nodes: list[tuple[int, np.ndarray, dict[str, str]]] = []  # (id, xy, tags)
     junction_node: dict[int, int] = {}
     for j in net.junctions:
@@ -60,7 +66,7 @@ def osm_xml(net: RoadNetwork, projection: LocalProjection, rng: np.random.Genera
         junction_node[j.id] = len(nodes)
     ways: list[tuple[int, list[int], dict[str, str]]] = []
     for r in net.roads:
-        off = _random_offset(rng)
+        off = _random_offset(rng, offset_range_m)
         tol = float(rng.uniform(0.5, 1.5))
         c = r.centre_xy_m
         s = arc_length_m(c)

@@ -76,6 +76,28 @@ PRESETS: dict[str, SynthPreset] = {
         route_length_m=(200.0, 600.0),
         uturn_every=4,
     ),
+    # The fork world (tridentnet.world.synth.fork): a fixed layout; only map_margin_m and min_drives are read.
+    "fork": SynthPreset(
+        name="fork",
+        size_m=400.0,
+        spacing_m=(130.0, 130.0),
+        remove_edge_fraction=0.0,
+        bend_radius_m=(15.0, 15.0),
+        bump_fraction=0.0,
+        bump_radius_m=(50.0, 50.0),
+        ring_radius_m=(16.0, 16.0),
+        n_dead_ends=4,
+        spur_length_m=(130.0, 130.0),
+        oneway_fraction=0.0,
+        min_oneways=0,
+        unmarked_fraction=0.0,
+        control_probs=(1.0, 0.0, 0.0),
+        min_drives=80,
+        max_drives=80,
+        target_usable_frames=0,
+        route_length_m=(100.0, 400.0),
+        uturn_every=1000,
+    ),
 }
 
 
