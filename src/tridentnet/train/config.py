@@ -29,6 +29,10 @@ class DataConfig:
         max_train_samples: use only the first N training samples (after the holdout); None = all.
         max_val_samples: validate on at most N samples (evenly spaced); None = all.
         num_workers: DataLoader worker processes (0 = load in the training process; best on 2 cores).
+        route_dropout_p: probability that a training sample's route is hidden (the roads-only plan raster, no
+            valid route points; :mod:`tridentnet.evaluation.route_conditions`). Validation stays as built.
+        route_shift_p: probability that a training sample's (shown) route is shifted, a stale plan.
+        route_shift_m: radius of that shift, metres (uniform in a disk, ego frame).
     """
 
     val_split: Literal["holdout", "test"] = "holdout"
@@ -36,8 +40,16 @@ class DataConfig:
     max_train_samples: int | None = None
     max_val_samples: int | None = None
     num_workers: int = 0
+    route_dropout_p: float = 0.0
+    route_shift_p: float = 0.0
+    route_shift_m: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in ("route_dropout_p", "route_shift_p"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ConfigError(f"{name}: must be in [0, 1], got {getattr(self, name)}")
+        if not 0 <= self.route_shift_m <= 50:
+            raise ConfigError(f"route_shift_m: must be in [0, 50] metres, got {self.route_shift_m}")
         if not 0 < self.val_fraction < 1:
             raise ConfigError(f"val_fraction: must be in (0, 1), got {self.val_fraction}")
         for name in ("max_train_samples", "max_val_samples"):

@@ -401,7 +401,7 @@ def train_run(
         torch.set_num_threads(cfg.train.threads)
     seed_everything(cfg.train.seed)
 
-    train_ds, val_ds = train_val_datasets(reader, cfg.data)
+    train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed)
     loader, sampler = train_loader(
         train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size, cfg.data.num_workers
     )

@@ -18,6 +18,7 @@ from torch.utils.data import BatchSampler, DataLoader, Dataset, DistributedSampl
 from tridentnet.batch import MODEL_INPUT_KEYS, SAMPLE_ID
 from tridentnet.data.store import SAMPLE_ID_STRIDE, DatasetReader, SplitView
 from tridentnet.errors import TridentnetError
+from tridentnet.evaluation.route_conditions import RouteConditions
 from tridentnet.train.config import DataConfig
 
 
@@ -36,17 +37,21 @@ class BatchDataset(Dataset):
     Args:
         view: a split of the dataset.
         indices: (N,) the split's sample indices this dataset covers.
+        conditions: route dropout / shift applied to each batch (None: the samples as built).
     """
 
-    def __init__(self, view: SplitView, indices: np.ndarray) -> None:
+    def __init__(self, view: SplitView, indices: np.ndarray, conditions: RouteConditions | None = None) -> None:
         self.view = view
         self.indices = np.asarray(indices, dtype=np.int64)
+        self.conditions = conditions
 
     def __len__(self) -> int:
         return len(self.indices)
 
     def __getitem__(self, positions: Sequence[int]) -> dict[str, torch.Tensor]:
         arrays = self.view.get(self.indices[np.asarray(positions, dtype=np.int64)])
+        if self.conditions is not None:
+            arrays = self.conditions.apply(arrays, arrays[SAMPLE_ID])
         out = {k: torch.from_numpy(arrays[k]) for k in MODEL_INPUT_KEYS}
         out[SAMPLE_ID] = torch.from_numpy(arrays[SAMPLE_ID])
         return out
@@ -67,8 +72,10 @@ class ShardedBatches(Sampler[list[int]]):
         return math.ceil(len(self.positions) / self.batch_size)
 
 
-def train_val_datasets(reader: DatasetReader, cfg: DataConfig) -> tuple[BatchDataset, BatchDataset]:
-    """The training and validation datasets of a run (held-out drives or the test split, see DataConfig)."""
+def train_val_datasets(reader: DatasetReader, cfg: DataConfig, seed: int = 0) -> tuple[BatchDataset, BatchDataset]:
+    """The training and validation datasets of a run (held-out drives or the test split, see DataConfig); the
+    training one applies the route conditions of ``cfg`` (drawn with ``seed``), validation sees the samples as
+    built."""
     train = reader.split("train")
     all_idx = np.arange(len(train), dtype=np.int64)
     if cfg.val_split == "test":
@@ -91,7 +98,14 @@ def train_val_datasets(reader: DatasetReader, cfg: DataConfig) -> tuple[BatchDat
         val_idx = val_idx[np.linspace(0, len(val_idx) - 1, cfg.max_val_samples).round().astype(np.int64)]
     if len(train_idx) == 0 or len(val_idx) == 0:
         raise TridentnetError(f"{reader.root}: no samples to train on or to validate with")
-    return BatchDataset(train, train_idx), BatchDataset(val_view, val_idx)
+    conditions = RouteConditions(
+        cfg.route_dropout_p,
+        cfg.route_shift_p,
+        cfg.route_shift_m,
+        reader.input_spec.plan_resolution_m_per_px,
+        seed,
+    )
+    return BatchDataset(train, train_idx, conditions if conditions.active else None), BatchDataset(val_view, val_idx)
 
 
 def train_loader(
