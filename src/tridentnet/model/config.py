@@ -93,8 +93,7 @@ class ModelConfig:
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be ≥ 1, got {getattr(self, name)}")
-        if self.num_modes < 2:
-            raise ConfigError(f"num_modes: a CVAE needs at least 2 modes, got {self.num_modes}")
+        # num_modes 1 is allowed: the single-mode control of docs/multimodality.md (a regressor with a Gaussian)
         if len(self.conv_channels) != len(self.conv_kernels) or not self.conv_channels:
             raise ConfigError(
                 f"conv_channels ({len(self.conv_channels)} layers) and conv_kernels ({len(self.conv_kernels)}) "

@@ -1,9 +1,14 @@
 """The TridentNet training loss (paper eq. 7) with the measures that keep the K modes in use.
 
-    loss = −Σ_z q(z|m,y) · (1/H) Σ_t log N(y_t; μ_{z,t}, Σ_{z,t})     exact enumeration of the K modes
+    loss = nll_weight · −Σ_z q(z|m,y) · (1/H) Σ_t log N(y_t; μ_{z,t}, Σ_{z,t})   exact enumeration of the K modes
            + β · max(KL(q ‖ p), free_bits)                             β annealed from 0 (see kl_weight_at)
            + mse_weight · (1/H) Σ_t ‖y_t − μ_{z*,t}‖²                  z* the most likely mode
-           − mi_weight · I(y; z)                                        I = H(E_b q) − E_b H(q) (Trajectron++)
+           − mi_weight · I(y; z)                                        I = H(E_b d) − E_b H(d), d = q or p
+           + wta_weight · min_z (1/H) Σ_t ‖y_t − μ_{z,t}‖²              best-of-K (winner takes all)
+
+The mutual information is computed as Trajectron++ does (``mutual_inf_mc``: the entropy of the batch-mean
+distribution minus the mean entropy) on the posterior q(z|m,y) (``mi_on="posterior"``), on the prior p(z|m)
+(``"prior"``, Trajectron++'s choice) or on both (``"both"``, their sum).
 
 Every term is returned for logging. Positions in ego metres.
 """
@@ -34,6 +39,9 @@ class LossConfig:
         mse_mode: which distribution picks the most likely mode in training: "prior" p(z|m) (the paper's z*) or
             "posterior" q(z|m,y).
         loglik_max: optional per-step upper clamp of the log-likelihood (the reference uses 6); None = off.
+        mi_on: the distribution the MI term is computed on: "posterior", "prior" or "both" (see module doc).
+        wta_weight: weight of the best-of-K (winner-takes-all) squared error of the mode nearest the truth.
+        nll_weight: weight of the reconstruction NLL (0 with every other term but the MSE: the MSE-only control).
     """
 
     kl_weight: float = 1.0
@@ -43,9 +51,14 @@ class LossConfig:
     mse_weight: float = 1.0
     mse_mode: Literal["prior", "posterior"] = "prior"
     loglik_max: float | None = None
+    mi_on: Literal["posterior", "prior", "both"] = "posterior"
+    wta_weight: float = 0.0
+    nll_weight: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("kl_weight", "free_bits", "mi_weight", "mse_weight"):
+        if self.mi_on not in ("posterior", "prior", "both"):
+            raise ConfigError(f"mi_on: must be 'posterior', 'prior' or 'both', got {self.mi_on!r}")
+        for name in ("kl_weight", "free_bits", "mi_weight", "mse_weight", "wta_weight", "nll_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: must be ≥ 0, got {getattr(self, name)}")
         if self.kl_anneal_steps < 0:
@@ -74,6 +87,22 @@ def gaussian_log_prob(xy: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor, r
     return -LOG_2PI - torch.log(sigma).sum(-1) - 0.5 * torch.log(one_m_r2) - 0.5 * quad
 
 
+def mutual_information(log_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Trajectron++'s ``mutual_inf_mc`` of a batch of categoricals: H(E_b d) − E_b H(d), nats.
+
+    Args:
+        log_d: (B, K) log-probabilities.
+
+    Returns:
+        (the mutual information between the batch index and z, the entropy H(E_b d) of the mean distribution).
+    """
+    d = log_d.exp()
+    d_mean = d.mean(0)
+    h_marginal = -(d_mean * torch.log(d_mean.clamp_min(1e-12))).sum()
+    h_conditional = -(d * log_d).sum(-1).mean()
+    return h_marginal - h_conditional, h_marginal
+
+
 def tridentnet_loss(
     out: dict[str, torch.Tensor], waypoints_xy_m: torch.Tensor, cfg: LossConfig, kl_weight: float
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -87,8 +116,9 @@ def tridentnet_loss(
         kl_weight: the current β (see :meth:`LossConfig.kl_weight_at`).
 
     Returns:
-        (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi", "kl_weight", "modes_used" (the
-        perplexity exp(H(E_b q)) of the batch's mean posterior, 1 … K), all detached scalars.
+        (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
+        "wta", "kl_weight", "modes_used" (the perplexity exp(H(E_b q)) of the batch's mean posterior, 1 … K),
+        "prior_modes_used" (the same of the prior), all detached scalars.
     """
     y = waypoints_xy_m.unsqueeze(1)  # (B, 1, H, 2)
     ll = gaussian_log_prob(y, out["modes_xy"], out["modes_sigma"], out["modes_rho"])  # (B, K, H)
@@ -101,22 +131,26 @@ def tridentnet_loss(
     nll = -(q * ll_mode).sum(-1).mean()
     kl = (q * (log_q - log_p)).sum(-1).mean()
     kl_term = kl.clamp(min=cfg.free_bits) if cfg.free_bits > 0 else kl
-    q_mean = q.mean(0)
-    h_marginal = -(q_mean * torch.log(q_mean.clamp_min(1e-12))).sum()
-    h_conditional = -(q * log_q).sum(-1).mean()
-    mi = h_marginal - h_conditional
+    mi_q, h_q = mutual_information(log_q)
+    mi_p, h_p = mutual_information(log_p)
+    mi = {"posterior": mi_q, "prior": mi_p, "both": mi_q + mi_p}[cfg.mi_on]
     picker = out["prior_logits"] if cfg.mse_mode == "prior" else out["posterior_logits"]
     best = picker.argmax(-1)
     best_xy = out["modes_xy"][torch.arange(len(best), device=best.device), best]  # (B, H, 2)
     mse = ((best_xy - waypoints_xy_m) ** 2).sum(-1).mean()
-    total = nll + kl_weight * kl_term + cfg.mse_weight * mse - cfg.mi_weight * mi
+    wta = ((out["modes_xy"] - y) ** 2).sum(-1).mean(-1).min(-1).values.mean()
+    total = cfg.nll_weight * nll + kl_weight * kl_term + cfg.mse_weight * mse - cfg.mi_weight * mi
+    if cfg.wta_weight > 0:
+        total = total + cfg.wta_weight * wta
     terms = {
         "loss": total.detach(),
         "nll": nll.detach(),
         "kl": kl.detach(),
         "mse": mse.detach(),
         "mi": mi.detach(),
+        "wta": wta.detach(),
         "kl_weight": torch.tensor(float(kl_weight)),
-        "modes_used": h_marginal.detach().exp(),
+        "modes_used": h_q.detach().exp(),
+        "prior_modes_used": h_p.detach().exp(),
     }
     return total, terms

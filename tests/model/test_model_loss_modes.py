@@ -1,0 +1,88 @@
+"""The terms that keep modes apart, against closed forms: Trajectron++'s MI on the prior or the posterior, the
+best-of-K (winner-takes-all) error, the MSE-only control (nll_weight 0), and a single-mode model."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from tridentnet.config import ConfigError
+from tridentnet.model.loss import LossConfig, mutual_information, tridentnet_loss
+
+
+def _out(prior: torch.Tensor, post: torch.Tensor, modes_xy: torch.Tensor) -> dict[str, torch.Tensor]:
+    b, k, h, _ = modes_xy.shape
+    return {
+        "prior_logits": prior,
+        "posterior_logits": post,
+        "modes_xy": modes_xy,
+        "modes_sigma": torch.ones(b, k, h, 2),
+        "modes_rho": torch.zeros(b, k, h),
+    }
+
+
+def test_mutual_information_is_log_k_for_one_hots_and_zero_for_identical_rows():
+    k = 4
+    one_hot = torch.full((k, k), -1e4).fill_diagonal_(0.0).log_softmax(-1)  # sample i certain of mode i
+    mi, h = mutual_information(one_hot)
+    assert mi.item() == pytest.approx(math.log(k), abs=1e-5) and h.item() == pytest.approx(math.log(k), abs=1e-5)
+    same = torch.tensor([[0.1, 0.2, 0.3, 0.4]]).log().expand(5, 4)
+    mi, h = mutual_information(same)
+    assert mi.item() == pytest.approx(0.0, abs=1e-6)
+    assert h.item() == pytest.approx(-sum(p * math.log(p) for p in (0.1, 0.2, 0.3, 0.4)), abs=1e-6)
+
+
+def test_mi_on_selects_prior_posterior_or_both():
+    prior = torch.tensor([[5.0, -5.0], [-5.0, 5.0]])  # the prior separates the two samples
+    post = torch.zeros(2, 2)  # the posterior does not
+    modes = torch.zeros(2, 2, 3, 2)
+    y = torch.zeros(2, 3, 2)
+    base = {"kl_weight": 0.0, "free_bits": 0.0, "mse_weight": 0.0, "mi_weight": 1.0}
+    mi = {
+        on: tridentnet_loss(_out(prior, post, modes), y, LossConfig(**base, mi_on=on), 0.0)[1]["mi"].item()
+        for on in ("posterior", "prior", "both")
+    }
+    p = torch.softmax(prior, -1)
+    h_cond = float(-(p * p.log()).sum(-1).mean())
+    assert mi["posterior"] == pytest.approx(0.0, abs=1e-6)
+    assert mi["prior"] == pytest.approx(math.log(2) - h_cond, abs=1e-5)
+    assert mi["both"] == pytest.approx(mi["prior"], abs=1e-5)
+
+
+def test_winner_takes_all_term_is_the_nearest_modes_mean_squared_error():
+    y = torch.zeros(1, 2, 2)
+    modes = torch.tensor([[[[3.0, 0.0], [3.0, 0.0]], [[0.0, 1.0], [0.0, 2.0]]]])  # (1, K=2, H=2, 2)
+    cfg0 = LossConfig(kl_weight=0.0, free_bits=0.0, mi_weight=0.0, mse_weight=0.0)
+    out = _out(torch.tensor([[1.0, 0.0]]), torch.zeros(1, 2), modes)
+    total0, terms = tridentnet_loss(out, y, cfg0, 0.0)
+    assert terms["wta"].item() == pytest.approx((1.0 + 4.0) / 2)  # mode 2: squared errors 1 and 4; mode 1: 9, 9
+    total1, _ = tridentnet_loss(out, y, LossConfig(**{**cfg0.__dict__, "wta_weight": 2.0}), 0.0)
+    assert (total1 - total0).item() == pytest.approx(2.0 * 2.5)
+
+
+def test_mse_only_control_is_the_most_likely_modes_squared_error():
+    y = torch.zeros(1, 2, 2)
+    modes = torch.tensor([[[[3.0, 0.0], [3.0, 0.0]], [[0.0, 1.0], [0.0, 2.0]]]])
+    cfg = LossConfig(nll_weight=0.0, kl_weight=0.0, free_bits=0.0, mi_weight=0.0, mse_weight=1.0)
+    total, _ = tridentnet_loss(_out(torch.tensor([[1.0, 0.0]]), torch.zeros(1, 2), modes), y, cfg, 0.0)
+    assert total.item() == pytest.approx(9.0)  # z* = mode 1 by the prior
+
+
+def test_single_mode_model_runs_and_bad_mi_on_is_refused():
+    from tridentnet.model.config import ModelConfig
+    from tridentnet.model.cvae import TridentNet
+
+    net = TridentNet(ModelConfig(num_modes=1, semantic_input_px=50, plan_input_px=50, image_feature_dim=16))
+    batch = {
+        "semantic": torch.zeros(2, 400, 400, dtype=torch.uint8),
+        "plan": torch.zeros(2, 200, 200, dtype=torch.uint8),
+        "waypoints": torch.zeros(2, 10, 2),
+    }
+    out = net(batch)
+    loss, terms = tridentnet_loss(out, batch["waypoints"], LossConfig(), 1.0)
+    assert torch.isfinite(loss) and terms["kl"].item() == pytest.approx(0.0, abs=1e-6)
+    assert net.predict(batch)["mode_probs"].tolist() == [[1.0], [1.0]]
+    with pytest.raises(ConfigError, match="mi_on"):
+        LossConfig(mi_on="joint")
