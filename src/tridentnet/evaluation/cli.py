@@ -41,6 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, type=Path, help="dataset folder")
     p.add_argument("--out", type=Path, default=Path("metrics.json"), help="metrics.json to write (a .md beside it)")
     p.add_argument("--predictions", type=Path, default=None, help="also write predictions.npz here")
+    p.add_argument(
+        "--world",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the dataset's world: adds junction-exit metrics with the route shown and hidden (exit coverage, "
+        "routed exit rate, calibration against recorded split rates) and their figures (docs/multimodality.md)",
+    )
     p.add_argument("--config", type=Path, default=None, help="evaluation settings (YAML, keys of EvalConfig)")
     p.add_argument(
         "--set",
@@ -77,7 +85,9 @@ def _run(args: argparse.Namespace) -> int:
 
     shortcuts = [f"{key}={getattr(args, dest)}" for dest, key in _SHORTCUTS if getattr(args, dest) is not None]
     cfg = resolve_eval_config(args.config, (*args.overrides, *shortcuts))
-    result = evaluate_run(args.run, args.data, cfg, out_path=args.out, predictions_path=args.predictions)
+    result = evaluate_run(
+        args.run, args.data, cfg, out_path=args.out, predictions_path=args.predictions, world_dir=args.world
+    )
     print(result.markdown)
     summary = {k: result.metrics[k] for k in ("ade_full_m", "ade_half_m", "fde_m", "mde_m", "n_samples")}
     log.info("%s", json.dumps(summary))

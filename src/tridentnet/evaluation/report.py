@@ -156,7 +156,31 @@ def multimodality_markdown(mm: Mapping[str, float]) -> str:
         f"\nModes with p ≥ 0.05: mean pairwise end-point distance {_fmt(mm['mode_diversity_m'])} m; "
         f"{mm['distinct_endpoints']:.2f} distinct end points after 2.5 m NMS (mean per sample)."
     )
+    if mm.get("n_junction_samples"):
+        lines.append("\n" + exits_markdown(mm))
     return "\n".join(lines) + "\n"
+
+
+def exits_markdown(mm: Mapping) -> str:
+    """Junction exits (``tridentnet evaluate --world``; :mod:`tridentnet.evaluation.exits`): coverage, routed
+    exit rate and entropy with the route shown and hidden, calibration against the world's split rates."""
+    shown, hidden = mm["exits_route_shown"], mm["exits_route_hidden"]
+    lines = [
+        f"Junction exits ({mm['n_junction_samples']} samples approaching a junction with ≥ 2 legal exits):",
+        "",
+        "| route | exit coverage (p ≥ 0.05) | most likely mode takes the driven exit | exit entropy (nats) |",
+        "|---|---:|---:|---:|",
+        f"| shown | {shown['exit_coverage']:.3f} | {shown['routed_exit_rate']:.3f} | "
+        f"{shown['exit_entropy_nats']:.3f} |",
+        f"| hidden | {hidden['exit_coverage']:.3f} | {hidden['routed_exit_rate']:.3f} | "
+        f"{hidden['exit_entropy_nats']:.3f} |",
+    ]
+    if mm.get("exit_calibration_error") is not None:
+        lines.append(
+            f"\nExit calibration (route hidden) against the world's true split rates: mean |p − rate| "
+            f"{mm['exit_calibration_error']:.3f} over {mm['n_calibration_samples']} samples; ECE {mm['exit_ece']:.3f}."
+        )
+    return "\n".join(lines)
 
 
 def report_markdown(doc: Mapping, model_name: str, title: str = "", gt_compliance: float | None = None) -> str:

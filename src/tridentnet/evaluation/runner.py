@@ -81,7 +81,7 @@ class EvaluationResult:
             "best_xy_m" (N,H,2), "modes_xy_m" (N,K,H,2), "modes_cov_m2" (N,K,H,2,2), "mode_probs" (N,K),
             "best_mode" (N,), "sample_id" (N,) int64, "manoeuvre" (N,) uint8, "posterior_probs" (N,K),
             "posterior_xy_m", "route_following_xy_m", "constant_heading_xy_m" (N,H,2), "route_fell_back" (N,).
-        paths: files written, by kind ("metrics", "markdown", "predictions").
+        paths: files written, by kind ("metrics", "markdown", "predictions", "mode_fans", "exit_calibration").
     """
 
     metrics: dict
@@ -89,6 +89,8 @@ class EvaluationResult:
     model_name: str
     arrays: dict[str, np.ndarray]
     paths: dict[str, Path] = field(default_factory=dict)
+    #: what the exit figures draw (:func:`tridentnet.evaluation.exit_eval.evaluate_exits`); empty without a world.
+    exit_figure: dict = field(default_factory=dict)
 
     def prediction_arrays(self) -> dict[str, np.ndarray]:
         """The arrays of predictions.npz (:data:`PREDICTION_FILE_KEYS`)."""
@@ -250,6 +252,8 @@ def evaluate_model(
     input_spec: InputSpec,
     cfg: EvalConfig | None = None,
     manoeuvre_names: Sequence[str] = MANOEUVRE_NAMES,
+    world_dir: str | Path | None = None,
+    dataset_world_id: str | None = None,
 ) -> EvaluationResult:
     """Score ``model`` and the baselines on a dataset split.
 
@@ -261,6 +265,9 @@ def evaluate_model(
         input_spec: the dataset's input spec (crop and plan geometry for compliance and robustness warps).
         cfg: the settings (None: :class:`EvalConfig` defaults); ``cfg.split`` and ``cfg.device`` are not used here.
         manoeuvre_names: names by manoeuvre id.
+        world_dir: the dataset's world: adds the junction-exit metrics (route shown and hidden;
+            :mod:`tridentnet.evaluation.exit_eval`) to ``multimodality`` (None: not computed).
+        dataset_world_id: the dataset's world id, checked against ``world_dir``'s.
     """
     cfg = cfg or EvalConfig()
     n_all = len(split)
@@ -334,11 +341,21 @@ def evaluate_model(
         robustness,
     )
     doc["multimodality"] = multimodality_metrics(a["gt_xy_m"], a["modes_xy_m"], a["mode_probs"])
+    exit_figure: dict = {}
+    if world_dir is not None:
+        from tridentnet.evaluation.exit_eval import evaluate_exits
+
+        exit_doc, exit_figure = evaluate_exits(
+            model, split, indices, a, world_dir, dataset_world_id, cfg.batch_size, cfg.progress
+        )
+        doc["multimodality"].update(exit_doc)
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}
     arrays["manoeuvre"] = arrays["manoeuvre"].astype(np.uint8)
     arrays["sample_id"] = arrays["sample_id"].astype(np.int64)
     gt_compliance = float(np.mean(a["compliance_gt"]))
-    return EvaluationResult(doc, report_markdown(doc, name, cfg.title, gt_compliance), name, arrays)
+    result = EvaluationResult(doc, report_markdown(doc, name, cfg.title, gt_compliance), name, arrays)
+    result.exit_figure = exit_figure
+    return result
 
 
 def load_run_model(run_dir: str | Path, device: str = "auto", reader: DatasetReader | None = None) -> LoadedModel:
@@ -360,6 +377,7 @@ def evaluate_run(
     out_path: str | Path | None = None,
     predictions_path: str | Path | None = None,
     markdown_path: str | Path | None = None,
+    world_dir: str | Path | None = None,
 ) -> EvaluationResult:
     """Load a run's checkpoint and a dataset, evaluate (:func:`evaluate_model`) and write.
 
@@ -370,6 +388,8 @@ def evaluate_run(
         out_path: metrics.json to write (None: not written).
         predictions_path: predictions.npz to write (None: not written).
         markdown_path: the tables as Markdown; None → beside ``out_path`` with suffix ``.md`` (if given).
+        world_dir: the dataset's world, for the junction-exit metrics; with ``out_path`` the figures
+            ``<stem>_mode_fans.png`` and ``<stem>_exit_calibration.png`` are written beside it.
     """
     from dataclasses import replace
 
@@ -391,8 +411,17 @@ def evaluate_run(
             title=f"{Path(data_dir).name}, {cfg.split} split ({len(view)} samples), "
             f"H{reader.horizon}-S{reader.spacing_m:g}",
         )
+    world_id = (reader.manifest.get("world") or {}).get("world_id")
     result = evaluate_model(
-        loaded.model, view, reader.horizon, reader.spacing_m, reader.input_spec, cfg, reader.manoeuvre_names
+        loaded.model,
+        view,
+        reader.horizon,
+        reader.spacing_m,
+        reader.input_spec,
+        cfg,
+        reader.manoeuvre_names,
+        world_dir=world_dir,
+        dataset_world_id=world_id,
     )
     result.metrics["model_selected_on_split"] = "test" if selected_on_test else "holdout of train"
     if out_path is not None:
@@ -406,4 +435,15 @@ def evaluate_run(
     if predictions_path is not None:
         write_predictions(predictions_path, result.prediction_arrays())
         result.paths["predictions"] = Path(predictions_path)
+    if out_path is not None and result.exit_figure:
+        from tridentnet.evaluation.exit_figures import write_mode_fans, write_reliability
+
+        fans = write_mode_fans(result.exit_figure, out_path.with_name(f"{out_path.stem}_mode_fans.png"))
+        mm = result.metrics["multimodality"]
+        cal = write_reliability(
+            mm["exit_reliability"], out_path.with_name(f"{out_path.stem}_exit_calibration.png"), mm["exit_ece"]
+        )
+        for kind, p in (("mode_fans", fans), ("exit_calibration", cal)):
+            if p is not None:
+                result.paths[kind] = p
     return result

@@ -1,0 +1,146 @@
+"""The junction-exit part of ``tridentnet evaluate --world DIR``: the model with the route shown (the nominal
+pass's outputs) and hidden (a second pass over the junction samples with :func:`~tridentnet.evaluation.
+route_conditions.hide_route`), scored by :mod:`tridentnet.evaluation.exits`; figures by
+:mod:`tridentnet.evaluation.exit_figures`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tridentnet.batch import MODE_PROBS, MODES_XY_M, PLAN, ROUTE_POINTS
+from tridentnet.errors import InputFileError
+from tridentnet.evaluation import exits as ex
+from tridentnet.evaluation.multimodality import multimodality_metrics
+from tridentnet.evaluation.predict import batch_indices, predict_numpy
+from tridentnet.evaluation.route_conditions import hide_route
+from tridentnet.progress import progress as progress_bar
+
+
+def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None):
+    """(world, junctions of its road graph, true rates per junction or None) of the world a dataset was built from.
+
+    Raises:
+        InputFileError: the world is not the dataset's (another world id).
+    """
+    from tridentnet.globalplan import load_road_graph
+    from tridentnet.world.format import World
+
+    world = World(world_dir)
+    if dataset_world_id and world.manifest.world_id != dataset_world_id:
+        raise InputFileError(
+            Path(world_dir),
+            f"is world {world.manifest.world_id!r} but the dataset was built from {dataset_world_id!r}",
+        )
+    graph = load_road_graph(world.osm_path, projection=world.projection)
+    junctions = ex.junctions_of(graph)
+    splits = world.manifest.extra.get("junction_splits") if isinstance(world.manifest.extra, dict) else None
+    rates = ex.match_true_rates(junctions, splits) if splits else [None] * len(junctions)
+    return world, graph, junctions, rates
+
+
+def predict_route_hidden(
+    model: object, split, indices: np.ndarray, batch_size: int, progress: bool
+) -> dict[str, np.ndarray]:
+    """The model's modes (n, K, H, 2) ego metres and probabilities (n, K) on ``indices`` with the route hidden."""
+    modes, probs = [], []
+    for chunk in progress_bar(
+        batch_indices(len(indices), batch_size), desc="route hidden", unit="batch", disable=not progress, leave=False
+    ):
+        batch = dict(split.get(indices[chunk]))
+        batch[PLAN], batch[ROUTE_POINTS] = hide_route(batch[PLAN], batch[ROUTE_POINTS])
+        out = predict_numpy(model, batch)
+        modes.append(out[MODES_XY_M])
+        probs.append(out[MODE_PROBS])
+    k = 0 if not modes else modes[0].shape[1]
+    return {
+        "modes_xy_m": np.concatenate(modes) if modes else np.zeros((0, k, 0, 2)),
+        "mode_probs": np.concatenate(probs) if probs else np.zeros((0, k)),
+    }
+
+
+def evaluate_exits(
+    model: object,
+    split,
+    indices: np.ndarray,
+    arrays: dict[str, np.ndarray],
+    world_dir: str | Path,
+    dataset_world_id: str | None,
+    batch_size: int = 32,
+    progress: bool = False,
+) -> tuple[dict, dict]:
+    """Exit metrics of a model on the samples ``indices`` of ``split`` (whose nominal outputs are ``arrays``).
+
+    Returns:
+        (the metrics, merged into ``metrics.json["multimodality"]``: ``exit_coverage`` (route hidden),
+        ``routed_exit_rate`` (route shown), ``exit_entropy_route_shown_nats`` / ``_hidden_nats``, the same metrics
+        in the other condition under ``exits_route_shown`` / ``exits_route_hidden``, ``exit_calibration_error``,
+        ``exit_ece``, ``exit_reliability``, per-junction mean exit probabilities, and ``route_hidden``: minADE_K
+        and the other mixture metrics of the junction samples with the route hidden;
+        the figure data: junctions, samples, world-frame modes and probabilities in both conditions).
+    """
+    world, graph, junctions, rates = load_world_junctions(world_dir, dataset_world_id)
+    pose = np.asarray(split.frames("pose_xy_m"))[indices]
+    yaw = np.asarray(split.frames("pose_yaw_rad"))[indices]
+    gt_w = ex.world_from_ego(arrays["gt_xy_m"], pose, yaw)
+    js = ex.find_junction_samples(junctions, gt_w, pose)
+    if len(js.index) == 0:
+        return {"n_junction_samples": 0}, {}
+    sel = js.index
+    hidden = predict_route_hidden(model, split, indices[sel], batch_size, progress)
+    shown_w = ex.world_from_ego(arrays["modes_xy_m"][sel], pose[sel], yaw[sel])
+    hidden_w = ex.world_from_ego(hidden["modes_xy_m"], pose[sel], yaw[sel])
+    exits_shown = ex.mode_exits(junctions, js, shown_w)
+    exits_hidden = ex.mode_exits(junctions, js, hidden_w)
+    m_shown = ex.exit_metrics(js, exits_shown, arrays["mode_probs"][sel])
+    m_hidden = ex.exit_metrics(js, exits_hidden, hidden["mode_probs"])
+    cal = ex.calibration(js, exits_hidden, hidden["mode_probs"], rates)
+    width = max(len(j.exits) for j in junctions)
+    p_hidden = ex.exit_probabilities(exits_hidden, hidden["mode_probs"], width)
+    p_shown = ex.exit_probabilities(exits_shown, arrays["mode_probs"][sel], width)
+    per_junction = {}
+    for j in np.unique(js.junction):
+        m = js.junction == j
+        J = junctions[j]
+        legal = sorted({e for s in np.flatnonzero(m) for e in js.legal[s]})
+        per_junction[f"node_{J.node}"] = {
+            "xy_m": [round(float(v), 2) for v in J.xy_m],
+            "n_samples": int(m.sum()),
+            "exits": {
+                J.labels[e]: {
+                    "taken_share": float(np.mean(js.taken[m] == e)),
+                    "p_route_hidden": float(p_hidden[m, e].mean()),
+                    "p_route_shown": float(p_shown[m, e].mean()),
+                    **({"true_rate": rates[j][e]} if rates[j] and e in rates[j] else {}),
+                }
+                for e in legal
+            },
+        }
+    doc = {
+        "exit_coverage": m_hidden["exit_coverage"],
+        "routed_exit_rate": m_shown["routed_exit_rate"],
+        "exit_entropy_route_shown_nats": m_shown["exit_entropy_nats"],
+        "exit_entropy_route_hidden_nats": m_hidden["exit_entropy_nats"],
+        "exit_calibration_error": cal["exit_calibration_error"],
+        "exit_ece": cal["exit_ece"],
+        "n_junction_samples": int(len(sel)),
+        "n_calibration_samples": cal["n_calibration_samples"],
+        "exits_route_shown": m_shown,
+        "exits_route_hidden": m_hidden,
+        "exit_reliability": cal["reliability"],
+        "junctions": per_junction,
+        "route_hidden": multimodality_metrics(arrays["gt_xy_m"][sel], hidden["modes_xy_m"], hidden["mode_probs"]),
+        "world": str(world.manifest.name),
+    }
+    figure = {
+        "graph": graph,
+        "junctions": junctions,
+        "samples": js,
+        "gt_world_xy": gt_w[sel],
+        "pose_xy_m": pose[sel],
+        "shown": (shown_w, arrays["mode_probs"][sel]),
+        "hidden": (hidden_w, hidden["mode_probs"]),
+        "reliability": cal["reliability"],
+    }
+    return doc, figure

@@ -1,0 +1,327 @@
+"""Junction exits: which legal exit each mode takes, and the metrics of ``metrics.json["multimodality"]`` built on
+it (pure numpy, no torch).
+
+**Junctions and legal exits** come from the world's road graph (``roads.osm``, :class:`~tridentnet.globalplan.
+RoadGraph`): a junction is a node with at least three distinct neighbours. A sample *approaches* a junction when
+its ground-truth future passes within ``pass_radius_m`` (6 m) of the node, the vehicle is at least
+``min_approach_m`` (3 m) before it, and the ground truth's last point lies within ``exit_radius_m`` (2 m) of the
+centre line of one of the node's legal exits: the outgoing edges of the graph (one-ways respected) except the one
+leading back toward the vehicle (no U-turns), each taken from ``exit_clearance_m`` (8 m) past the node on, so
+that the junction area itself belongs to no exit. That exit is the sample's *taken* exit (the drive follows its
+route, so with the route shown it is the routed exit).
+
+A mode *takes* exit e when its last point lies within ``exit_radius_m`` of e's centre line (the nearest exit if
+several; none otherwise). Per sample, the predicted probability of exit e is the summed p(z|m) of the modes that
+take it (the mass of modes that take no exit counts for none: a mode between two exits is an error).
+
+- ``exit_coverage``: share of the legal exits that at least one mode with p ≥ ``min_prob`` (0.05) takes (mean
+  over samples; computed with the route hidden).
+- ``routed_exit_rate``: share of samples whose most likely mode takes the taken exit (route shown).
+- ``exit_entropy_nats``: entropy of the predicted exit distribution renormalised over the exits (0 when no
+  mode takes an exit).
+- ``exit_calibration_error`` (worlds that record true split rates, e.g. the fork world): mean over samples
+  and exits of |predicted probability − true rate|.
+- ``exit_ece``: expected calibration error of the (sample, exit) probabilities against whether the sample took
+  that exit, in ``n_bins`` equal bins (the reliability curve's bins are returned for the figure).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from tridentnet.errors import TridentnetError
+
+PASS_RADIUS_M = 6.0
+MIN_APPROACH_M = 3.0
+EXIT_RADIUS_M = 2.0
+EXIT_CLEARANCE_M = 8.0
+#: exits whose first direction lies within this angle of the direction back to the vehicle are the way it came.
+BACK_ANGLE_DEG = 35.0
+
+
+@dataclass
+class Junction:
+    """A junction of the road graph and its outgoing edges.
+
+    Attributes:
+        node: graph node index; xy_m: (2,) local metres.
+        exits: per outgoing edge, its centre line (M, 2) local metres beyond ``exit_clearance_m``.
+        directions: (n_out, 2) unit vectors of each outgoing edge's first few metres.
+        labels: a name per outgoing edge (graph edge index, or a world's road name once matched).
+    """
+
+    node: int
+    xy_m: np.ndarray
+    exits: list[np.ndarray]
+    directions: np.ndarray
+    labels: list[str] = field(default_factory=list)
+
+
+def _cut_from(p: np.ndarray, from_m: float) -> np.ndarray:
+    """The part of polyline p (M, 2) beyond arc length ``from_m``, densified to ≤ 1 m steps."""
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= from_m:
+        return np.zeros((0, 2))
+    grid = np.arange(from_m, s[-1] + 1e-9, 1.0)
+    return np.column_stack([np.interp(grid, s, p[:, 0]), np.interp(grid, s, p[:, 1])])
+
+
+def _direction(p: np.ndarray, over_m: float = 5.0) -> np.ndarray:
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q = np.array([np.interp(min(over_m, s[-1]), s, p[:, 0]), np.interp(min(over_m, s[-1]), s, p[:, 1])])
+    d = q - p[0]
+    return d / max(float(np.hypot(*d)), 1e-9)
+
+
+def junctions_of(graph, exit_clearance_m: float = EXIT_CLEARANCE_M) -> list[Junction]:
+    """Every node of ``graph`` (a RoadGraph) with ≥ 3 distinct neighbours, with its outgoing edges."""
+    neighbours: dict[int, set[int]] = {}
+    for a, b in zip(graph.edge_from.tolist(), graph.edge_to.tolist(), strict=True):
+        neighbours.setdefault(a, set()).add(b)
+        neighbours.setdefault(b, set()).add(a)
+    out = []
+    for node, nb in sorted(neighbours.items()):
+        if len(nb) < 3:
+            continue
+        edges = np.flatnonzero(graph.edge_from == node)
+        lines = [graph.edge_points_xy_m(int(e)) for e in edges]
+        exits = [_cut_from(p, exit_clearance_m) for p in lines]
+        dirs = np.array([_direction(p) for p in lines])
+        out.append(Junction(node, graph.node_xy_m[node].copy(), exits, dirs, [str(int(e)) for e in edges]))
+    return out
+
+
+def world_from_ego(xy_ego: np.ndarray, pose_xy_m: np.ndarray, yaw_rad: np.ndarray) -> np.ndarray:
+    """Ego-frame points (N, ..., 2) → local metres, per sample pose (N, 2) and yaw (N,)."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    shape = (len(c),) + (1,) * (xy_ego.ndim - 2)
+    c, s = c.reshape(shape), s.reshape(shape)
+    x, y = xy_ego[..., 0], xy_ego[..., 1]
+    px, py = pose_xy_m[:, 0].reshape(shape), pose_xy_m[:, 1].reshape(shape)
+    return np.stack([px + c * x - s * y, py + s * x + c * y], axis=-1)
+
+
+@dataclass
+class JunctionSamples:
+    """The samples that approach a junction.
+
+    Attributes:
+        index: (n,) positions in the evaluated arrays.
+        junction: (n,) index into the junction list.
+        legal: per sample, the indices (into the junction's exits) of its legal exits.
+        taken: (n,) the exit the ground truth takes (an index into the junction's exits).
+    """
+
+    index: np.ndarray
+    junction: np.ndarray
+    legal: list[list[int]]
+    taken: np.ndarray
+
+
+def _exit_of(point: np.ndarray, junction: Junction, legal: list[int], radius_m: float) -> int:
+    """The legal exit whose centre line is nearest to ``point`` within ``radius_m``, else −1."""
+    best, best_d = -1, radius_m
+    for e in legal:
+        line = junction.exits[e]
+        if len(line) == 0:
+            continue
+        d = float(np.min(np.hypot(*(line - point).T)))
+        if d <= best_d:
+            best, best_d = e, d
+    return best
+
+
+def find_junction_samples(
+    junctions: list[Junction],
+    gt_world_xy: np.ndarray,
+    pose_xy_m: np.ndarray,
+    pass_radius_m: float = PASS_RADIUS_M,
+    min_approach_m: float = MIN_APPROACH_M,
+    exit_radius_m: float = EXIT_RADIUS_M,
+) -> JunctionSamples:
+    """The samples whose ground truth (N, H, 2) local metres goes through a junction to one of its legal exits.
+
+    Args:
+        junctions: from :func:`junctions_of`.
+        gt_world_xy: (N, H, 2) ground truth in local metres.
+        pose_xy_m: (N, 2) the vehicle's position, local metres.
+        pass_radius_m: the ground truth passes this close to the node.
+        min_approach_m: the vehicle is at least this far from the node.
+        exit_radius_m: the ground truth's last point is this close to an exit's centre line.
+    """
+    idx, jun, legal_all, taken = [], [], [], []
+    if not junctions:
+        return JunctionSamples(np.zeros(0, np.int64), np.zeros(0, np.int64), [], np.zeros(0, np.int64))
+    tree = cKDTree(np.array([j.xy_m for j in junctions]))
+    for i in range(len(gt_world_xy)):
+        path = np.vstack([pose_xy_m[i][None], gt_world_xy[i]])
+        hits = tree.query_ball_point(path, pass_radius_m)
+        cands = sorted({j for h in hits for j in h})
+        for j in cands:
+            J = junctions[j]
+            back = J.xy_m - pose_xy_m[i]
+            dist = float(np.hypot(*back))
+            if dist < min_approach_m:
+                continue
+            if float(back @ (gt_world_xy[i, -1] - pose_xy_m[i])) <= 0:
+                continue  # behind the vehicle
+            to_vehicle = -back / dist
+            cosang = J.directions @ to_vehicle
+            legal = [e for e in range(len(J.exits)) if cosang[e] < np.cos(np.deg2rad(BACK_ANGLE_DEG))]
+            if len(legal) < 2:
+                continue
+            e = _exit_of(gt_world_xy[i, -1], J, legal, exit_radius_m)
+            if e < 0:
+                continue
+            idx.append(i)
+            jun.append(j)
+            legal_all.append(legal)
+            taken.append(e)
+            break
+    return JunctionSamples(np.asarray(idx, np.int64), np.asarray(jun, np.int64), legal_all, np.asarray(taken, np.int64))
+
+
+def mode_exits(
+    junctions: list[Junction], js: JunctionSamples, modes_world_xy: np.ndarray, exit_radius_m: float = EXIT_RADIUS_M
+) -> np.ndarray:
+    """(n, K) the exit each mode of each junction sample takes (index into its junction's exits), −1 for none.
+
+    Args:
+        junctions: from :func:`junctions_of`.
+        js: the junction samples.
+        modes_world_xy: (n, K, H, 2) the junction samples' modes in local metres.
+        exit_radius_m: a mode's last point this close to an exit's centre line takes it.
+    """
+    n, k = modes_world_xy.shape[:2]
+    out = np.full((n, k), -1, np.int64)
+    for s in range(n):
+        J = junctions[js.junction[s]]
+        for m in range(k):
+            out[s, m] = _exit_of(modes_world_xy[s, m, -1], J, js.legal[s], exit_radius_m)
+    return out
+
+
+def exit_probabilities(exits: np.ndarray, mode_probs: np.ndarray, n_exits: int) -> np.ndarray:
+    """(n, n_exits) summed mode probability per exit; ``exits`` (n, K) as from :func:`mode_exits`."""
+    out = np.zeros((len(exits), n_exits))
+    for e in range(n_exits):
+        out[:, e] = np.where(exits == e, mode_probs, 0.0).sum(axis=1)
+    return out
+
+
+def exit_metrics(
+    js: JunctionSamples, exits: np.ndarray, mode_probs: np.ndarray, min_prob: float = 0.05
+) -> dict[str, float]:
+    """``exit_coverage``, ``routed_exit_rate`` and ``exit_entropy_nats`` (means over the junction samples).
+
+    Args:
+        js: the junction samples.
+        exits: (n, K) from :func:`mode_exits`.
+        mode_probs: (n, K) p(z|m) of the same samples.
+        min_prob: a mode counts for coverage from this probability on.
+    """
+    n = len(js.index)
+    if n == 0:
+        raise TridentnetError("no sample approaches a junction with two or more legal exits")
+    width = int(max(max(lg) for lg in js.legal)) + 1
+    probs = exit_probabilities(exits, mode_probs, width)
+    coverage = np.empty(n)
+    entropy = np.empty(n)
+    for s in range(n):
+        reached = {int(e) for e, p in zip(exits[s], mode_probs[s], strict=True) if e >= 0 and p >= min_prob}
+        coverage[s] = len(reached & set(js.legal[s])) / len(js.legal[s])
+        q = probs[s][probs[s] > 0]
+        q = q / q.sum() if q.size else q
+        entropy[s] = float(-(q * np.log(q)).sum()) if q.size else 0.0
+    top = exits[np.arange(n), np.argmax(mode_probs, axis=1)]
+    return {
+        "exit_coverage": float(coverage.mean()),
+        "routed_exit_rate": float(np.mean(top == js.taken)),
+        "exit_entropy_nats": float(entropy.mean()),
+        "n_junction_samples": int(n),
+    }
+
+
+def calibration(
+    js: JunctionSamples,
+    exits: np.ndarray,
+    mode_probs: np.ndarray,
+    true_rates: list[dict[int, float] | None],
+    n_bins: int = 10,
+) -> dict[str, object]:
+    """Predicted exit probabilities against the true split rates and the observed exits.
+
+    Args:
+        js: the junction samples.
+        exits: (n, K) from :func:`mode_exits`.
+        mode_probs: (n, K).
+        true_rates: per junction (index of the junction list), {exit index: true rate} or None where unknown.
+        n_bins: bins of the reliability curve.
+
+    Returns:
+        "exit_calibration_error" (mean |p − rate| over the samples at junctions with known rates and their
+        exits; None when there are none), "exit_ece", "n_calibration_samples" and "reliability" (per bin:
+        mean predicted probability, observed frequency of the exit being taken, count).
+    """
+    width = int(max(max(lg) for lg in js.legal)) + 1 if len(js.index) else 1
+    probs = exit_probabilities(exits, mode_probs, width)
+    diffs, pred, hit = [], [], []
+    n_cal = 0
+    for s in range(len(js.index)):
+        rates = true_rates[js.junction[s]]
+        for e in js.legal[s]:
+            pred.append(probs[s, e])
+            hit.append(float(js.taken[s] == e))
+        if rates:
+            n_cal += 1
+            diffs += [abs(probs[s, e] - r) for e, r in rates.items()]
+    p, h = np.asarray(pred), np.asarray(hit)
+    edges = np.linspace(0.0, 1.0, n_bins + 1)
+    b = np.clip(np.digitize(p, edges[1:-1]), 0, n_bins - 1)
+    curve, ece = [], 0.0
+    for k in range(n_bins):
+        m = b == k
+        if not m.any():
+            continue
+        conf, freq = float(p[m].mean()), float(h[m].mean())
+        ece += m.sum() / len(p) * abs(conf - freq)
+        curve.append(
+            {"bin": [float(edges[k]), float(edges[k + 1])], "predicted": conf, "observed": freq, "n": int(m.sum())}
+        )
+    return {
+        "exit_calibration_error": float(np.mean(diffs)) if diffs else None,
+        "exit_ece": float(ece) if len(p) else None,
+        "n_calibration_samples": n_cal,
+        "reliability": curve,
+    }
+
+
+def match_true_rates(
+    junctions: list[Junction], splits: list[dict], tol_m: float = 3.0
+) -> list[dict[int, float] | None]:
+    """Per junction, {exit index: rate} from a world manifest's ``junction_splits`` (the fork world), matched by
+    position (within ``tol_m``) and, per exit, by the nearest recorded exit centre line; None where unrecorded.
+    Each junction's exit labels become the recorded road names."""
+    out: list[dict[int, float] | None] = [None] * len(junctions)
+    for rec in splits:
+        xy = np.asarray(rec["xy_m"], dtype=np.float64)
+        d = [float(np.hypot(*(j.xy_m - xy))) for j in junctions]
+        if not d or min(d) > tol_m:
+            raise TridentnetError(f"junction {rec.get('junction')} of the world manifest is not in its road graph")
+        j = int(np.argmin(d))
+        J = junctions[j]
+        rates: dict[int, float] = {}
+        for ex in rec["exits"]:
+            line = np.asarray(ex["centre_xy_m"], dtype=np.float64)
+            far = line[np.hypot(*(line - J.xy_m).T) > EXIT_CLEARANCE_M + 5.0]
+            dists = [float(np.median(cKDTree(e).query(far)[0])) if len(e) else np.inf for e in J.exits]
+            e = int(np.argmin(dists))
+            rates[e] = float(ex["rate"])
+            J.labels[e] = str(ex["road"])
+        out[j] = rates
+    return out
