@@ -62,7 +62,7 @@ def test_set_coercion():
         apply_overrides(cfg, ["train.epochs"])
 
 
-@pytest.mark.parametrize("name", ["default", "quick", "reference"])
+@pytest.mark.parametrize("name", ["default", "quick", "reference", "modes"])
 def test_presets_load(name):
     cfg = resolve_config(name)
     assert cfg == from_dict(TrainConfig, yaml.safe_load(dump_yaml(cfg)))
@@ -70,3 +70,5 @@ def test_presets_load(name):
         assert cfg.model.semantic_input_px == 200 and cfg.model.image_feature_dim == 1024
     if name == "default":
         assert cfg == from_dict(TrainConfig, {})  # the preset spells out the built-in defaults
+    if name == "modes":
+        assert cfg.data.route_dropout_p == 0.5 and cfg.loss.wta_weight == 1.0 and cfg.loss.mi_on == "both"

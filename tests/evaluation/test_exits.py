@@ -83,8 +83,11 @@ def test_junctions_from_an_osm_t_junction(tmp_path):
     assert len(junctions) == 1
     jn = junctions[0]
     assert np.allclose(jn.xy_m, 0.0, atol=0.05) and len(jn.exits) == 3  # west, east, south (one-way out)
-    ends = sorted(tuple(np.round(e[0]).astype(int)) for e in jn.exits)
-    assert ends == [(-8, 0), (0, -8), (8, 0)]  # each exit's centre line starts 8 m past the node
+    # each exit's (right-hand lane) centre line starts 8 m past the node, 1.75 m right of the road's line
+    ends = sorted(tuple(np.round(e[0], 2)) for e in jn.exits)
+    assert np.allclose(ends, [(-8.0, 1.75), (-1.75, -8.0), (8.0, -1.75)], atol=0.05)
+    centre = ex.junctions_of(graph, lane_offset_m=0.0)[0]
+    assert np.allclose(sorted(tuple(e[0]) for e in centre.exits), [(-8, 0), (0, -8), (8, 0)], atol=0.05)
     # approaching from the east: west and south are legal, a sample turning south takes the one-way
     gt = np.column_stack([np.linspace(15, 1, 5), np.zeros(5)])
     gt = np.vstack([gt, np.column_stack([np.zeros(5), np.linspace(-4, -16, 5)])])[None]

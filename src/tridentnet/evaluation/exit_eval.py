@@ -18,8 +18,9 @@ from tridentnet.evaluation.route_conditions import hide_route
 from tridentnet.progress import progress as progress_bar
 
 
-def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None):
-    """(world, junctions of its road graph, true rates per junction or None) of the world a dataset was built from.
+def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None, lane_offset_m: float = ex.LANE_OFFSET_M):
+    """(world, road graph, its junctions (exit lanes ``lane_offset_m`` right of the graph's lines), true rates per
+    junction or None) of the world a dataset was built from.
 
     Raises:
         InputFileError: the world is not the dataset's (another world id).
@@ -34,7 +35,7 @@ def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None):
             f"is world {world.manifest.world_id!r} but the dataset was built from {dataset_world_id!r}",
         )
     graph = load_road_graph(world.osm_path, projection=world.projection)
-    junctions = ex.junctions_of(graph)
+    junctions = ex.junctions_of(graph, lane_offset_m=lane_offset_m)
     splits = world.manifest.extra.get("junction_splits") if isinstance(world.manifest.extra, dict) else None
     rates = ex.match_true_rates(junctions, splits) if splits else [None] * len(junctions)
     return world, graph, junctions, rates
@@ -69,6 +70,7 @@ def evaluate_exits(
     dataset_world_id: str | None,
     batch_size: int = 32,
     progress: bool = False,
+    lane_offset_m: float = ex.LANE_OFFSET_M,
 ) -> tuple[dict, dict]:
     """Exit metrics of a model on the samples ``indices`` of ``split`` (whose nominal outputs are ``arrays``).
 
@@ -80,7 +82,7 @@ def evaluate_exits(
         and the other mixture metrics of the junction samples with the route hidden;
         the figure data: junctions, samples, world-frame modes and probabilities in both conditions).
     """
-    world, graph, junctions, rates = load_world_junctions(world_dir, dataset_world_id)
+    world, graph, junctions, rates = load_world_junctions(world_dir, dataset_world_id, lane_offset_m)
     pose = np.asarray(split.frames("pose_xy_m"))[indices]
     yaw = np.asarray(split.frames("pose_yaw_rad"))[indices]
     gt_w = ex.world_from_ego(arrays["gt_xy_m"], pose, yaw)

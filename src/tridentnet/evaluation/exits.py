@@ -7,8 +7,10 @@ its ground-truth future passes within ``pass_radius_m`` (6 m) of the node, the v
 ``min_approach_m`` (3 m) before it, and the ground truth's last point lies within ``exit_radius_m`` (2 m) of the
 centre line of one of the node's legal exits: the outgoing edges of the graph (one-ways respected) except the one
 leading back toward the vehicle (no U-turns), each taken from ``exit_clearance_m`` (8 m) past the node on, so
-that the junction area itself belongs to no exit. That exit is the sample's *taken* exit (the drive follows its
-route, so with the route shown it is the routed exit).
+that the junction area itself belongs to no exit. An exit's centre line is that of its right-hand lane: the
+graph edge's line moved ``lane_offset_m`` (1.75 m, half a 3.5 m lane, the route-following baseline's offset) to
+the right of its direction of travel; 0 scores against the road's centre line itself. That exit is the sample's
+*taken* exit (the drive follows its route, so with the route shown it is the routed exit).
 
 A mode *takes* exit e when its last point lies within ``exit_radius_m`` of e's centre line (the nearest exit if
 several; none otherwise). Per sample, the predicted probability of exit e is the summed p(z|m) of the modes that
@@ -38,6 +40,8 @@ PASS_RADIUS_M = 6.0
 MIN_APPROACH_M = 3.0
 EXIT_RADIUS_M = 2.0
 EXIT_CLEARANCE_M = 8.0
+#: exits are scored against their right-hand lane: the graph's line moved this far right (metres).
+LANE_OFFSET_M = 1.75
 #: exits whose first direction lies within this angle of the direction back to the vehicle are the way it came.
 BACK_ANGLE_DEG = 35.0
 
@@ -78,8 +82,20 @@ def _direction(p: np.ndarray, over_m: float = 5.0) -> np.ndarray:
     return d / max(float(np.hypot(*d)), 1e-9)
 
 
-def junctions_of(graph, exit_clearance_m: float = EXIT_CLEARANCE_M) -> list[Junction]:
-    """Every node of ``graph`` (a RoadGraph) with ≥ 3 distinct neighbours, with its outgoing edges."""
+def offset_right(p: np.ndarray, right_m: float) -> np.ndarray:
+    """A polyline (M, 2) moved ``right_m`` metres to the right of its direction (normal to its tangent)."""
+    if right_m == 0.0 or len(p) < 2:
+        return p.copy()
+    d = np.gradient(p, axis=0)
+    d /= np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)[:, None]
+    return p + right_m * np.column_stack([d[:, 1], -d[:, 0]])
+
+
+def junctions_of(
+    graph, exit_clearance_m: float = EXIT_CLEARANCE_M, lane_offset_m: float = LANE_OFFSET_M
+) -> list[Junction]:
+    """Every node of ``graph`` (a RoadGraph) with ≥ 3 distinct neighbours, with its outgoing edges (their
+    right-hand lane centre lines, ``lane_offset_m`` right of the graph's lines, from ``exit_clearance_m`` on)."""
     neighbours: dict[int, set[int]] = {}
     for a, b in zip(graph.edge_from.tolist(), graph.edge_to.tolist(), strict=True):
         neighbours.setdefault(a, set()).add(b)
@@ -90,7 +106,7 @@ def junctions_of(graph, exit_clearance_m: float = EXIT_CLEARANCE_M) -> list[Junc
             continue
         edges = np.flatnonzero(graph.edge_from == node)
         lines = [graph.edge_points_xy_m(int(e)) for e in edges]
-        exits = [_cut_from(p, exit_clearance_m) for p in lines]
+        exits = [offset_right(_cut_from(p, exit_clearance_m), lane_offset_m) for p in lines]
         dirs = np.array([_direction(p) for p in lines])
         out.append(Junction(node, graph.node_xy_m[node].copy(), exits, dirs, [str(int(e)) for e in edges]))
     return out

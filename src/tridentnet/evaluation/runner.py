@@ -346,7 +346,7 @@ def evaluate_model(
         from tridentnet.evaluation.exit_eval import evaluate_exits
 
         exit_doc, exit_figure = evaluate_exits(
-            model, split, indices, a, world_dir, dataset_world_id, cfg.batch_size, cfg.progress
+            model, split, indices, a, world_dir, dataset_world_id, cfg.batch_size, cfg.progress, cfg.lane_offset_m
         )
         doc["multimodality"].update(exit_doc)
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}

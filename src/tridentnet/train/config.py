@@ -1,7 +1,7 @@
 """The training configuration: sections ``model``, ``loss``, ``data``, ``train``, ``log`` (frozen dataclasses).
 
-Shipped presets live in ``tridentnet/configs/*.yaml`` (``default``, ``quick``, ``reference``); a YAML file
-holds any subset of the keys, the rest take the defaults below. The run folder's ``config.yaml`` is the
+Shipped presets live in ``tridentnet/configs/*.yaml`` (``default``, ``quick``, ``reference``, ``modes``); a YAML
+file holds any subset of the keys, the rest take the defaults below. The run folder's ``config.yaml`` is the
 resolved configuration.
 """
 
