@@ -135,10 +135,10 @@ def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[ob
 
     A recorded world's map is clipped to the scene, and its tracks run on past the mapped road's end (MONA: the
     last ~5 m of every track, the vehicle wholly beyond the map); those poses say nothing about kerbs. When the
-    first (last) rear-axle position is itself off the drivable area, the leading (trailing) poses whose footprint
-    is off it are cut. Poses off it anywhere else are kept (they are what DAC measures), also at a drive's end
-    over a kerb. The destination becomes the last pose kept, times restart at 0. A drive that would keep fewer
-    than 2 poses is returned whole.
+    middle of the rear bumper at the first pose (of the front bumper at the last pose) is off the drivable area,
+    the leading (trailing) poses whose footprint is off it are cut. Poses off it anywhere else are kept (they are
+    what DAC measures), also at a drive's end with its corners over a kerb beside it. The destination becomes the
+    last pose kept, times restart at 0. A drive that would keep fewer than 2 poses is returned whole.
 
     Args:
         log: a :class:`tridentnet.world.format.DriveLog`.
@@ -156,11 +156,15 @@ def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[ob
     keep = np.flatnonzero(ok)
     if len(keep) < 2:
         return log, 0, 0
-    # Only a track that leaves the map (its first / last rear-axle position off the drivable area) is cut; one
-    # that ends with its corners over a kerb (a narrow road) keeps those poses: they are what DAC measures.
-    axle_off = cm.corners_off_drivable(xy[[0, -1]], drivable)
-    lo = int(keep[0]) if axle_off[0] else 0
-    hi = int(keep[-1]) + 1 if axle_off[1] else len(ok)
+    # Only a track that runs off the map's end is cut: at its last pose the middle of the front bumper (at its
+    # first, of the rear bumper) is off the drivable area. One that ends with its corners over a kerb beside it
+    # (a narrow road) keeps those poses: they are what DAC measures.
+    yaw = np.asarray(log.yaw_rad, dtype=np.float64)[[0, -1]]
+    reach = np.array([-params.rear_length_m, params.front_length_m])
+    ends = xy[[0, -1]] + reach[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], -1)
+    end_off = cm.corners_off_drivable(ends, drivable)
+    lo = int(keep[0]) if end_off[0] else 0
+    hi = int(keep[-1]) + 1 if end_off[1] else len(ok)
     if lo == 0 and hi == len(ok):
         return log, 0, 0
     sl = slice(lo, hi)
