@@ -40,12 +40,14 @@ from tridentnet.batch import ROUTE_POINT_COLUMNS, ROUTE_POINT_VALID
 from tridentnet.data.frame_inputs import FrameInputs, plan_renderer
 from tridentnet.data.manoeuvre import label_manoeuvre
 from tridentnet.data.packed import CODECS
+from tridentnet.data.perturbation import perturb_drive_samples
 from tridentnet.data.store import (
     FORMAT_NAME,
     FORMAT_VERSION,
     ShardWriter,
     is_shard_folder,
     shard_complete,
+    split_drives,
     write_manifest,
 )
 from tridentnet.data.waypoints import DriveFuture
@@ -80,6 +82,13 @@ class BuildConfig:
     frame_stride: int = 1
     #: how shards store the semantic crops and plans: "raw" (.npy) or "zlib" (tridentnet.data.packed).
     image_codec: str = "raw"
+    #: recovery samples (tridentnet.data.perturbation): this share of each training drive's samples is rendered
+    #: at a pose shifted up to ``perturb_lateral_m`` sideways and turned up to ``perturb_yaw_rad``, with targets
+    #: that merge back onto the logged path over ``perturb_merge_m``; 0 = off (test drives are never perturbed).
+    perturb_fraction: float = 0.0
+    perturb_lateral_m: float = 1.0
+    perturb_yaw_rad: float = 0.1
+    perturb_merge_m: float = 20.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -102,10 +111,21 @@ class BuildConfig:
             raise TridentnetError(f"frame stride must be a positive integer, got {self.frame_stride!r}")
         if self.image_codec not in CODECS:
             raise TridentnetError(f"image codec must be one of {', '.join(CODECS)}, got {self.image_codec!r}")
+        if not 0.0 <= self.perturb_fraction <= 1.0:
+            raise TridentnetError(f"perturb fraction must be in [0, 1], got {self.perturb_fraction!r}")
+        for name in ("perturb_lateral_m", "perturb_yaw_rad", "perturb_merge_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0) or (name == "perturb_merge_m" and v <= 0):
+                raise TridentnetError(f"{name} must be a finite number ≥ 0 (merge > 0), got {v!r}")
 
     def to_dict(self) -> dict:
-        """The parameters as JSON-ready primitives (the shards' fingerprint; ``input_spec`` nested)."""
-        return {**asdict(self), "input_spec": self.input_spec.to_dict()}
+        """The parameters as JSON-ready primitives (the shards' fingerprint; ``input_spec`` nested). Without
+        perturbation its settings are left out, so datasets built before they existed stay complete."""
+        d = {**asdict(self), "input_spec": self.input_spec.to_dict()}
+        if self.perturb_fraction == 0.0:
+            for key in ("perturb_fraction", "perturb_lateral_m", "perturb_yaw_rad", "perturb_merge_m"):
+                d.pop(key)
+        return d
 
     @property
     def semantic_size_px(self) -> int:
@@ -199,6 +219,7 @@ def _init_state(
     staging_dir: Path,
     fingerprints: dict[str, dict],
     samples: dict[str, DriveSamples],
+    perturb_drives: frozenset[str] = frozenset(),
 ) -> None:
     _STATE.clear()
     _STATE.update(
@@ -210,6 +231,7 @@ def _init_state(
         staging_dir=staging_dir,
         fingerprints=fingerprints,
         samples=samples,
+        perturb_drives=perturb_drives,
     )
 
 
@@ -243,14 +265,38 @@ def _build_shard(drive_id: str) -> tuple[str, int]:
         image_codec=cfg.image_codec,
     )
     inputs = FrameInputs(st["semantic_map"], st["router"], st["renderer"], drive.destination_xy_m, cfg.input_spec)
+    frames = shard_frames(drive, smp)
+    waypoints = smp.waypoints_ego_m
+    if drive_id in st["perturb_drives"] and n:
+        pert = perturb_drive_samples(
+            drive.xy_m,
+            drive.yaw_rad,
+            smp.frames,
+            smp.waypoints_ego_m,
+            fraction=cfg.perturb_fraction,
+            lateral_m=cfg.perturb_lateral_m,
+            yaw_max_rad=cfg.perturb_yaw_rad,
+            merge_m=cfg.perturb_merge_m,
+            seed=(cfg.split_seed, smp.drive_index),
+            densify_step_m=cfg.densify_step_m,
+            lookahead_m=cfg.lookahead_m,
+            spacing_m=cfg.spacing_m,
+        )
+        # the GPS pose moves with the precise one (its error stays the logged frame's)
+        frames["gps_xy_m"] = frames["gps_xy_m"] + (pert.pose_xy_m - frames["pose_xy_m"])
+        frames["gps_yaw_rad"] = frames["gps_yaw_rad"] + pert.yaw_rad
+        frames["pose_xy_m"], frames["pose_yaw_rad"] = pert.pose_xy_m, pert.pose_yaw_rad
+        waypoints = pert.waypoints_ego_m
     for k, i in enumerate(smp.frames):
         i = int(i)
-        pose = Pose2(float(drive.xy_m[i, 0]), float(drive.xy_m[i, 1]), float(drive.yaw_rad[i]))
-        gps = Pose2(float(drive.gps_xy_m[i, 0]), float(drive.gps_xy_m[i, 1]), float(drive.gps_yaw_rad[i]))
+        pose = Pose2(
+            float(frames["pose_xy_m"][k, 0]), float(frames["pose_xy_m"][k, 1]), float(frames["pose_yaw_rad"][k])
+        )
+        gps = Pose2(float(frames["gps_xy_m"][k, 0]), float(frames["gps_xy_m"][k, 1]), float(frames["gps_yaw_rad"][k]))
         inputs.semantic(pose, out=writer.semantic[k])
         writer.plan[k], writer.route_points[k], _ = inputs.plan(gps, frame_index=i)
-    writer.waypoints[:] = smp.waypoints_ego_m
-    writer.finish(shard_frames(drive, smp), shard_drive(drive), st["fingerprints"][drive_id])
+    writer.waypoints[:] = waypoints
+    writer.finish(frames, shard_drive(drive), st["fingerprints"][drive_id])
     return drive_id, n
 
 
@@ -373,8 +419,14 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
     todo = [d for d in with_samples if d not in live and d not in staged]
     done_n = n_total - sum(len(samples[d].frames) for d in todo)
 
+    perturb_drives: frozenset[str] = frozenset()
+    split = None
+    if cfg.perturb_fraction > 0:  # training drives only: the split the manifest will record (same rule, same counts)
+        split = split_drives(with_samples, [len(samples[d].frames) for d in with_samples], cfg.test_fraction,
+                             cfg.split_seed)  # fmt: skip
+        perturb_drives = frozenset(split["train"])
     if todo:
-        _init_state(world, graph, router, cfg, staging_dir, fingerprints, samples)
+        _init_state(world, graph, router, cfg, staging_dir, fingerprints, samples, perturb_drives)
         n_workers = min(workers or min(2, os.cpu_count() or 1), len(todo))
         bar = progress_bar(total=n_total, initial=done_n, unit="sample", desc="dataset build", disable=not progress)
         try:
@@ -417,7 +469,7 @@ def _build_locked(world_dir: Path, out_dir: Path, cfg: BuildConfig, workers: int
         # A shard of an earlier build with other drives; only folders that are shards (shard.json) are ours.
         if p.name not in with_samples and not p.name.startswith(".") and is_shard_folder(p):
             shutil.rmtree(p)
-    manifest = write_manifest(out_dir, cfg, world_info, [(d, samples[d].drive_index) for d in drive_ids])
+    manifest = write_manifest(out_dir, cfg, world_info, [(d, samples[d].drive_index) for d in drive_ids], splits=split)
     shutil.rmtree(staging_dir, ignore_errors=True)
     return manifest
 

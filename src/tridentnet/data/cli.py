@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from tridentnet.cli_args import add_quiet, non_negative_int, positive_float, positive_int
@@ -33,6 +34,10 @@ def _config(args: argparse.Namespace, default_preset: str | None = None):
         extra["frame_stride"] = args.frame_stride
     if getattr(args, "image_codec", None) is not None:
         extra["image_codec"] = args.image_codec
+    if getattr(args, "perturb", None) is not None:
+        extra["perturb_fraction"] = args.perturb
+        extra["perturb_lateral_m"] = args.perturb_lateral_m
+        extra["perturb_yaw_rad"] = math.radians(args.perturb_yaw_deg)
     return resolve_config(preset, args.horizon, args.spacing, **extra)
 
 
@@ -137,6 +142,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=("raw", "zlib"),
         default=None,
         help="store crops and plans raw (.npy, ~200 KB/sample) or zlib-packed per sample (a few KB; default raw)",
+    )
+    b.add_argument(
+        "--perturb",
+        type=float,
+        default=None,
+        metavar="FRACTION",
+        help="recovery samples: render this share of each training drive's samples off the logged path, with "
+        "targets that steer back (default 0: none; test drives never)",
+    )
+    b.add_argument(
+        "--perturb-lateral-m", type=positive_float, default=1.0, help="largest sideways shift, metres (default 1.0)"
+    )
+    b.add_argument(
+        "--perturb-yaw-deg", type=float, default=5.7, help="largest heading change, degrees (default 5.7 = 0.1 rad)"
     )
     add_quiet(b)
     b.set_defaults(func=_cmd_build)
