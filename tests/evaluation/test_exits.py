@@ -113,6 +113,7 @@ def test_evaluate_with_world_writes_exit_metrics_and_figures(tiny_run, tmp_path,
         assert 0.0 <= mm[key] <= (math.log(12) if "entropy" in key else 1.0)
     assert mm["exit_calibration_error"] is None  # the small world records no split rates
     assert mm["route_hidden"]["min_ade_at_1_m"] > 0
+    assert 0.0 <= mm["route_hidden"]["modes_fully_compliant"] <= mm["route_hidden"]["mode_compliance"] <= 1.0
     assert (tmp_path / "metrics_mode_fans.png").stat().st_size > 10_000
     assert "Junction exits" in out.with_suffix(".md").read_text()
     # another world than the dataset's: one line, exit 2

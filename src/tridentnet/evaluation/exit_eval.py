@@ -42,10 +42,14 @@ def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None, la
 
 
 def predict_route_hidden(
-    model: object, split, indices: np.ndarray, batch_size: int, progress: bool
+    model: object, split, indices: np.ndarray, batch_size: int, progress: bool, input_spec=None
 ) -> dict[str, np.ndarray]:
-    """The model's modes (n, K, H, 2) ego metres and probabilities (n, K) on ``indices`` with the route hidden."""
-    modes, probs = [], []
+    """The model's modes (n, K, H, 2) ego metres and probabilities (n, K) on ``indices`` with the route hidden,
+    and with an ``input_spec`` "modes_compliance" (n, K): each mode's share of waypoints on drivable classes of
+    the sample's semantic crop (:func:`tridentnet.evaluation.metrics.per_sample_compliance`)."""
+    from tridentnet.evaluation.metrics import per_sample_compliance
+
+    modes, probs, comp = [], [], []
     for chunk in progress_bar(
         batch_indices(len(indices), batch_size), desc="route hidden", unit="batch", disable=not progress, leave=False
     ):
@@ -54,11 +58,22 @@ def predict_route_hidden(
         out = predict_numpy(model, batch)
         modes.append(out[MODES_XY_M])
         probs.append(out[MODE_PROBS])
+        if input_spec is not None:
+            res, uv = input_spec.semantic_resolution_m_per_px, input_spec.semantic_ego_pixel_uv
+            sem = batch["semantic"]
+            comp.append(
+                np.stack(
+                    [per_sample_compliance(out[MODES_XY_M][:, k], sem, res, uv) for k in range(len(probs[-1][0]))], 1
+                )
+            )
     k = 0 if not modes else modes[0].shape[1]
-    return {
+    out_arrays = {
         "modes_xy_m": np.concatenate(modes) if modes else np.zeros((0, k, 0, 2)),
         "mode_probs": np.concatenate(probs) if probs else np.zeros((0, k)),
     }
+    if comp:
+        out_arrays["modes_compliance"] = np.concatenate(comp)
+    return out_arrays
 
 
 def evaluate_exits(
@@ -71,6 +86,7 @@ def evaluate_exits(
     batch_size: int = 32,
     progress: bool = False,
     lane_offset_m: float = ex.LANE_OFFSET_M,
+    input_spec=None,
 ) -> tuple[dict, dict]:
     """Exit metrics of a model on the samples ``indices`` of ``split`` (whose nominal outputs are ``arrays``).
 
@@ -79,7 +95,9 @@ def evaluate_exits(
         ``routed_exit_rate`` (route shown), ``exit_entropy_route_shown_nats`` / ``_hidden_nats``, the same metrics
         in the other condition under ``exits_route_shown`` / ``exits_route_hidden``, ``exit_calibration_error``,
         ``exit_ece``, ``exit_reliability``, per-junction mean exit probabilities, and ``route_hidden``: minADE_K
-        and the other mixture metrics of the junction samples with the route hidden;
+        and the other mixture metrics of the junction samples with the route hidden, and with ``input_spec``
+        the road compliance of their modes with p ≥ 0.05 (``mode_compliance``: mean share of waypoints on drivable
+        classes; ``modes_fully_compliant``: share of those modes with every waypoint on them);
         the figure data: junctions, samples, world-frame modes and probabilities in both conditions).
     """
     world, graph, junctions, rates = load_world_junctions(world_dir, dataset_world_id, lane_offset_m)
@@ -90,7 +108,7 @@ def evaluate_exits(
     if len(js.index) == 0:
         return {"n_junction_samples": 0}, {}
     sel = js.index
-    hidden = predict_route_hidden(model, split, indices[sel], batch_size, progress)
+    hidden = predict_route_hidden(model, split, indices[sel], batch_size, progress, input_spec)
     shown_w = ex.world_from_ego(arrays["modes_xy_m"][sel], pose[sel], yaw[sel])
     hidden_w = ex.world_from_ego(hidden["modes_xy_m"], pose[sel], yaw[sel])
     exits_shown = ex.mode_exits(junctions, js, shown_w)
@@ -135,6 +153,11 @@ def evaluate_exits(
         "route_hidden": multimodality_metrics(arrays["gt_xy_m"][sel], hidden["modes_xy_m"], hidden["mode_probs"]),
         "world": str(world.manifest.name),
     }
+    if "modes_compliance" in hidden:
+        likely = hidden["mode_probs"] >= 0.05
+        c = hidden["modes_compliance"][likely]
+        doc["route_hidden"]["mode_compliance"] = float(c.mean())
+        doc["route_hidden"]["modes_fully_compliant"] = float(np.mean(c >= 1.0))
     figure = {
         "graph": graph,
         "junctions": junctions,

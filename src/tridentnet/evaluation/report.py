@@ -175,6 +175,12 @@ def exits_markdown(mm: Mapping) -> str:
         f"| hidden | {hidden['exit_coverage']:.3f} | {hidden['routed_exit_rate']:.3f} | "
         f"{hidden['exit_entropy_nats']:.3f} |",
     ]
+    rh = mm.get("route_hidden") or {}
+    if "mode_compliance" in rh:
+        lines.append(
+            f"\nRoute hidden, modes with p ≥ 0.05: {100 * rh['mode_compliance']:.1f} % of their waypoints on drivable "
+            f"classes, {100 * rh['modes_fully_compliant']:.1f} % of them entirely."
+        )
     if mm.get("exit_calibration_error") is not None:
         lines.append(
             f"\nExit calibration (route hidden) against the world's true split rates: mean |p − rate| "

@@ -346,7 +346,16 @@ def evaluate_model(
         from tridentnet.evaluation.exit_eval import evaluate_exits
 
         exit_doc, exit_figure = evaluate_exits(
-            model, split, indices, a, world_dir, dataset_world_id, cfg.batch_size, cfg.progress, cfg.lane_offset_m
+            model,
+            split,
+            indices,
+            a,
+            world_dir,
+            dataset_world_id,
+            cfg.batch_size,
+            cfg.progress,
+            cfg.lane_offset_m,
+            input_spec,
         )
         doc["multimodality"].update(exit_doc)
     arrays = {k: v for k, v in a.items() if not k.startswith("compliance_")}
