@@ -164,6 +164,7 @@ def _set_state(state: dict) -> None:
 def _planner_for(name: str):
     """The planner ``name`` of this process (built once; a forked worker loads its own model)."""
     st = _WORKER_STATE
+    assert st is not None, "_set_state runs before any planner is built"
     cache = st.setdefault("planners", {})
     if name not in cache:
         ctx = dict(st["ctx"])

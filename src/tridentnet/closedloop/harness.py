@@ -152,7 +152,7 @@ def trim_log_to_map(log, drivable, params: VehicleParams = PACIFICA) -> tuple[ob
 
     xy = np.asarray(log.xy_m, dtype=np.float64)
     corners = footprint_corners_local_m(xy, np.asarray(log.yaw_rad), params)
-    ok = ~cm.corners_off_drivable(corners, drivable).any(axis=-1)
+    ok = np.asarray(~cm.corners_off_drivable(corners, drivable).any(axis=-1), dtype=bool)
     keep = np.flatnonzero(ok)
     if len(keep) < 2:
         return log, 0, 0

@@ -88,7 +88,9 @@ def perturb_drive_samples(
     out_xy, out_yaw = xy_f.copy(), yaw_f.copy()
     wps = np.array(waypoints_ego_m, dtype=np.float32, copy=True)
     lat, dyaw = np.zeros(n), np.zeros(n)
-    future = DriveFuture(xy_local_m, yaw_rad, densify_step_m, lookahead_m) if chosen.any() else None
+    if not chosen.any():
+        return Perturbed(chosen, lat, dyaw, out_xy, out_yaw, wps)
+    future = DriveFuture(xy_local_m, yaw_rad, densify_step_m, lookahead_m)
     for k in np.flatnonzero(chosen):
         i = int(frames[k])
         s_rel, path_xy, _ = future.densified(i)

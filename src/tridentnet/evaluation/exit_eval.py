@@ -6,6 +6,7 @@ route_conditions.hide_route`), scored by :mod:`tridentnet.evaluation.exits`; fig
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -137,7 +138,7 @@ def evaluate_exits(
                 for e in legal
             },
         }
-    doc = {
+    doc: dict[str, Any] = {
         "exit_coverage": m_hidden["exit_coverage"],
         "routed_exit_rate": m_shown["routed_exit_rate"],
         "exit_entropy_route_shown_nats": m_shown["exit_entropy_nats"],
