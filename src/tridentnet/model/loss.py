@@ -87,16 +87,19 @@ def gaussian_log_prob(xy: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor, r
     return -LOG_2PI - torch.log(sigma).sum(-1) - 0.5 * torch.log(one_m_r2) - 0.5 * quad
 
 
-def mutual_information(log_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def mutual_information(log_d: torch.Tensor, d: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Trajectron++'s ``mutual_inf_mc`` of a batch of categoricals: H(E_b d) − E_b H(d), nats.
 
     Args:
         log_d: (B, K) log-probabilities.
+        d: (B, K) the probabilities ``log_d.exp()`` when the caller has them (the loss passes its q, so that the
+            gradient of the default loss is the same node for node, and training bit for bit, as before the
+            option existed).
 
     Returns:
         (the mutual information between the batch index and z, the entropy H(E_b d) of the mean distribution).
     """
-    d = log_d.exp()
+    d = log_d.exp() if d is None else d
     d_mean = d.mean(0)
     h_marginal = -(d_mean * torch.log(d_mean.clamp_min(1e-12))).sum()
     h_conditional = -(d * log_d).sum(-1).mean()
@@ -131,7 +134,7 @@ def tridentnet_loss(
     nll = -(q * ll_mode).sum(-1).mean()
     kl = (q * (log_q - log_p)).sum(-1).mean()
     kl_term = kl.clamp(min=cfg.free_bits) if cfg.free_bits > 0 else kl
-    mi_q, h_q = mutual_information(log_q)
+    mi_q, h_q = mutual_information(log_q, q)
     mi_p, h_p = mutual_information(log_p)
     mi = {"posterior": mi_q, "prior": mi_p, "both": mi_q + mi_p}[cfg.mi_on]
     picker = out["prior_logits"] if cfg.mse_mode == "prior" else out["posterior_logits"]
