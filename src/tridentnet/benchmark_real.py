@@ -27,6 +27,7 @@ import hashlib
 import json
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -412,7 +413,7 @@ def write_report(
     results: dict[str, dict[str, dict]],
     seconds: dict,
     notes: list,
-    figures: list[Path] = (),  # type: ignore[assignment]
+    figures: Sequence[Path] = (),
 ) -> Path:
     """Step 7: ``DIR/metrics.json`` and ``DIR/report.md``.
 
