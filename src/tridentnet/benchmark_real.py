@@ -23,7 +23,6 @@ Steps, each skipped when its output is complete:
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import logging
 import time
@@ -33,7 +32,7 @@ from pathlib import Path
 
 from tridentnet.cli_args import add_quiet, positive_int
 from tridentnet.errors import TridentnetError
-from tridentnet.io import atomic_write_json, atomic_write_text
+from tridentnet.io import atomic_write_json, atomic_write_text, sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -289,7 +288,7 @@ def train_model(run_dir: Path, train_dir: Path, overrides: tuple[str, ...], init
 
 def _checkpoint_sha(run_dir: Path) -> str:
     p = run_dir / "checkpoints" / "best.pt"
-    return hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else ""
+    return sha256_file(p) if p.is_file() else ""
 
 
 def evaluate(

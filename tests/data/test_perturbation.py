@@ -44,8 +44,8 @@ def test_turned_pose_and_shares():
     k = int(np.flatnonzero(p.mask)[0])
     psi = p.yaw_rad[k]
     # no shift: the targets are the logged straight path seen from a heading turned by ψ
-    expect = np.stack([np.cos(psi), -np.sin(psi)]) * (3.0 * np.arange(1, 11))[:, None]
-    np.testing.assert_allclose(p.waypoints_ego_m[k], expect.T if expect.shape[0] == 2 else expect, atol=0.21)
+    expect = np.array([np.cos(psi), -np.sin(psi)]) * (3.0 * np.arange(1, 11))[:, None]  # (10, 2)
+    np.testing.assert_allclose(p.waypoints_ego_m[k], expect, atol=0.21)
     np.testing.assert_array_equal(p.waypoints_ego_m[~p.mask], logged[~p.mask])
     again = perturb_drive_samples(xy, yaw, frames, logged, fraction=0.5, lateral_m=0.0, yaw_max_rad=0.2, merge_m=20.0,
                                   seed=(1, 0), **RULE)  # fmt: skip
