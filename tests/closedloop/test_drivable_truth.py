@@ -52,7 +52,27 @@ def test_the_logged_drives_comply_more_often_on_the_true_geometry(small_world):
             off.append(cm.corners_off_drivable(c, area).any(-1).mean())
         share[name] = float(np.mean(off))
     assert share["truth"] < share["map"]
-    assert share["truth"] < 0.01  # the logs stay on their own roads but at a few tight corners
+    assert share["truth"] == 0.0  # the expert's footprint never leaves its own roads
+
+
+def _drives_off_truth(world_dir) -> dict[str, int]:
+    world = World(world_dir)
+    truth, _ = cm.DrivableArea.from_world(world)
+    out = {}
+    for d in world.drive_ids():
+        log = world.load_drive(d)
+        c = footprint_corners_local_m(np.asarray(log.xy_m), np.asarray(log.yaw_rad))
+        out[d] = int(cm.corners_off_drivable(c, truth).any(-1).sum())
+    return out
+
+
+def test_every_campus_drive_keeps_its_footprint_on_the_true_roads(tmp_path):
+    """The expert of the demo's world (campus, seed 0) is DAC-compliant in every drive, left turns included:
+    before the fix, four of its 18 drives swept the far kerb with the outside front corner on a left turn."""
+    world_dir = synthesize_world(tmp_path / "campus", preset="campus", seed=0, progress=False)
+    off = _drives_off_truth(world_dir)
+    assert len(off) >= 15
+    assert {d: n for d, n in off.items() if n} == {}
 
 
 def test_a_world_whose_generator_version_differs_falls_back_to_its_semantic_map(small_world, tmp_path):

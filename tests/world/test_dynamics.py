@@ -38,6 +38,14 @@ def test_smooth_path_rounds_a_corner_with_the_requested_radius(turn_deg):
     assert arc_length_m(p)[-1] == pytest.approx(expected, abs=0.02)
 
 
+@pytest.mark.parametrize(("share", "radius_m"), [(0.5, 5.0), (0.95, 9.0)])
+def test_a_short_leg_limits_the_arc_to_its_cutback_share(share, radius_m):
+    # A 90° corner with 10 m legs: R = 9 needs a 9 m cut-back; half a leg (5 m) allows R = 5, 95 % allows R = 9.
+    p = smooth_path(_corner(90.0, leg_m=10.0), spacing_m=0.2, min_radius_m=9.0, max_cutback_share=share)
+    assert curvature_per_m(p).max() == pytest.approx(1.0 / radius_m, rel=0.03)
+    assert np.allclose(p[0], [-10.0, 0.0]) and np.allclose(p[-1], [0.0, 10.0], atol=1e-9)
+
+
 def test_resample_polyline_spacing_and_ends():
     p = resample_polyline(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 5.0]]), 0.5)
     assert len(p) == 31 and np.allclose(p[-1], [10.0, 5.0])

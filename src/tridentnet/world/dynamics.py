@@ -72,18 +72,21 @@ def curvature_per_m(path_xy_m: npt.ArrayLike, window_m: float = 1.0) -> FloatArr
     return kappa
 
 
-def smooth_path(points_xy_m: npt.ArrayLike, spacing_m: float = 0.2, min_radius_m: float = 6.0) -> FloatArray:
+def smooth_path(
+    points_xy_m: npt.ArrayLike, spacing_m: float = 0.2, min_radius_m: float = 6.0, max_cutback_share: float = 0.5
+) -> FloatArray:
     """A polyline's corners rounded by tangent circular arcs, resampled densely.
 
     Each corner of turn angle θ is replaced by an arc of radius ``min_radius_m`` tangent to both segments
-    (cut back ``R tan(θ/2)`` along each); where a segment is too short for that, the cut-back is limited to half
-    of it and the arc is correspondingly tighter. Dense inputs (already smooth curves) pass through unchanged
+    (cut back ``R tan(θ/2)`` along each); where a segment is too short for that, the cut-back is limited to
+    ``max_cutback_share`` of it (half: room for the corner at its other end) and the arc is correspondingly tighter. Dense inputs (already smooth curves) pass through unchanged
     up to resampling.
 
     Args:
         points_xy_m: (M, 2) polyline, local metres.
         spacing_m: spacing of the output points, metres.
         min_radius_m: corner radius, metres.
+        max_cutback_share: the share of a segment one corner's arc may use (0.5; up to 1 for a single corner).
 
     Returns:
         (K, 2) dense path, local metres, first and last points equal to the input's.
@@ -104,7 +107,7 @@ def smooth_path(points_xy_m: npt.ArrayLike, spacing_m: float = 0.2, min_radius_m
         if theta < 1e-3:
             out.append(p[i : i + 1])
             continue
-        d = min(min_radius_m * np.tan(theta / 2.0), 0.5 * seg_len[i - 1], 0.5 * seg_len[i])
+        d = min(min_radius_m * np.tan(theta / 2.0), max_cutback_share * seg_len[i - 1], max_cutback_share * seg_len[i])
         r = d / np.tan(theta / 2.0)
         a = p[i] - d * u_in
         left = 1.0 if cross > 0 else -1.0

@@ -28,7 +28,7 @@ from tridentnet.world.synth.semantic_raster import rasterize
 
 #: Near the UC San Diego campus (Gilman Drive), lat, lon in degrees.
 DEFAULT_ORIGIN_LATLON = (32.8801, -117.2340)
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 __all__ = ["DEFAULT_ORIGIN_LATLON", "PRESETS", "SynthWorld", "generate_world", "get_preset", "synthesize_world"]
 

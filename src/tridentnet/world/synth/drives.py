@@ -37,7 +37,14 @@ UTURN_LEAD_M = 14.0
 #: paved radius of a dead end's turning bulb, around :func:`uturn_centre`.
 BULB_RADIUS_M = 11.5
 JOIN_RADIUS_M = 9.0
+#: a left turn's arc: it ends in the far lane, where the outside front corner sweeps
+#: √((R + w/2)² + front²) − R beyond the rear axle's path (1.93 m at 9 m, 1.80 m at 12 m for nuPlan's vehicle):
+#: at 12 m it keeps within a 3 m lane's kerb plus DAC's 0.3 m.
+LEFT_TURN_RADIUS_M = 12.0
 JOIN_LEAD_M = 6.0
+#: the lead at a tangent crossing: room for the whole JOIN_RADIUS_M arc of a sharp left turn, whose crossing lies
+#: across the junction (the arc is cut back R tan(θ/2) along each line; the lane keeps its line up to there).
+JOIN_LEAD_CROSSING_M = 25.0
 FUTURE_NEEDED_M = 30.0
 #: random candidate routes drawn for each drive; the one that best balances left / right / straight is kept.
 N_CANDIDATES = 24
@@ -348,6 +355,22 @@ def _uturn_polygon(prev: np.ndarray, end_xy_m: np.ndarray) -> np.ndarray:
     return q + UTURN_POLYGON_RADIUS_M * np.column_stack([np.cos(ang), np.sin(ang)])
 
 
+def _straight_lead_m(p: np.ndarray, max_m: float, tol_m: float = 0.05) -> float:
+    """How far (m, ≤ ``max_m``) a polyline (M, 2) stays within ``tol_m`` of the line along its first heading."""
+    h = _start_heading(p)
+    u = np.array([np.cos(h), np.sin(h)])
+    rel = p - p[0]
+    s = arc_length_m(p)
+    off = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+    bad = np.nonzero((off > tol_m) | (s > max_m))[0]
+    return float(s[bad[0] - 1]) if len(bad) and bad[0] > 0 else float(min(s[-1], max_m))
+
+
+def _turn_left_rad(prev: np.ndarray, nxt: np.ndarray) -> float:
+    """Signed heading change (rad, positive = left) from the end of ``prev`` to the start of ``nxt``."""
+    return float(wrap_angle(_start_heading(nxt) - _end_heading(prev)))
+
+
 def _join_pieces(pieces: list[np.ndarray], joins: list[np.ndarray]) -> list[np.ndarray]:
     """Pieces joined through their corner points by tangent arcs (JOIN_RADIUS_M), as dense polylines.
 
@@ -360,11 +383,25 @@ def _join_pieces(pieces: list[np.ndarray], joins: list[np.ndarray]) -> list[np.n
         s_cur, s_nxt = arc_length_m(cur), arc_length_m(nxt)
         lead_a = min(JOIN_LEAD_M, 0.45 * s_cur[-1])
         lead_b = min(JOIN_LEAD_M, 0.45 * s_nxt[-1])
+        if len(mids) == 1:  # as far back (ahead) as the lane stays on the line through the crossing
+            lead_a = max(lead_a, _straight_lead_m(cur[::-1], min(JOIN_LEAD_CROSSING_M, 0.45 * s_cur[-1])))
+            lead_b = max(lead_b, _straight_lead_m(nxt, min(JOIN_LEAD_CROSSING_M, 0.45 * s_nxt[-1])))
         keep = _cut(cur, s_cur, 0.0, s_cur[-1] - lead_a)
         tail = _cut(nxt, s_nxt, lead_b, s_nxt[-1])
-        coarse = np.vstack([keep[-1], cur[-1], *mids, nxt[0], tail[0]]) if len(mids) else \
-            np.vstack([keep[-1], cur[-1], nxt[0], tail[0]])  # fmt: skip
-        join = smooth_path(coarse, 0.2, JOIN_RADIUS_M)
+        if len(mids) == 1:
+            # A tangent crossing: the lanes' ends lie on the lines through it, so leaving them out gives the arc
+            # the whole lead on both sides. With them in, a left turn (whose crossing lies across the junction)
+            # got an arc of about half the radius, and the vehicle's outside front corner swept over the far kerb.
+            coarse = np.vstack([keep[-1], mids[0], tail[0]])
+        elif len(mids):
+            coarse = np.vstack([keep[-1], cur[-1], *mids, nxt[0], tail[0]])
+        else:
+            coarse = np.vstack([keep[-1], cur[-1], nxt[0], tail[0]])
+        radius = JOIN_RADIUS_M
+        if len(mids) == 1 and _turn_left_rad(cur, nxt) > np.deg2rad(60.0):
+            radius = LEFT_TURN_RADIUS_M
+        # A single corner may use (nearly) the whole lead on each side for its arc.
+        join = smooth_path(coarse, 0.2, radius, max_cutback_share=0.95 if len(coarse) == 3 else 0.5)
         out += [keep[:-1], join[:-1]]
         cur = tail
     out.append(cur)
