@@ -79,8 +79,8 @@ def smooth_path(
 
     Each corner of turn angle θ is replaced by an arc of radius ``min_radius_m`` tangent to both segments
     (cut back ``R tan(θ/2)`` along each); where a segment is too short for that, the cut-back is limited to
-    ``max_cutback_share`` of it (half: room for the corner at its other end) and the arc is correspondingly tighter. Dense inputs (already smooth curves) pass through unchanged
-    up to resampling.
+    ``max_cutback_share`` of it (half: room for the corner at its other end) and the arc is correspondingly
+    tighter. Dense inputs (already smooth curves) pass through unchanged up to resampling.
 
     Args:
         points_xy_m: (M, 2) polyline, local metres.
