@@ -72,9 +72,15 @@ def test_comfort_of_a_constant_turn_and_of_hard_braking():
     assert cm.comfort(sig) == (1.0, 1.0)
     sig_fast = cm.comfort_signals(v, 1.2 * t, dt, np.zeros(n))  # 1.2 rad/s > 0.95
     assert cm.comfort(sig_fast) == (0.0, 0.0)
+    assert cm.comfort_violation_shares(sig) == {}
+    # 1.2 rad/s at 5 m/s is also 6 m/s² sideways (> 4.89)
+    assert cm.comfort_violation_shares(sig_fast) == {"yaw_rate": 1.0, "lat_accel": 1.0}
     a = np.where(t < 5.0, 0.0, -5.0)  # braking harder than -4.05 half the time
-    c, share = cm.comfort(cm.comfort_signals(np.maximum(10 - 5 * np.maximum(t - 5, 0), 0), np.zeros(n), dt, a))
+    braking = cm.comfort_signals(np.maximum(10 - 5 * np.maximum(t - 5, 0), 0), np.zeros(n), dt, a)
+    c, share = cm.comfort(braking)
     assert c == 0.0 and 0.4 < share < 0.5
+    shares = cm.comfort_violation_shares(braking)
+    assert shares["lon_accel"] == 0.5 and set(shares) <= {"lon_accel", "lon_jerk", "jerk"}
 
 
 def test_composite_agent_free():

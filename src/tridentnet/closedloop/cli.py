@@ -111,6 +111,11 @@ def summarise(
     for e in episodes:
         reasons[e["end_reason"]] = reasons.get(e["end_reason"], 0) + 1
     out["end_reasons"] = reasons
+    failed_on: dict[str, int] = {}
+    for e in episodes:
+        for name in e.get("comfort_violations", {}):
+            failed_on[name] = failed_on.get(name, 0) + 1
+    out["comfort_failed_on"] = failed_on  # episodes out of comfort on each signal
     per_turn = {}
     for turn in ("straight", "left", "right"):
         n = sum(e["per_manoeuvre"][turn]["junctions"] for e in episodes)

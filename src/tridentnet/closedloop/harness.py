@@ -425,6 +425,7 @@ def score_episode(
         "ego_progress": ep,
         "comfort": c,
         "comfort_time_share": c_share,
+        "comfort_violations": cm.comfort_violation_shares(signals),
         "composite": cm.composite_agent_free(dac, ddc, mp, ep, c),
         "outside_route_lanes_share": cm.outside_route_lanes_share(result.lateral_m),
         "routed_exit_rate": rate,

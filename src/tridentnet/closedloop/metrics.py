@@ -373,21 +373,36 @@ def comfort_signals(
     }
 
 
+def within_comfort_bounds(
+    signals: dict[str, FloatArray], bounds: ComfortBounds = NUPLAN_COMFORT
+) -> dict[str, npt.NDArray[np.bool_]]:
+    """Per signal of :func:`comfort_signals`, (N,) bool: within nuPlan's bound at that step."""
+    b = bounds
+    return {
+        "lon_accel": (signals["lon_accel"] >= b.lon_accel_min_mps2) & (signals["lon_accel"] <= b.lon_accel_max_mps2),
+        "lat_accel": np.abs(signals["lat_accel"]) <= b.lat_accel_mps2,
+        "yaw_rate": np.abs(signals["yaw_rate"]) <= b.yaw_rate_radps,
+        "yaw_accel": np.abs(signals["yaw_accel"]) <= b.yaw_accel_radps2,
+        "lon_jerk": np.abs(signals["lon_jerk"]) <= b.lon_jerk_mps3,
+        "jerk": np.abs(signals["jerk"]) <= b.jerk_mps3,
+    }
+
+
 def comfort(signals: dict[str, FloatArray], bounds: ComfortBounds = NUPLAN_COMFORT) -> tuple[float, float]:
     """(nuPlan's C: 1 if every signal is within its bound at every step, the share of steps within all bounds)."""
-    b = bounds
-    ok = (
-        (signals["lon_accel"] >= b.lon_accel_min_mps2)
-        & (signals["lon_accel"] <= b.lon_accel_max_mps2)
-        & (np.abs(signals["lat_accel"]) <= b.lat_accel_mps2)
-        & (np.abs(signals["yaw_rate"]) <= b.yaw_rate_radps)
-        & (np.abs(signals["yaw_accel"]) <= b.yaw_accel_radps2)
-        & (np.abs(signals["lon_jerk"]) <= b.lon_jerk_mps3)
-        & (np.abs(signals["jerk"]) <= b.jerk_mps3)
-    )
+    ok = np.logical_and.reduce(list(within_comfort_bounds(signals, bounds).values()))
     if len(ok) == 0:
         return 1.0, 1.0
     return (1.0 if ok.all() else 0.0), float(ok.mean())
+
+
+def comfort_violation_shares(signals: dict[str, FloatArray], bounds: ComfortBounds = NUPLAN_COMFORT) -> dict:
+    """Share of steps (0 … 1) outside its bound, per signal that leaves it at least once (which bound C fails on)."""
+    out = {}
+    for name, ok in within_comfort_bounds(signals, bounds).items():
+        if len(ok) and not ok.all():
+            out[name] = round(float(1.0 - ok.mean()), 4)
+    return out
 
 
 def composite_agent_free(dac: float, ddc: float, mp: float, ep: float, c: float) -> float:
