@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from tridentnet.closedloop import metrics as cm
+from tridentnet.closedloop.harness import SimConfig, episode_from_drive, run_episode, trim_log_to_map
+from tridentnet.closedloop.planners import ExpertPlanner
 from tridentnet.closedloop.vehicle import footprint_corners_local_m
 from tridentnet.geometry.se2 import apply_transform
 from tridentnet.world.format import World
@@ -73,6 +75,14 @@ def test_every_campus_drive_keeps_its_footprint_on_the_true_roads(tmp_path):
     off = _drives_off_truth(world_dir)
     assert len(off) >= 15
     assert {d: n for d, n in off.items() if n} == {}
+    # Replayed through the tracker (a few cm off the log), drive_003's U-turn loop clipped the corner where the
+    # turning bulb meets its road until the raster paved that corner's chamfer.
+    world = World(world_dir)
+    truth, _ = cm.DrivableArea.from_world(world)
+    log, _, _ = trim_log_to_map(world.load_drive("drive_003"), truth)
+    res = run_episode(episode_from_drive(log, 0, None), ExpertPlanner(10, 3.0), SimConfig())
+    assert res.end_reason == "reached"
+    assert not cm.corners_off_drivable(footprint_corners_local_m(res.xy_m, res.yaw_rad), truth).any()
 
 
 def test_a_world_whose_generator_version_differs_falls_back_to_its_semantic_map(small_world, tmp_path):

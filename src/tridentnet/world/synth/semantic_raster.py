@@ -20,6 +20,9 @@ from tridentnet.world.synth.drives import BULB_RADIUS_M, RING_APPROACH_TRIM_M, R
 from tridentnet.world.synth.presets import SynthPreset
 from tridentnet.world.synth.road_network import RoadNetwork, offset_polyline
 
+#: how far before a turning bulb the road widens into it (the kerb's chamfer), metres.
+BULB_NECK_M = 5.0
+
 RESOLUTION_M_PER_PX = 0.2
 _SHIFT = 3  # OpenCV fixed-point bits
 _ONE = 1 << _SHIFT
@@ -101,15 +104,17 @@ def rasterize(
             off = offset_polyline(r.centre_xy_m, side * (0.5 * r.width_m + verge + 0.5 * sw))
             cv.polylines(_with_gaps(off, rng, p_gap=0.15), SIDEWALK, sw)
     dead_ends = _dead_end_bulbs(net)
-    for c in dead_ends:
+    necks = [_bulb_neck(c, u, hw) for c, u, hw in dead_ends]
+    for c, _, _ in dead_ends:
         cv.disk(c, BULB_RADIUS_M + 2.5, SIDEWALK)
     # Road surface.
     for r in net.roads:
         extra = 1.0 if r.kind == "ring" else 0.0
         cv.polyline(r.centre_xy_m, ROAD, r.width_m + extra)
     cv.fill([_junction_area(net, j.id) for j in net.junctions if j.kind in ("intersection", "ring")], ROAD)
-    for c in dead_ends:
+    for c, _, _ in dead_ends:
         cv.disk(c, BULB_RADIUS_M, ROAD)
+    cv.fill(necks, ROAD)
     if net.roundabout is not None:
         rb = net.roundabout
         cv.disk(rb.centre_xy_m, rb.radius_m - 0.5 * rb.lane_width_m - 0.5, VEGETATION)
@@ -200,10 +205,11 @@ def _paint_trim(net: RoadNetwork, j: int) -> float:
         return net.trim_m[j]
     if kind == "ring":
         return 10.0
-    return BULB_RADIUS_M + 2.0
+    return BULB_RADIUS_M + 2.0 + BULB_NECK_M
 
 
-def _dead_end_bulbs(net: RoadNetwork) -> list[np.ndarray]:
+def _dead_end_bulbs(net: RoadNetwork) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Per dead end: the bulb's centre (2,), the road's unit direction into it (2,), the road's half-width (m)."""
     out = []
     for j in net.junctions:
         if j.kind != "dead_end":
@@ -211,8 +217,23 @@ def _dead_end_bulbs(net: RoadNetwork) -> list[np.ndarray]:
         r = net.roads[net.incident_roads(j.id)[0]]
         c = r.centre_xy_m if r.end == j.id else r.centre_xy_m[::-1]
         d = c[-1] - c[-5]
-        out.append(uturn_centre(c[-1], float(np.arctan2(d[1], d[0]))))
+        u = d / max(float(np.hypot(*d)), 1e-9)
+        out.append((uturn_centre(c[-1], float(np.arctan2(d[1], d[0]))), u, 0.5 * r.width_m))
     return out
+
+
+def _bulb_neck(centre_xy_m: np.ndarray, u_in: np.ndarray, half_width_m: float) -> np.ndarray:
+    """(4, 2) paved chamfer where a road of this half-width meets its turning bulb (a kerb's rounded corner).
+
+    From the road's edges BULB_NECK_M before they meet the bulb's circle, to the circle's points 2.5 m further out
+    to each side: a vehicle leaving the U-turn loop does not clip the concave corner between road and bulb.
+    """
+    n = np.array([-u_in[1], u_in[0]])
+    meet = float(np.sqrt(max(BULB_RADIUS_M**2 - half_width_m**2, 0.0)))  # edge meets circle, metres back
+    wide = half_width_m + 2.5
+    back = float(np.sqrt(max(BULB_RADIUS_M**2 - wide**2, 0.0)))
+    pts = [(meet + BULB_NECK_M, half_width_m), (back, wide), (back, -wide), (meet + BULB_NECK_M, -half_width_m)]
+    return np.array([centre_xy_m - a * u_in + b * n for a, b in pts])
 
 
 def _cut(p: np.ndarray, s: np.ndarray, s0: float, s1: float) -> np.ndarray:
