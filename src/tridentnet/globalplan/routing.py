@@ -18,6 +18,7 @@ always routed.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -217,6 +218,7 @@ class Router:
             self._nk.addEdges((csr.data.astype(np.float64), (rows.astype(np.uint64), indices.astype(np.uint64))))
         self._build_uturn_tables(keys)
         self._build_segment_index()
+        self._build_scalar_views()
         self._landmark_from_m: FloatArray | None = None
         self._landmark_to_m: FloatArray | None = None
         #: the search in use: "alt" or "bidirectional"
@@ -276,6 +278,44 @@ class Router:
         self._alt_cost_m[pos] = g.edge_length_m[order[second]]
         self._alt_edge[pos] = order[second]
 
+    def _build_scalar_views(self) -> None:
+        """Read-only memoryviews of the arrays a query reads one element at a time (an element of a memoryview is
+        a plain Python int or float in ~40 ns, where indexing a numpy array costs ~100 ns and gives a numpy
+        scalar that is slow in arithmetic), and the step length before every geometry point (0 at an edge's
+        first point), computed once."""
+        g = self.graph
+
+        def view(a: npt.NDArray) -> memoryview:
+            return memoryview(np.ascontiguousarray(a)).toreadonly()
+
+        self._v_edge_from, self._v_edge_to = view(g.edge_from), view(g.edge_to)
+        self._v_edge_len, self._v_edge_twin = view(g.edge_length_m), view(g.edge_twin)
+        self._v_offsets, self._v_point_s = view(g.edge_point_offsets), view(g.point_s_m)
+        self._v_out_degree, self._v_in_degree = view(self._out_degree), view(self._in_degree)
+        self._v_csr_pos, self._v_alt_cost = view(self._csr_pos_of_edge), view(self._alt_cost_m)
+        self._v_alt_edge = view(self._alt_edge)
+        self._v_piece_seg, self._v_seg_edge = view(self._piece_seg), view(self._seg_edge)
+        self._v_seg_twin, self._v_seg_s0, self._v_seg_len = (
+            view(self._seg_twin),
+            view(self._seg_s0),
+            view(self._seg_len),
+        )
+        self._v_seg_ax, self._v_seg_ay = view(self._seg_a[:, 0]), view(self._seg_a[:, 1])
+        self._v_seg_abx, self._v_seg_aby = view(self._seg_ab[:, 0]), view(self._seg_ab[:, 1])
+        self._v_seg_inv_len2 = view(self._seg_inv_len2)
+        xy = g.point_xy_m
+        step = np.zeros(len(xy))
+        if len(xy) > 1:
+            step[1:] = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
+        step[g.edge_point_offsets[:-1][g.edge_point_offsets[:-1] < len(xy)]] = 0.0
+        self._point_step_m = step
+        self._point_xy_c = np.ascontiguousarray(xy, dtype=np.float64).view(np.complex128).reshape(-1)
+        self._point_flags = np.ascontiguousarray(g.point_flags, dtype=np.uint8)
+        self._point_osm_ids = np.ascontiguousarray(g.point_osm_ids)
+        # per edge: the first geometry point after its tail, and how many points follow the tail
+        self._edge_after_tail = g.edge_point_offsets[:-1] + 1
+        self._edge_n_after_tail = np.diff(g.edge_point_offsets) - 1
+
     def _build_segment_index(self) -> None:
         g = self.graph
         phys = g.physical_edges()
@@ -305,16 +345,27 @@ class Router:
         lat, lon = self.graph.projection.to_latlon(xy_m)
         return f"{what} ({lat:.6f}, {lon:.6f})"
 
-    def _candidates(self, p: FloatArray, radius_m: float) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
-        """Segments that may lie within ``radius_m`` of p (all that do, and perhaps a few more): (segment ids,
-        distances, t along segment)."""
-        pieces = self._tree.query_ball_point(p, radius_m + self._piece_half_m + 1e-6)
-        segs = np.unique(self._piece_seg[np.asarray(pieces, dtype=np.int64)])
-        a, ab = self._seg_a[segs], self._seg_ab[segs]
-        ax, ay = p[0] - a[:, 0], p[1] - a[:, 1]
-        t = np.minimum(np.maximum((ax * ab[:, 0] + ay * ab[:, 1]) * self._seg_inv_len2[segs], 0.0), 1.0)
-        d = np.hypot(ax - t * ab[:, 0], ay - t * ab[:, 1])
-        return segs, d, t
+    def _candidates(self, x: float, y: float, radius_m: float) -> tuple[list[int], list[float], list[float]]:
+        """Segments that may lie within ``radius_m`` of (x, y) (all that do, and perhaps a few more), in increasing
+        id order: (segment ids, distances, t along segment).
+
+        A ball query's few dozen candidates are cheaper in plain Python floats than in numpy calls (~1 µs each);
+        the distances alone go through one ``np.hypot`` so that they are the same floats as numpy gives.
+        """
+        pieces = self._tree.query_ball_point((x, y), radius_m + self._piece_half_m + 1e-6)
+        piece_seg = self._v_piece_seg
+        segs = sorted({piece_seg[i] for i in pieces})
+        seg_ax, seg_ay, seg_abx, seg_aby = self._v_seg_ax, self._v_seg_ay, self._v_seg_abx, self._v_seg_aby
+        inv_len2 = self._v_seg_inv_len2
+        ts, ex, ey = [], [], []
+        for sg in segs:
+            ax, ay, abx, aby = x - seg_ax[sg], y - seg_ay[sg], seg_abx[sg], seg_aby[sg]
+            t = (ax * abx + ay * aby) * inv_len2[sg]
+            t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+            ts.append(t)
+            ex.append(ax - t * abx)
+            ey.append(ay - t * aby)
+        return segs, np.hypot(ex, ey).tolist(), ts
 
     def snap(self, xy_m: npt.ArrayLike, yaw_rad: float | None = None, what: str = "point") -> Snap:
         """Project a point onto the nearest drivable segment within the snap radius.
@@ -329,50 +380,56 @@ class Router:
             TridentnetError: no drivable road within the snap radius (the message gives the nearest distance).
         """
         p = np.asarray(xy_m, dtype=np.float64).reshape(2)
-        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
-            raise TridentnetError(f"{what}: coordinates are not finite ({p[0]}, {p[1]})")
+        x, y = p.tolist()
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise TridentnetError(f"{what}: coordinates are not finite ({x}, {y})")
         # Every segment within the nearest one's distance (+ the heading preference) must be a candidate: search
         # a small ball first and widen it only when that reach lies beyond it.
         prefer_m = _HEADING_PREFERENCE_M if yaw_rad is not None else 0.0
-        radius_m = min(self.snap_radius_m, _SNAP_FIRST_RADIUS_M)
+        snap_radius_m = self.snap_radius_m
+        radius_m = min(snap_radius_m, _SNAP_FIRST_RADIUS_M)
         while True:
-            segs, d, t = self._candidates(p, radius_m)
-            reach = min(self.snap_radius_m, (float(d.min()) if len(d) else math.inf) + prefer_m)
-            if reach <= radius_m or radius_m >= self.snap_radius_m:
+            segs, d, t = self._candidates(x, y, radius_m)
+            reach = min(snap_radius_m, (min(d) if d else math.inf) + prefer_m)
+            if reach <= radius_m or radius_m >= snap_radius_m:
                 break
-            radius_m = min(self.snap_radius_m, max(reach, 4.0 * radius_m))
-        inside = d <= self.snap_radius_m
-        if not inside.any():
-            _, d_all, _ = self._candidates(p, float(self._tree.query(p)[0]))
+            radius_m = min(snap_radius_m, max(reach, 4.0 * radius_m))
+        if not d or min(d) > snap_radius_m:
+            _, d_all, _ = self._candidates(x, y, float(self._tree.query(p)[0]))
             raise TridentnetError(
-                f"{self._point_name(what, p)}: no drivable road within {self.snap_radius_m:g} m "
-                f"(nearest {float(d_all.min()):.1f} m)"
+                f"{self._point_name(what, p)}: no drivable road within {snap_radius_m:g} m (nearest {min(d_all):.1f} m)"
             )
-        if not inside.all():
-            segs, d, t = segs[inside], d[inside], t[inside]
+        seg_abx, seg_aby, seg_twin = self._v_seg_abx, self._v_seg_aby, self._v_seg_twin
         if yaw_rad is not None:
             cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
-            direction = self._seg_ab[segs]
-            agree = direction[:, 0] * cos_yaw + direction[:, 1] * sin_yaw
-            compatible = (agree >= 0.0) | (self._seg_twin[segs] >= 0)
-            penalty = np.where(compatible & (d <= d.min() + _HEADING_PREFERENCE_M), 0.0, 1e6)
-            # among equally near segments (e.g. at a node), take the one best aligned with the heading
-            align = np.abs(agree) / np.maximum(self._seg_len[segs], 1e-12)
-            k = int(np.argmin(d + penalty - 1e-6 * align))
+            seg_len = self._v_seg_len
+            d_near = min(d) + _HEADING_PREFERENCE_M
+            # a road whose direction agrees with the heading (or a two-way one) up to the preference farther than
+            # the nearest wins; among equally near segments (e.g. at a node), the one best aligned with the heading
+            k, best = -1, math.inf
+            for i, sg in enumerate(segs):
+                di = d[i]
+                if di > snap_radius_m:
+                    continue
+                agree = seg_abx[sg] * cos_yaw + seg_aby[sg] * sin_yaw
+                penalty = 0.0 if (agree >= 0.0 or seg_twin[sg] >= 0) and di <= d_near else 1e6
+                score = di + penalty - 1e-6 * (abs(agree) / max(seg_len[sg], 1e-12))
+                if score < best:
+                    k, best = i, score
         else:
-            k = int(np.argmin(d))
-        seg, t_k = int(segs[k]), float(t[k])
-        e, twin = int(self._seg_edge[seg]), int(self._seg_twin[seg])
-        dx, dy = self._seg_ab[seg].tolist()
-        s_fwd = float(self._seg_s0[seg]) + t_k * float(self._seg_len[seg])
-        foot = self._seg_a[seg] + t_k * self._seg_ab[seg]
+            k = d.index(min(d))
+        seg, t_k = segs[k], t[k]
+        e, twin = self._v_seg_edge[seg], seg_twin[seg]
+        dx, dy = seg_abx[seg], seg_aby[seg]
+        s_fwd = self._v_seg_s0[seg] + t_k * self._v_seg_len[seg]
+        foot = np.array([self._v_seg_ax[seg] + t_k * dx, self._v_seg_ay[seg] + t_k * dy])
         options: list[SnapOption] = []
         fwd_ok = yaw_rad is None or dx * cos_yaw + dy * sin_yaw >= 0.0 or twin < 0
         if fwd_ok:
             options.append(SnapOption(e, s_fwd))
         if twin >= 0 and (yaw_rad is None or not fwd_ok):
-            options.append(SnapOption(twin, float(self.graph.edge_length_m[twin]) - s_fwd))
-        return Snap(p, foot, float(d[k]), tuple(options), yaw_rad)
+            options.append(SnapOption(twin, self._v_edge_len[twin] - s_fwd))
+        return Snap(p, foot, d[k], tuple(options), yaw_rad)
 
     # ------------------------------------------------------------------------------------------------ routing
     def route(self, start_xy_m: npt.ArrayLike, goal_xy_m: npt.ArrayLike, start_yaw_rad: float | None = None) -> Route:
@@ -410,34 +467,42 @@ class Router:
         be reached through any way into u' at 0.4 m more. With a start heading (and ``respect_heading``), ways out
         of the node behind the start must agree with it (within 90°); the start edge's own twin is never added.
         """
+        edge_len, edge_to, edge_from, edge_twin = (
+            self._v_edge_len,
+            self._v_edge_to,
+            self._v_edge_from,
+            self._v_edge_twin,
+        )
+        near = []  # (option, node, distance to it along the edge, node is behind the start)
+        for o in snap.options:
+            length = edge_len[o.edge]
+            if length - o.s_m <= NODE_SNAP_M:
+                near.append((o, edge_to[o.edge], length - o.s_m, False))
+            if o.s_m <= NODE_SNAP_M:
+                near.append((o, edge_from[o.edge], o.s_m, True))
+        if not near:
+            return snap
         g = self.graph
         opts = list(snap.options)
         have = {o.edge for o in opts}
         heading = None if snap.yaw_rad is None else np.array([math.cos(snap.yaw_rad), math.sin(snap.yaw_rad)])
-        for o in snap.options:
-            length = float(g.edge_length_m[o.edge])
-            near = []  # (node, distance to it along the edge, node is behind the start)
-            if length - o.s_m <= NODE_SNAP_M:
-                near.append((int(g.edge_to[o.edge]), length - o.s_m, False))
-            if o.s_m <= NODE_SNAP_M:
-                near.append((int(g.edge_from[o.edge]), o.s_m, True))
-            for node, gap_m, behind in near:
-                if role == "start":
-                    for e in self._out_edges[self._out_ptr[node] : self._out_ptr[node + 1]].tolist():
-                        if e in have or e == int(g.edge_twin[o.edge]):
+        for o, node, gap_m, behind in near:
+            if role == "start":
+                for e in self._out_edges[self._out_ptr[node] : self._out_ptr[node + 1]].tolist():
+                    if e in have or e == edge_twin[o.edge]:
+                        continue
+                    if behind and heading is not None and respect_heading:
+                        a, b = g.point_xy_m[g.edge_point_offsets[e] : g.edge_point_offsets[e] + 2]
+                        if float((b - a) @ heading) < 0.0:
                             continue
-                        if behind and heading is not None and respect_heading:
-                            a, b = g.point_xy_m[g.edge_point_offsets[e] : g.edge_point_offsets[e] + 2]
-                            if float((b - a) @ heading) < 0.0:
-                                continue
-                        opts.append(SnapOption(e, -gap_m))
-                        have.add(e)
-                else:
-                    for e in self._in_edges[self._in_ptr[node] : self._in_ptr[node + 1]].tolist():
-                        if e in have:
-                            continue
-                        opts.append(SnapOption(e, float(g.edge_length_m[e]) + gap_m))
-                        have.add(e)
+                    opts.append(SnapOption(e, -gap_m))
+                    have.add(e)
+            else:
+                for e in self._in_edges[self._in_ptr[node] : self._in_ptr[node + 1]].tolist():
+                    if e in have:
+                        continue
+                    opts.append(SnapOption(e, edge_len[e] + gap_m))
+                    have.add(e)
         if len(opts) == len(snap.options):
             return snap
         return Snap(snap.query_xy_m, snap.xy_m, snap.distance_m, tuple(opts), snap.yaw_rad)
@@ -471,15 +536,16 @@ class Router:
     def _uturn_blocks(self, start: Snap, goal: Snap) -> tuple[list[int], list[int]]:
         """Edges to block: twins of the start edges (at a head with another way out) and of the goal edges (at
         a tail with another way in)."""
-        g = self.graph
+        edge_twin, out_degree, in_degree = self._v_edge_twin, self._v_out_degree, self._v_in_degree
+        edge_from, edge_to = self._v_edge_from, self._v_edge_to
         blocked_start, blocked_goal = [], []
         for o in start.options:
-            tw = int(g.edge_twin[o.edge])
-            if tw >= 0 and self._out_degree[g.edge_to[o.edge]] > 1:
+            tw = edge_twin[o.edge]
+            if tw >= 0 and out_degree[edge_to[o.edge]] > 1:
                 blocked_start.append(tw)
         for o in goal.options:
-            tw = int(g.edge_twin[o.edge])
-            if tw >= 0 and self._in_degree[g.edge_from[o.edge]] > 1:
+            tw = edge_twin[o.edge]
+            if tw >= 0 and in_degree[edge_from[o.edge]] > 1:
                 blocked_goal.append(tw)
         return blocked_start, blocked_goal
 
@@ -493,23 +559,24 @@ class Router:
         edge) to a virtual target node (joined from the tail of each goal option by an edge of the goal's arc
         position on it); those few edges are added for the query and removed afterwards.
         """
-        g = self.graph
         # The start twin can be only a path's first hop (it leaves a source) and the goal twin only its last (it
         # enters a goal tail), so blocking their entries for the whole search blocks exactly those U-turns. A
         # parallel edge of another way between the same nodes stays usable (its cost replaces the entry's).
         nkg = self._nk
+        edge_from, edge_to, edge_twin = self._v_edge_from, self._v_edge_to, self._v_edge_twin
         saved: list[tuple[int, int, float]] = []
         replaced: dict[int, int] = {}
         for e in (*blocked_start, *blocked_goal):
-            pos = int(self._csr_pos_of_edge[e])
+            pos = self._v_csr_pos[e]
             if pos >= 0 and pos not in replaced:
-                u, v = int(g.edge_from[e]), int(g.edge_to[e])
-                saved.append((u, v, float(nkg.weight(u, v))))
-                if math.isfinite(self._alt_cost_m[pos]):
-                    nkg.setWeight(u, v, float(self._alt_cost_m[pos]))
+                u, v = edge_from[e], edge_to[e]
+                saved.append((u, v, nkg.weight(u, v)))
+                alt_cost = self._v_alt_cost[pos]
+                if math.isfinite(alt_cost):
+                    nkg.setWeight(u, v, alt_cost)
                 else:
                     nkg.removeEdge(u, v)
-                replaced[pos] = int(self._alt_edge[pos])
+                replaced[pos] = self._v_alt_edge[pos]
         try:
             best_cost, best = math.inf, None
             for i, sopt in enumerate(start.options):
@@ -519,7 +586,7 @@ class Router:
             # a start option whose head is the tail of the goal on its own twin may not turn there (the U-turn
             # itself, without a graph hop): such an option is searched on its own, without that goal entry
             uturn_at_head = [
-                any(gopt.edge in blocked_start and int(g.edge_twin[sopt.edge]) == gopt.edge for gopt in goal.options)
+                any(gopt.edge in blocked_start and edge_twin[sopt.edge] == gopt.edge for gopt in goal.options)
                 for sopt in start.options
             ]
             groups = [[i] for i, bad in enumerate(uturn_at_head) if bad]
@@ -547,19 +614,26 @@ class Router:
         ``no_uturn_goal``, not to the goal option on the twin of the group's one start edge)."""
         if not group:
             return None
-        g, nkg, n = self.graph, self._nk, self._n
+        nkg, n = self._nk, self._n
+        edge_from, edge_to, edge_len, edge_twin = (
+            self._v_edge_from,
+            self._v_edge_to,
+            self._v_edge_len,
+            self._v_edge_twin,
+        )
         src, dst = n, n + 1
         sources: dict[int, tuple[float, int]] = {}
         for i in group:
             o = start.options[i]
-            node, cost = int(g.edge_to[o.edge]), float(g.edge_length_m[o.edge] - o.s_m)
+            node, cost = edge_to[o.edge], edge_len[o.edge] - o.s_m
             if node not in sources or cost < sources[node][0]:
                 sources[node] = (cost, i)
         targets: dict[int, tuple[float, int]] = {}
+        no_goal_edge = edge_twin[start.options[group[0]].edge] if no_uturn_goal else -2
         for j, o in enumerate(goal.options):
-            node = int(g.edge_from[o.edge])
-            if no_uturn_goal and int(g.edge_twin[start.options[group[0]].edge]) == o.edge:
+            if o.edge == no_goal_edge:
                 continue
+            node = edge_from[o.edge]
             if node not in targets or o.s_m < targets[node][0]:
                 targets[node] = (o.s_m, j)
         for node, (cost, _) in sources.items():
@@ -568,11 +642,13 @@ class Router:
             nkg.addEdge(node, dst, cost)
         try:
             if self._landmark_from_m is None:
+                # a new object per query: networkit 11.2's BidirectionalDijkstra, rerun on a graph whose edges
+                # changed, returned wrong routes (85 of 6,000 Monaco queries differed)
                 search = nk.distance.BidirectionalDijkstra(nkg, src, dst, True)
             else:
                 search = nk.distance.AStar(nkg, self._landmark_bound_m(list(sources), list(targets)), src, dst, True)
             search.run()
-            dist = float(search.getDistance())
+            dist = search.getDistance()
             path = search.getPath() if dist < _UNREACHABLE_M else []
         finally:
             for node in sources:
@@ -582,44 +658,76 @@ class Router:
         if not path:
             return None
         i, j = sources[path[0]][1], targets[path[-1]][1]
-        hops = np.asarray(path, dtype=np.int64)
-        pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * n + hops[1:])
-        mid = self._csr_edge_sorted[pos]
-        for p, alt_edge in replaced.items():  # a blocked entry that was used stood for its parallel edge
-            mid[pos == p] = alt_edge
-        return dist, ([start.options[i].edge, *mid.tolist(), goal.options[j].edge], i, j)
+        if len(path) > 1:
+            hops = np.asarray(path, dtype=np.int64)
+            pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * n + hops[1:])
+            mid = self._csr_edge_sorted[pos]
+            for p, alt_edge in replaced.items():  # a blocked entry that was used stood for its parallel edge
+                mid[pos == p] = alt_edge
+            middle = mid.tolist()
+        else:
+            middle = []
+        return dist, ([start.options[i].edge, *middle, goal.options[j].edge], i, j)
 
     def _assemble(
         self, edges: list[int], s_first: float, s_last: float, start: Snap, goal: Snap, length_m: float
     ) -> Route:
-        g = self.graph
-        e = np.asarray(edges, dtype=np.int64)
-        lo, hi = g.edge_point_offsets[e], g.edge_point_offsets[e + 1]
-        lo = lo + (np.arange(len(e)) > 0)  # a later edge's first point is the previous edge's last
-        counts = hi - lo
-        idx = np.repeat(lo - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
-        s_pt = g.point_s_m[idx]
-        first_n = counts[0]
-        keep = np.ones(len(idx), dtype=bool)
-        keep[:first_n] = s_pt[:first_n] > s_first + 1e-9
-        last_lo = len(idx) - counts[-1]
-        keep[last_lo:] &= s_pt[last_lo:] < s_last - 1e-9
-        idx = idx[keep]
-        xy_parts = [start.xy_m[None, :], g.point_xy_m[idx], goal.xy_m[None, :]]
-        ids = g.point_osm_ids[idx]
-        flag_parts = [np.zeros(1, np.uint8), g.point_flags[idx], np.zeros(1, np.uint8)]
-        xy = np.concatenate(xy_parts)
-        flags = np.concatenate(flag_parts)
+        """The :class:`Route` along ``edges`` from arc position ``s_first`` on the first edge to ``s_last`` on the
+        last: start projection, the first edge's points after ``s_first``, every later edge's points after its
+        tail (the previous edge's head), the last edge's points before ``s_last``, goal projection; zero-length
+        steps (a projection on a point) are dropped, keeping that point's OSM id and flags."""
+        g, offsets, point_s = self.graph, self._v_offsets, self._v_point_s
+        # the points kept on the first and the last edge are a suffix and a prefix (arc lengths increase)
+        e0 = edges[0]
+        first_lo = bisect.bisect_right(point_s, s_first + 1e-9, offsets[e0], offsets[e0 + 1])
+        if len(edges) == 1:
+            idx = np.arange(
+                first_lo, max(first_lo, bisect.bisect_left(point_s, s_last - 1e-9, first_lo, offsets[e0 + 1]))
+            )
+        else:
+            e_last = edges[-1]
+            last_hi = bisect.bisect_left(point_s, s_last - 1e-9, offsets[e_last] + 1, offsets[e_last + 1])
+            e = np.asarray(edges[1:-1], dtype=np.int64)
+            counts = self._edge_n_after_tail[e]
+            ends = np.add.accumulate(counts)
+            n_mid = int(ends[-1]) if len(ends) else 0
+            idx = np.empty(offsets[e0 + 1] - first_lo + n_mid + last_hi - offsets[e_last] - 1, dtype=np.int64)
+            head = offsets[e0 + 1] - first_lo
+            idx[:head] = np.arange(first_lo, offsets[e0 + 1])
+            if n_mid:
+                idx[head : head + n_mid] = np.repeat(self._edge_after_tail[e] - ends + counts, counts) + np.arange(
+                    n_mid
+                )
+            idx[head + n_mid :] = np.arange(offsets[e_last] + 1, last_hi)
+        m = len(idx)
+        # the points as complex x + iy: one 1-D gather instead of numpy's slower 2-D fancy indexing
+        xy_c = np.empty(m + 2, dtype=np.complex128)
+        (x0, y0), (xg, yg) = start.xy_m.tolist(), goal.xy_m.tolist()
+        xy_c[0], xy_c[-1] = complex(x0, y0), complex(xg, yg)
+        flags = np.zeros(m + 2, dtype=np.uint8)
+        if m:
+            xy_c[1:-1] = self._point_xy_c[idx]
+            flags[1:-1] = self._point_flags[idx]
+            x1, y1, xm, ym = xy_c[1].real, xy_c[1].imag, xy_c[-2].real, xy_c[-2].imag
+            step = np.empty(m + 1)
+            step[1:-1] = self._point_step_m[idx[1:]]
+            step[[0, -1]] = np.hypot([x1 - x0, xg - xm], [y1 - y0, yg - ym])
+        else:
+            step = np.hypot([xg - x0], [yg - y0])
+        xy = xy_c.view(np.float64).reshape(m + 2, 2)
         # drop zero-length steps (a projection that falls on a node), keeping the node's id and flags
-        step = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
-        keep = np.ones(len(xy), dtype=bool)
-        keep[1:] = step >= 1e-9
-        xy, flags = xy[keep], np.bitwise_or.reduceat(flags, np.flatnonzero(keep))  # keep[0] is always True
-        cum = np.zeros(len(xy))
-        np.cumsum(step[keep[1:]], out=cum[1:])
+        cum = np.zeros(m + 2)
+        if step.min() >= 1e-9:
+            np.add.accumulate(step, out=cum[1:])
+        else:
+            keep = np.ones(m + 2, dtype=bool)
+            keep[1:] = step >= 1e-9
+            xy, flags = xy[keep], np.bitwise_or.reduceat(flags, np.flatnonzero(keep))  # keep[0] is always True
+            cum = np.zeros(len(xy))
+            np.add.accumulate(step[keep[1:]], out=cum[1:])
         return Route(
             length_m=float(length_m),
-            osm_node_ids=ids.tolist(),
+            osm_node_ids=self._point_osm_ids[idx].tolist(),
             polyline_local_m=xy,
             polyline_flags=flags,
             start_snap_m=start.distance_m,
