@@ -39,8 +39,9 @@ _INDEX_PIECE_M = 10.0
 #: With a heading, a road whose allowed direction agrees with it is preferred over a nearer one that does
 #: not, if it is at most this much farther (metres) and inside the snap radius (e.g. dual carriageways).
 _HEADING_PREFERENCE_M = 20.0
-#: A snap first looks for segments within this many metres (then, only if the nearest lies farther, wider).
-_SNAP_FIRST_RADIUS_M = 30.0
+#: A snap first looks for segments within this many metres, then wider only where a segment outside could still
+#: win (see :meth:`Router.snap`). The snap is the same whatever this is; it sets only the work.
+_SNAP_FIRST_RADIUS_M = 10.0
 #: A start or goal projected within this distance (metres) of a graph node is also connected to that node's other
 #: edges (a point at a junction may leave or be reached by any of its ways), at the cost of the distance to it.
 NODE_SNAP_M = 1.0
@@ -367,6 +368,28 @@ class Router:
             ey.append(ay - t * aby)
         return segs, np.hypot(ex, ey).tolist(), ts
 
+    def _heading_choice(
+        self, segs: list[int], d: list[float], d_min: float, cos_yaw: float, sin_yaw: float
+    ) -> tuple[int, float]:
+        """The candidate a snap with a heading takes: (index into ``segs``, its score; -1, inf when none lies within
+        the snap radius). A segment whose direction agrees with the heading (or a two-way one) up to
+        :data:`_HEADING_PREFERENCE_M` farther than the nearest (``d_min``) scores its distance, any other its
+        distance + 10⁶; among equally near segments (e.g. at a node) the one best aligned with the heading wins
+        (−10⁻⁶ × |cos| of the angle between them), then the lowest segment id."""
+        seg_abx, seg_aby, seg_twin, seg_len = self._v_seg_abx, self._v_seg_aby, self._v_seg_twin, self._v_seg_len
+        snap_radius_m, d_near = self.snap_radius_m, d_min + _HEADING_PREFERENCE_M
+        k, best = -1, math.inf
+        for i, sg in enumerate(segs):
+            di = d[i]
+            if di > snap_radius_m:
+                continue
+            agree = seg_abx[sg] * cos_yaw + seg_aby[sg] * sin_yaw
+            penalty = 0.0 if (agree >= 0.0 or seg_twin[sg] >= 0) and di <= d_near else 1e6
+            score = di + penalty - 1e-6 * (abs(agree) / max(seg_len[sg], 1e-12))
+            if score < best:
+                k, best = i, score
+        return k, best
+
     def snap(self, xy_m: npt.ArrayLike, yaw_rad: float | None = None, what: str = "point") -> Snap:
         """Project a point onto the nearest drivable segment within the snap radius.
 
@@ -383,41 +406,38 @@ class Router:
         x, y = p.tolist()
         if not (math.isfinite(x) and math.isfinite(y)):
             raise TridentnetError(f"{what}: coordinates are not finite ({x}, {y})")
-        # Every segment within the nearest one's distance (+ the heading preference) must be a candidate: search
-        # a small ball first and widen it only when that reach lies beyond it.
-        prefer_m = _HEADING_PREFERENCE_M if yaw_rad is not None else 0.0
+        # The snap must see every segment that could win: search a small ball first and widen it only when a
+        # segment outside it still could (see the loop), so the snap does not depend on the first radius.
         snap_radius_m = self.snap_radius_m
+        cos_yaw = sin_yaw = 0.0
+        if yaw_rad is not None:
+            cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
         radius_m = min(snap_radius_m, _SNAP_FIRST_RADIUS_M)
         while True:
             segs, d, t = self._candidates(x, y, radius_m)
-            reach = min(snap_radius_m, (min(d) if d else math.inf) + prefer_m)
-            if reach <= radius_m or radius_m >= snap_radius_m:
-                break
+            d_min = min(d) if d else math.inf
+            if yaw_rad is None:
+                # the nearest segment wins (the lowest id among equally near ones): settled once it lies inside
+                if d_min <= radius_m or radius_m >= snap_radius_m:
+                    break
+                reach = min(snap_radius_m, d_min)
+            else:
+                k, best = self._heading_choice(segs, d, d_min, cos_yaw, sin_yaw)
+                # A segment outside the ball is farther than radius_m, so it scores above radius_m − 1e-6 (its
+                # distance less at most 1e-6 of alignment): a candidate scoring below that is the winner. Else
+                # every segment within the heading preference of the nearest one must be a candidate.
+                reach = min(snap_radius_m, d_min + _HEADING_PREFERENCE_M)
+                if (d_min <= radius_m and best < radius_m - 1e-5) or reach <= radius_m or radius_m >= snap_radius_m:
+                    break
             radius_m = min(snap_radius_m, max(reach, 4.0 * radius_m))
-        if not d or min(d) > snap_radius_m:
+        if d_min > snap_radius_m:
             _, d_all, _ = self._candidates(x, y, float(self._tree.query(p)[0]))
             raise TridentnetError(
                 f"{self._point_name(what, p)}: no drivable road within {snap_radius_m:g} m (nearest {min(d_all):.1f} m)"
             )
+        if yaw_rad is None:
+            k = d.index(d_min)
         seg_abx, seg_aby, seg_twin = self._v_seg_abx, self._v_seg_aby, self._v_seg_twin
-        if yaw_rad is not None:
-            cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
-            seg_len = self._v_seg_len
-            d_near = min(d) + _HEADING_PREFERENCE_M
-            # a road whose direction agrees with the heading (or a two-way one) up to the preference farther than
-            # the nearest wins; among equally near segments (e.g. at a node), the one best aligned with the heading
-            k, best = -1, math.inf
-            for i, sg in enumerate(segs):
-                di = d[i]
-                if di > snap_radius_m:
-                    continue
-                agree = seg_abx[sg] * cos_yaw + seg_aby[sg] * sin_yaw
-                penalty = 0.0 if (agree >= 0.0 or seg_twin[sg] >= 0) and di <= d_near else 1e6
-                score = di + penalty - 1e-6 * (abs(agree) / max(seg_len[sg], 1e-12))
-                if score < best:
-                    k, best = i, score
-        else:
-            k = d.index(min(d))
         seg, t_k = segs[k], t[k]
         e, twin = self._v_seg_edge[seg], seg_twin[seg]
         dx, dy = seg_abx[seg], seg_aby[seg]
@@ -660,7 +680,7 @@ class Router:
         i, j = sources[path[0]][1], targets[path[-1]][1]
         if len(path) > 1:
             hops = np.asarray(path, dtype=np.int64)
-            pos = np.searchsorted(self._csr_key_sorted, hops[:-1] * n + hops[1:])
+            pos = self._csr_key_sorted.searchsorted(hops[:-1] * n + hops[1:])
             mid = self._csr_edge_sorted[pos]
             for p, alt_edge in replaced.items():  # a blocked entry that was used stood for its parallel edge
                 mid[pos == p] = alt_edge
