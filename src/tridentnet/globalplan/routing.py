@@ -346,14 +346,18 @@ class Router:
         lat, lon = self.graph.projection.to_latlon(xy_m)
         return f"{what} ({lat:.6f}, {lon:.6f})"
 
-    def _candidates(self, x: float, y: float, radius_m: float) -> tuple[list[int], list[float], list[float]]:
+    def _candidates(
+        self, x: float, y: float, radius_m: float, pieces: list[int] | None = None
+    ) -> tuple[list[int], list[float], list[float]]:
         """Segments that may lie within ``radius_m`` of (x, y) (all that do, and perhaps a few more), in increasing
-        id order: (segment ids, distances, t along segment).
+        id order: (segment ids, distances, t along segment). ``pieces``: the index pieces within ``radius_m`` +
+        :attr:`_piece_half_m` + 1e-6 of (x, y), if already queried.
 
         A ball query's few dozen candidates are cheaper in plain Python floats than in numpy calls (~1 µs each);
         the distances alone go through one ``np.hypot`` so that they are the same floats as numpy gives.
         """
-        pieces = self._tree.query_ball_point((x, y), radius_m + self._piece_half_m + 1e-6)
+        if pieces is None:
+            pieces = self._tree.query_ball_point((x, y), radius_m + self._piece_half_m + 1e-6)
         piece_seg = self._v_piece_seg
         segs = sorted({piece_seg[i] for i in pieces})
         seg_ax, seg_ay, seg_abx, seg_aby = self._v_seg_ax, self._v_seg_ay, self._v_seg_abx, self._v_seg_aby
@@ -402,10 +406,20 @@ class Router:
         Raises:
             TridentnetError: no drivable road within the snap radius (the message gives the nearest distance).
         """
+        return self._snap(self._query_point(xy_m, what), yaw_rad, what)
+
+    @staticmethod
+    def _query_point(xy_m: npt.ArrayLike, what: str) -> FloatArray:
+        """(2,) float64 copy of a query point; refused when not finite."""
         p = np.asarray(xy_m, dtype=np.float64).reshape(2)
         x, y = p.tolist()
         if not (math.isfinite(x) and math.isfinite(y)):
             raise TridentnetError(f"{what}: coordinates are not finite ({x}, {y})")
+        return p
+
+    def _snap(self, p: FloatArray, yaw_rad: float | None, what: str, first_pieces: list[int] | None = None) -> Snap:
+        """:meth:`snap` of a checked point; ``first_pieces``: the index pieces of the first ball, if queried."""
+        x, y = p.tolist()
         # The snap must see every segment that could win: search a small ball first and widen it only when a
         # segment outside it still could (see the loop), so the snap does not depend on the first radius.
         snap_radius_m = self.snap_radius_m
@@ -414,7 +428,8 @@ class Router:
             cos_yaw, sin_yaw = math.cos(yaw_rad), math.sin(yaw_rad)
         radius_m = min(snap_radius_m, _SNAP_FIRST_RADIUS_M)
         while True:
-            segs, d, t = self._candidates(x, y, radius_m)
+            segs, d, t = self._candidates(x, y, radius_m, first_pieces)
+            first_pieces = None
             d_min = min(d) if d else math.inf
             if yaw_rad is None:
                 # the nearest segment wins (the lowest id among equally near ones): settled once it lies inside
@@ -463,8 +478,18 @@ class Router:
         Raises:
             TridentnetError: start or goal too far from any drivable road, or the goal unreachable from the start.
         """
-        start = self.snap(start_xy_m, start_yaw_rad, what="start")
-        goal = self.snap(goal_xy_m, None, what="goal")
+        p_start = self._query_point(start_xy_m, "start")
+        try:
+            p_goal = self._query_point(goal_xy_m, "goal")
+        except TridentnetError:  # a start error, if any, is reported first
+            self._snap(p_start, start_yaw_rad, "start")
+            raise
+        # one ball query for the first radius of both snaps
+        first = self._tree.query_ball_point(
+            np.stack([p_start, p_goal]), min(self.snap_radius_m, _SNAP_FIRST_RADIUS_M) + self._piece_half_m + 1e-6
+        )
+        start = self._snap(p_start, start_yaw_rad, "start", first[0])
+        goal = self._snap(p_goal, None, "goal", first[1])
         return self.route_between(start, goal)
 
     def route_latlon(
@@ -585,18 +610,20 @@ class Router:
         nkg = self._nk
         edge_from, edge_to, edge_twin = self._v_edge_from, self._v_edge_to, self._v_edge_twin
         saved: list[tuple[int, int, float]] = []
-        replaced: dict[int, int] = {}
+        blocked_pos: set[int] = set()
+        replaced: dict[int, int] = {}  # CSR entry → the parallel edge whose cost it now carries
         for e in (*blocked_start, *blocked_goal):
             pos = self._v_csr_pos[e]
-            if pos >= 0 and pos not in replaced:
+            if pos >= 0 and pos not in blocked_pos:
+                blocked_pos.add(pos)
                 u, v = edge_from[e], edge_to[e]
                 saved.append((u, v, nkg.weight(u, v)))
                 alt_cost = self._v_alt_cost[pos]
                 if math.isfinite(alt_cost):
                     nkg.setWeight(u, v, alt_cost)
+                    replaced[pos] = self._v_alt_edge[pos]
                 else:
                     nkg.removeEdge(u, v)
-                replaced[pos] = self._v_alt_edge[pos]
         try:
             best_cost, best = math.inf, None
             for i, sopt in enumerate(start.options):
@@ -606,11 +633,12 @@ class Router:
             # a start option whose head is the tail of the goal on its own twin may not turn there (the U-turn
             # itself, without a graph hop): such an option is searched on its own, without that goal entry
             uturn_at_head = [
-                any(gopt.edge in blocked_start and edge_twin[sopt.edge] == gopt.edge for gopt in goal.options)
+                bool(blocked_start)
+                and any(gopt.edge in blocked_start and edge_twin[sopt.edge] == gopt.edge for gopt in goal.options)
                 for sopt in start.options
             ]
             groups = [[i] for i, bad in enumerate(uturn_at_head) if bad]
-            groups += [[i for i, bad in enumerate(uturn_at_head) if not bad]]
+            groups.append([i for i, bad in enumerate(uturn_at_head) if not bad])
             for group in groups:
                 alone = len(group) == 1 and uturn_at_head[group[0]]
                 found = self._shortest(start, goal, group, alone, replaced)
@@ -681,10 +709,11 @@ class Router:
         if len(path) > 1:
             hops = np.asarray(path, dtype=np.int64)
             pos = self._csr_key_sorted.searchsorted(hops[:-1] * n + hops[1:])
-            mid = self._csr_edge_sorted[pos]
-            for p, alt_edge in replaced.items():  # a blocked entry that was used stood for its parallel edge
-                mid[pos == p] = alt_edge
-            middle = mid.tolist()
+            middle = self._csr_edge_sorted[pos].tolist()
+            if replaced:  # a blocked entry that was used stood for its parallel edge
+                for k, p in enumerate(pos.tolist()):
+                    if p in replaced:
+                        middle[k] = replaced[p]
         else:
             middle = []
         return dist, ([start.options[i].edge, *middle, goal.options[j].edge], i, j)
