@@ -282,8 +282,7 @@ class Router:
     def _build_scalar_views(self) -> None:
         """Read-only memoryviews of the arrays a query reads one element at a time (an element of a memoryview is
         a plain Python int or float in ~40 ns, where indexing a numpy array costs ~100 ns and gives a numpy
-        scalar that is slow in arithmetic), and the step length before every geometry point (0 at an edge's
-        first point), computed once."""
+        scalar that is slow in arithmetic), and the arrays the polyline assembly gathers from."""
         g = self.graph
 
         def view(a: npt.NDArray) -> memoryview:
@@ -304,13 +303,7 @@ class Router:
         self._v_seg_ax, self._v_seg_ay = view(self._seg_a[:, 0]), view(self._seg_a[:, 1])
         self._v_seg_abx, self._v_seg_aby = view(self._seg_ab[:, 0]), view(self._seg_ab[:, 1])
         self._v_seg_inv_len2 = view(self._seg_inv_len2)
-        xy = g.point_xy_m
-        step = np.zeros(len(xy))
-        if len(xy) > 1:
-            step[1:] = np.hypot(xy[1:, 0] - xy[:-1, 0], xy[1:, 1] - xy[:-1, 1])
-        step[g.edge_point_offsets[:-1][g.edge_point_offsets[:-1] < len(xy)]] = 0.0
-        self._point_step_m = step
-        self._point_xy_c = np.ascontiguousarray(xy, dtype=np.float64).view(np.complex128).reshape(-1)
+        self._point_xy_c = np.ascontiguousarray(g.point_xy_m, dtype=np.float64).view(np.complex128).reshape(-1)
         self._point_flags = np.ascontiguousarray(g.point_flags, dtype=np.uint8)
         self._point_osm_ids = np.ascontiguousarray(g.point_osm_ids)
         # per edge: the first geometry point after its tail, and how many points follow the tail
@@ -736,33 +729,23 @@ class Router:
         else:
             e_last = edges[-1]
             last_hi = bisect.bisect_left(point_s, s_last - 1e-9, offsets[e_last] + 1, offsets[e_last + 1])
-            e = np.asarray(edges[1:-1], dtype=np.int64)
-            counts = self._edge_n_after_tail[e]
+            # per edge, the first point index and the count taken (every point after the tail but on the ends)
+            e = np.asarray(edges, dtype=np.int64)
+            lo, counts = self._edge_after_tail[e], self._edge_n_after_tail[e]
+            lo[0], counts[0] = first_lo, offsets[e0 + 1] - first_lo
+            counts[-1] = last_hi - offsets[e_last] - 1
             ends = np.add.accumulate(counts)
-            n_mid = int(ends[-1]) if len(ends) else 0
-            idx = np.empty(offsets[e0 + 1] - first_lo + n_mid + last_hi - offsets[e_last] - 1, dtype=np.int64)
-            head = offsets[e0 + 1] - first_lo
-            idx[:head] = np.arange(first_lo, offsets[e0 + 1])
-            if n_mid:
-                idx[head : head + n_mid] = np.repeat(self._edge_after_tail[e] - ends + counts, counts) + np.arange(
-                    n_mid
-                )
-            idx[head + n_mid :] = np.arange(offsets[e_last] + 1, last_hi)
+            idx = np.repeat(lo - ends + counts, counts) + np.arange(ends[-1])
         m = len(idx)
         # the points as complex x + iy: one 1-D gather instead of numpy's slower 2-D fancy indexing
         xy_c = np.empty(m + 2, dtype=np.complex128)
         (x0, y0), (xg, yg) = start.xy_m.tolist(), goal.xy_m.tolist()
         xy_c[0], xy_c[-1] = complex(x0, y0), complex(xg, yg)
+        xy_c[1:-1] = self._point_xy_c[idx]
         flags = np.zeros(m + 2, dtype=np.uint8)
-        if m:
-            xy_c[1:-1] = self._point_xy_c[idx]
-            flags[1:-1] = self._point_flags[idx]
-            x1, y1, xm, ym = xy_c[1].real, xy_c[1].imag, xy_c[-2].real, xy_c[-2].imag
-            step = np.empty(m + 1)
-            step[1:-1] = self._point_step_m[idx[1:]]
-            step[[0, -1]] = np.hypot([x1 - x0, xg - xm], [y1 - y0, yg - ym])
-        else:
-            step = np.hypot([xg - x0], [yg - y0])
+        flags[1:-1] = self._point_flags[idx]
+        d_xy = xy_c[1:] - xy_c[:-1]
+        step = np.hypot(d_xy.real, d_xy.imag)
         xy = xy_c.view(np.float64).reshape(m + 2, 2)
         # drop zero-length steps (a projection that falls on a node), keeping the node's id and flags
         cum = np.zeros(m + 2)
