@@ -479,7 +479,8 @@ class Router:
             raise
         # one ball query for the first radius of both snaps
         first = self._tree.query_ball_point(
-            np.stack([p_start, p_goal]), min(self.snap_radius_m, _SNAP_FIRST_RADIUS_M) + self._piece_half_m + 1e-6
+            np.concatenate((p_start, p_goal)).reshape(2, 2),
+            min(self.snap_radius_m, _SNAP_FIRST_RADIUS_M) + self._piece_half_m + 1e-6,
         )
         start = self._snap(p_start, start_yaw_rad, "start", first[0])
         goal = self._snap(p_goal, None, "goal", first[1])
@@ -735,7 +736,7 @@ class Router:
             lo[0], counts[0] = first_lo, offsets[e0 + 1] - first_lo
             counts[-1] = last_hi - offsets[e_last] - 1
             ends = np.add.accumulate(counts)
-            idx = np.repeat(lo - ends + counts, counts) + np.arange(ends[-1])
+            idx = (lo - ends + counts).repeat(counts) + np.arange(ends[-1])
         m = len(idx)
         # the points as complex x + iy: one 1-D gather instead of numpy's slower 2-D fancy indexing
         xy_c = np.empty(m + 2, dtype=np.complex128)
