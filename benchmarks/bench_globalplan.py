@@ -161,6 +161,7 @@ def _extract(name: str, path: Path, render: bool) -> dict:
             "share_of_routes_lengthened": float(np.mean(excess_uturn > 1e-9)),
         },
     }
+    out["load_average_at_end_of_queries"] = list(os.getloadavg())
     if render:
         renderer = GlobalPlanRenderer(graph, 200, 0.5)
         s, g, yaw, route = max(pairs, key=lambda p: p[3].length_m)
