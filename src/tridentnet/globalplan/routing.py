@@ -286,7 +286,7 @@ class Router:
         g = self.graph
 
         def view(a: npt.NDArray) -> memoryview:
-            return memoryview(np.ascontiguousarray(a)).toreadonly()
+            return np.ascontiguousarray(a).data.toreadonly()
 
         self._v_edge_from, self._v_edge_to = view(g.edge_from), view(g.edge_to)
         self._v_edge_len, self._v_edge_twin = view(g.edge_length_m), view(g.edge_twin)
