@@ -47,7 +47,7 @@ def test_export_cli_writes_a_checked_graph_with_a_dynamic_batch(deploy_run, tmp_
     assert [i.name for i in proto.graph.input] == ["semantic", "plan"]
     assert [o.name for o in proto.graph.output] == ["modes_xy_m", "modes_cov_m2", "mode_probs"]
     ops = {n.op_type for n in proto.graph.node}
-    assert "BitShift" not in ops and {"Equal", "AveragePool"} <= ops  # class fractions in plain ops
+    assert "BitShift" not in ops and {"Equal", "ReduceSum"} <= ops  # class fractions in plain ops
     meta = read_export_metadata(out)
     assert meta["checkpoint_sha256"] == file_sha256(deploy_run.run / "checkpoints" / "best.pt")
     assert meta["opset"] == 20 and meta["model_config"]["num_modes"] == 12

@@ -162,3 +162,26 @@ def test_config_validation_messages():
         ModelConfig(semantic_input_px=30)
     with pytest.raises(Exception, match="rho_max"):
         dataclasses.replace(ModelConfig(), rho_max=1.0)
+
+
+@pytest.mark.parametrize("position_mode", ["delta", "absolute"])
+def test_inference_decoder_equals_the_training_decoder(position_mode):
+    """decode_inference regroups decode's ops (hoisted input projection, one stacked matmul per step): the same
+    function of the same parameters, equal within float32 rounding, on weights moved away from their init."""
+    cfg = ModelConfig(num_modes=5, horizon=8, position_mode=position_mode, **TINY)
+    torch.manual_seed(4)
+    model = TridentNet(cfg).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    map_code = torch.randn(3, cfg.map_code_dim)
+    with torch.inference_mode():
+        ref, fast = model.decode(map_code), model.decode_inference(map_code)
+    assert ref[0].abs().max() > 1.0  # the positions move: a real trajectory, not zeros
+    for r, f in zip(ref, fast, strict=True):
+        assert r.shape == f.shape
+        torch.testing.assert_close(f, r, rtol=1e-5, atol=1e-5)
+    batch = random_batch(3, 8, seed=5)
+    with torch.inference_mode():
+        pred, out = model.predict(batch), model(batch)
+    torch.testing.assert_close(pred["modes_xy_m"], out["modes_xy"], rtol=1e-5, atol=1e-5)

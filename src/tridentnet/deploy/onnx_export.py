@@ -15,8 +15,10 @@ B is a dynamic axis. The recognition model (posterior, BiLSTM) is left out: it n
 **Class fractions.** The training model's fast CPU path reads pixel pairs as uint16 and looks them up in a
 65,536-entry table of packed counts, unpacked with integer shifts; ONNX has no uint16 view of a uint8 tensor and
 its ``BitShift`` is unsigned only. The exported graph computes the same fractions in plain ops instead — one
-``Equal`` per class against the uint8 ids, a cast to float and an ``AveragePool`` of ``factor × factor`` blocks —
-so the vehicle feeds raw class ids, exactly as the dataset stores them. Both give exactly k / factor² per block.
+``Equal`` per class against the uint8 ids, a cast to float, and two ``ReduceSum`` (the ``factor`` rows of each
+block, then the ``factor`` columns) — so the vehicle feeds raw class ids, exactly as the dataset stores them.
+Both give exactly k / factor² per block. (onnxruntime's ``AveragePool`` over the one-hot image is 2.5× slower
+than the two sums at batch 1; a ``Gather`` of packed counts per pixel, as in PyTorch, slower still.)
 
 Export runs on the CPU (on CUDA ``GRUCell`` maps to a fused kernel the legacy exporter does not convert); the
 H-step decoder loop is unrolled. The TorchScript exporter is the default (fast), the dynamo exporter a choice
@@ -69,7 +71,12 @@ def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor) -> torch
     """
     onehot = (ids.unsqueeze(1) == fractions.classes.to(ids.dtype)).to(torch.float32)
     f = fractions.factor
-    return nn.functional.avg_pool2d(onehot, f) if f > 1 else onehot
+    if f == 1:
+        return onehot
+    B, C, S, _ = onehot.shape
+    n = S // f
+    rows = onehot.view(B, C * n, f, S).sum(2)  # (B, C·n, S): the f rows of each block (contiguous runs)
+    return rows.view(B, C, n, n, f).sum(4) * (1.0 / (f * f))  # counts are exact, / f² is exact
 
 
 class ExportableTridentNet(nn.Module):
@@ -97,7 +104,7 @@ class ExportableTridentNet(nn.Module):
         elif m.plan_encoder is not None:
             feats.append(m.plan_encoder(plan_or_route_points.float()))
         map_code = m.fusion(torch.cat(feats, dim=-1))
-        mu, sigma, rho = m.decode(map_code)
+        mu, sigma, rho = m.decode_inference(map_code)
         probs = torch.softmax(m.prior_logits(map_code), dim=-1)
         return mu, covariance_from(sigma, rho), probs
 

@@ -165,6 +165,56 @@ class TridentNet(nn.Module):
         rho = cfg.rho_max * torch.tanh(out[..., 4])
         return out[..., :2], sigma, rho
 
+    def decode_inference(self, map_code: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`decode` with fewer, larger ops per step, for inference (``predict`` and the ONNX export).
+
+        The same function of the same parameters, regrouped (equal to :meth:`decode` within float32 rounding,
+        not bit for bit; training keeps :meth:`decode`):
+
+        - the GRU's input is ``[zc, μ_{t−1} / (scale·H)]``; its ``zc`` part does not change over the steps, so
+          ``W_ih[:, :K+D] · zc + b_ih`` is computed once, before the loop;
+        - the ``μ`` part changes by ``o_t[:2] / H`` per step in "delta" mode (``μ_t = μ_{t−1} + scale·o_t[:2]``)
+          and is ``o_t[:2] / H`` in "absolute" mode, a rank-2 update of the input projection;
+        - one matmul of ``h_t`` with the stacked ``[W_hh; W_o]`` (transposed once, contiguous) gives the next
+          step's hidden projection and this step's outputs;
+        - the gates are computed in place; positions are summed once after the loop.
+
+        Args:
+            map_code: (B, D).
+
+        Returns:
+            As :meth:`decode`: mu_xy_m (B, K, H, 2) ego metres, sigma_m (B, K, H, 2) metres, rho (B, K, H).
+        """
+        cfg = self.cfg
+        B, D = map_code.shape
+        K, H = cfg.num_modes, cfg.horizon
+        gru = self.decoder
+        n_h = gru.hidden_size
+        z = self.mode_onehots.to(map_code.dtype).unsqueeze(0).expand(B, K, K)
+        zc = torch.cat([z, map_code.unsqueeze(1).expand(B, K, D)], dim=-1).reshape(B * K, K + D)
+        h = torch.tanh(self.decoder_init(zc))
+        w_mu_t = gru.weight_ih[:, K + D :].t() * (1.0 / H)  # (2, 3·n_h): input weights of μ / (scale·H), / H
+        w_step_t = torch.cat([gru.weight_hh, self.decoder_out.weight]).t().contiguous()  # (n_h, 3·n_h + 5)
+        b_step = torch.cat([gru.bias_hh, self.decoder_out.bias])
+        gi_const = nn.functional.linear(zc, gru.weight_ih[:, : K + D], gru.bias_ih)  # (B·K, 3·n_h)
+        gi = gi_const
+        gh = nn.functional.linear(h, gru.weight_hh, gru.bias_hh)
+        outs = []
+        for _ in range(H):
+            rz = torch.sigmoid(gi[:, : 2 * n_h] + gh[:, : 2 * n_h])
+            n = torch.tanh(torch.addcmul(gi[:, 2 * n_h :], rz[:, :n_h], gh[:, 2 * n_h :]))
+            h = torch.addcmul(n, rz[:, n_h:], h - n)  # (1 − z)·n + z·h
+            step = torch.addmm(b_step, h, w_step_t)
+            gh, o = step[:, : 3 * n_h], step[:, 3 * n_h :]
+            gi = torch.addmm(gi if cfg.position_mode == "delta" else gi_const, o[:, :2], w_mu_t)
+            outs.append(o)
+        out = torch.stack(outs, dim=1).view(B, K, H, 5)
+        scale = cfg.step_scale_m
+        mu = scale * (out[..., :2].cumsum(dim=2) if cfg.position_mode == "delta" else out[..., :2])
+        sigma = nn.functional.softplus(out[..., 2:4]) + cfg.sigma_min_m
+        rho = cfg.rho_max * torch.tanh(out[..., 4])
+        return mu, sigma, rho
+
     # ------------------------------------------------------------------ entry points
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Everything the loss needs.
@@ -194,7 +244,7 @@ class TridentNet(nn.Module):
             [, "posterior_probs" (B, K)].
         """
         map_code = self.encode_map(batch)
-        mu, sigma, rho = self.decode(map_code)
+        mu, sigma, rho = self.decode_inference(map_code)
         probs = torch.softmax(self.prior_logits(map_code), dim=-1)
         cov = covariance_from(sigma, rho)
         best = probs.argmax(dim=-1)

@@ -53,10 +53,13 @@ class ClassFractions(nn.Module):
         f = self.factor
         n = S // f
         if self.packed and ids.device.type == "cpu" and ids.dtype == torch.uint8:
-            pairs = ids.contiguous().view(torch.int16).long() & 0xFFFF  # (B, S, S/2)
-            packed = self.pair_lut[pairs].view(B, n, f, n, f // 2).sum((2, 4), dtype=torch.int32)
-            counts = (packed.unsqueeze(1) >> self.shifts) & ((1 << self.bits) - 1)
-            out = counts.float().mul_(1.0 / (f * f))
+            pairs = ids.contiguous().view(torch.uint16).view(-1).int()  # (B·S·S/2,) int32 indices
+            packed = torch.index_select(self.pair_lut, 0, pairs).view(B, n, f, n * (f // 2))
+            # the f rows of each block first (contiguous runs), then the f/2 pairs of each row
+            packed = packed.sum(2, dtype=torch.int32).view(B, n, n, f // 2).sum(3, dtype=torch.int32)
+            counts = (packed.unsqueeze(-1) >> self.shifts.view(-1)).bitwise_and_((1 << self.bits) - 1)
+            # (B, n, n, C) is already the channels_last order of (B, C, n, n)
+            out = counts.permute(0, 3, 1, 2).float().mul_(1.0 / (f * f))
         else:
             onehot = (ids.unsqueeze(1) == self.classes.to(ids.dtype)).float()
             out = nn.functional.avg_pool2d(onehot, f) if f > 1 else onehot
