@@ -59,12 +59,14 @@ METADATA_KEY = "tridentnet"
 EXPORTERS: tuple[str, ...] = ("torchscript", "dynamo")
 
 
-def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor) -> torch.Tensor:
+def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor, size_px: int | None = None) -> torch.Tensor:
     """The fractions of :class:`ClassFractions` in ops every ONNX runtime has.
 
     Args:
         fractions: the model's module (its class ids and block factor).
         ids: (B, S, S) uint8 class ids.
+        size_px: S as a Python int (the export passes the model's input size, so that the traced graph has static
+            shapes and no shape arithmetic); None reads it from ``ids``.
 
     Returns:
         (B, C, S/f, S/f) float32: the share of each class in each f × f block.
@@ -73,10 +75,11 @@ def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor) -> torch
     f = fractions.factor
     if f == 1:
         return onehot
-    B, C, S, _ = onehot.shape
+    C, S = fractions.channels, size_px if size_px is not None else ids.shape[-1]
     n = S // f
-    rows = onehot.view(B, C * n, f, S).sum(2)  # (B, C·n, S): the f rows of each block (contiguous runs)
-    return rows.view(B, C, n, n, f).sum(4) * (1.0 / (f * f))  # counts are exact, / f² is exact
+    # -1 for the batch: static shapes, so the graph has no shape arithmetic
+    rows = onehot.view(-1, C * n, f, S).sum(2)  # (B, C·n, S): the f rows of each block (contiguous runs)
+    return rows.view(-1, C, n, n, f).sum(4) * (1.0 / (f * f))  # counts are exact, / f² is exact
 
 
 class ExportableTridentNet(nn.Module):
@@ -98,9 +101,11 @@ class ExportableTridentNet(nn.Module):
 
     def forward(self, semantic: torch.Tensor, plan_or_route_points: torch.Tensor | None = None):
         m = self.model
-        feats = [m.semantic_encoder(class_fractions_plain(m.semantic_fractions, semantic))]
+        feats = [m.semantic_encoder(class_fractions_plain(m.semantic_fractions, semantic, self.cfg.semantic_size_px))]
         if m.plan_fractions is not None:
-            feats.append(m.plan_encoder(class_fractions_plain(m.plan_fractions, plan_or_route_points)))
+            feats.append(
+                m.plan_encoder(class_fractions_plain(m.plan_fractions, plan_or_route_points, self.cfg.plan_size_px))
+            )
         elif m.plan_encoder is not None:
             feats.append(m.plan_encoder(plan_or_route_points.float()))
         map_code = m.fusion(torch.cat(feats, dim=-1))

@@ -171,8 +171,9 @@ class TridentNet(nn.Module):
         The same function of the same parameters, regrouped (equal to :meth:`decode` within float32 rounding,
         not bit for bit; training keeps :meth:`decode`):
 
-        - the GRU's input is ``[zc, μ_{t−1} / (scale·H)]``; its ``zc`` part does not change over the steps, so
-          ``W_ih[:, :K+D] · zc + b_ih`` is computed once, before the loop;
+        - the GRU's input is ``[z, h_m, μ_{t−1} / (scale·H)]``; its ``[z, h_m]`` part does not change over the
+          steps, so ``W_ih[:, :K+D] · [z, h_m] + b_ih`` is computed once, before the loop, and (as for the initial
+          state) as the map code's projection plus the column of W that the one-hot z picks;
         - the ``μ`` part changes by ``o_t[:2] / H`` per step in "delta" mode (``μ_t = μ_{t−1} + scale·o_t[:2]``)
           and is ``o_t[:2] / H`` in "absolute" mode, a rank-2 update of the input projection;
         - one matmul of ``h_t`` with the stacked ``[W_hh; W_o]`` (transposed once, contiguous) gives the next
@@ -186,17 +187,21 @@ class TridentNet(nn.Module):
             As :meth:`decode`: mu_xy_m (B, K, H, 2) ego metres, sigma_m (B, K, H, 2) metres, rho (B, K, H).
         """
         cfg = self.cfg
-        B, D = map_code.shape
-        K, H = cfg.num_modes, cfg.horizon
+        K, H, D = cfg.num_modes, cfg.horizon, cfg.map_code_dim
         gru = self.decoder
         n_h = gru.hidden_size
-        z = self.mode_onehots.to(map_code.dtype).unsqueeze(0).expand(B, K, K)
-        zc = torch.cat([z, map_code.unsqueeze(1).expand(B, K, D)], dim=-1).reshape(B * K, K + D)
-        h = torch.tanh(self.decoder_init(zc))
+
+        def per_mode(weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+            """``weight · [z_k, h_m] + bias`` for every sample and mode, (B·K, out): the one-hot z_k picks
+            column k, so it is the map code's projection plus one column per mode (no [z, h_m] rows built)."""
+            from_map = nn.functional.linear(map_code, weight[:, K:], bias)  # (B, out)
+            return (from_map.unsqueeze(1) + weight[:, :K].t().unsqueeze(0)).reshape(-1, weight.shape[0])
+
+        h = torch.tanh(per_mode(self.decoder_init.weight, self.decoder_init.bias))  # (B·K, n_h)
         w_mu_t = gru.weight_ih[:, K + D :].t() * (1.0 / H)  # (2, 3·n_h): input weights of μ / (scale·H), / H
         w_step_t = torch.cat([gru.weight_hh, self.decoder_out.weight]).t().contiguous()  # (n_h, 3·n_h + 5)
         b_step = torch.cat([gru.bias_hh, self.decoder_out.bias])
-        gi_const = nn.functional.linear(zc, gru.weight_ih[:, : K + D], gru.bias_ih)  # (B·K, 3·n_h)
+        gi_const = per_mode(gru.weight_ih[:, : K + D], gru.bias_ih)  # (B·K, 3·n_h)
         gi = gi_const
         gh = nn.functional.linear(h, gru.weight_hh, gru.bias_hh)
         outs = []
@@ -208,7 +213,7 @@ class TridentNet(nn.Module):
             gh, o = step[:, : 3 * n_h], step[:, 3 * n_h :]
             gi = torch.addmm(gi if cfg.position_mode == "delta" else gi_const, o[:, :2], w_mu_t)
             outs.append(o)
-        out = torch.stack(outs, dim=1).view(B, K, H, 5)
+        out = torch.stack(outs, dim=1).view(-1, K, H, 5)  # (B, K, H, 5); -1 keeps shape ops out of an export
         scale = cfg.step_scale_m
         mu = scale * (out[..., :2].cumsum(dim=2) if cfg.position_mode == "delta" else out[..., :2])
         sigma = nn.functional.softplus(out[..., 2:4]) + cfg.sigma_min_m
