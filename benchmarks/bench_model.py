@@ -202,16 +202,17 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     batch = make_batch(BATCH, H)
     fwd_flops = forward_flops(model, batch) / BATCH
     train_flops = 3 * fwd_flops  # backward ≈ 2 × forward
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, foreach=True)  # as the training loop
+    opt_base = torch.optim.AdamW(model.parameters(), lr=1e-3)  # the per-parameter loop: the baseline
 
-    def step():
+    def step(optimizer=opt):
         out = model(batch)
         loss, _ = tridentnet_loss(out, batch["waypoints"], cfg.loss, cfg.loss.kl_weight)
-        opt.zero_grad(set_to_none=True)
+        optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        opt.step()
+        optimizer.step()
 
-    def with_baseline_fractions(fn):  # the same step with the fractions as computed before (bit-identical)
+    def with_baseline_fractions(fn):  # the step as before: the old fractions (bit-identical), per-parameter AdamW
         def run() -> None:
             mods = [m for m in (model.semantic_fractions, model.plan_fractions) if m is not None and m.packed]
             for m in mods:
@@ -228,7 +229,7 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     rounds: dict[str, list[np.ndarray]] = {"new": [], "baseline": []}
     for _ in range(2):  # interleaved, so that both see the same load
         rounds["new"].append(time_calls(step, train_steps, warmup=2))
-        rounds["baseline"].append(time_calls(with_baseline_fractions(step), train_steps, warmup=2))
+        rounds["baseline"].append(time_calls(with_baseline_fractions(lambda: step(opt_base)), train_steps, warmup=2))
     step_ms = np.concatenate(rounds["new"])
     base_ms = np.concatenate(rounds["baseline"])
     sps = BATCH / (np.median(step_ms) / 1e3)
@@ -255,7 +256,7 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         "train_mflop_per_sample": round(train_flops / 1e6, 1),
         "train_samples_per_s": round(float(sps), 1),
         "train_step_ms": summary_ms(step_ms) | {"best_ms": float(step_ms.min())},
-        "train_step_ms_baseline_fractions_same_run": summary_ms(base_ms) | {"best_ms": float(base_ms.min())},
+        "train_step_ms_baseline_same_run": summary_ms(base_ms) | {"best_ms": float(base_ms.min())},
         "train_compute_bound_samples_per_s": round(bound_sps, 1),
         "train_fraction_of_bound": round(float(sps / bound_sps), 3),
         "train_fraction_of_bound_best_step": round(float(best_sps / bound_sps), 3),

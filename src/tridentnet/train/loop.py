@@ -457,7 +457,11 @@ def train_run(
     model: nn.Module = TridentNet(cfg.model).to(  # type: ignore[call-overload]
         ctx.device, memory_format=torch.channels_last
     )
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
+    # foreach: the multi-tensor AdamW, bit-identical to the per-parameter loop torch uses on the CPU by default and
+    # ~5× faster per step there (benchmarks/bench_model.py)
+    optimizer = torch.optim.AdamW(
+        model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay, foreach=True
+    )
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, total_steps, cfg.train))
     use_scaler = cfg.train.amp and ctx.device.type == "cuda" and not torch.cuda.is_bf16_supported()
     scaler = torch.amp.GradScaler("cuda") if use_scaler else None
