@@ -178,7 +178,7 @@ class TridentNet(nn.Module):
           and is ``o_t[:2] / H`` in "absolute" mode, a rank-2 update of the input projection;
         - one matmul of ``h_t`` with the stacked ``[W_hh; W_o]`` (transposed once, contiguous) gives the next
           step's hidden projection and this step's outputs;
-        - the gates are computed in place; positions are summed once after the loop.
+        - the gates use ``addcmul`` (two ops fewer per step); positions are summed once after the loop.
 
         Args:
             map_code: (B, D).

@@ -17,8 +17,9 @@ class ClassFractions(nn.Module):
     """Class ids (B, S, S) uint8 → class fractions (B, C, S/f, S/f) float32, channels_last memory format.
 
     For an even ``factor`` the image is read as uint16 pairs of pixels; a 65,536-entry table maps each pair
-    to its per-class counts packed in the bits of an int32, the packed counts of a ``factor × factor`` block
-    are summed in one reduction, then unpacked. That is ~6× faster than comparing against every class on a
+    to its per-class counts packed in the bits of an int32 (``index_select`` with int32 indices), the packed
+    counts of a ``factor × factor`` block are summed (its rows, then the pairs of each row), then unpacked
+    straight into channels_last order. That is ~6× faster than comparing against every class on a
     2-core CPU. Other factors (and ``factor == 1``) compare against each class.
 
     Args:
@@ -26,6 +27,9 @@ class ClassFractions(nn.Module):
         factor: block side in pixels.
         drop_background: leave out class 0 (its fraction is implied).
     """
+
+    pair_lut: torch.Tensor  # (65536,) int32 packed counts per uint16 pixel pair (buffer, packed mode only)
+    shifts: torch.Tensor  # (1, C, 1, 1) int32 bit offsets of the classes (buffer, packed mode only)
 
     def __init__(self, num_classes: int, factor: int, drop_background: bool) -> None:
         super().__init__()
