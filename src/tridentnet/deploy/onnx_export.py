@@ -15,8 +15,10 @@ B is a dynamic axis. The recognition model (posterior, BiLSTM) is left out: it n
 **Class fractions.** The training model's fast CPU path reads pixel pairs as uint16 and looks them up in a
 65,536-entry table of packed counts, unpacked with integer shifts; ONNX has no uint16 view of a uint8 tensor and
 its ``BitShift`` is unsigned only. The exported graph computes the same fractions in plain ops instead — one
-``Equal`` per class against the uint8 ids, a cast to float and an ``AveragePool`` of ``factor × factor`` blocks —
-so the vehicle feeds raw class ids, exactly as the dataset stores them. Both give exactly k / factor² per block.
+``Equal`` per class against the uint8 ids, a cast to float, and two ``ReduceSum`` (the ``factor`` rows of each
+block, then the ``factor`` columns) — so the vehicle feeds raw class ids, exactly as the dataset stores them.
+Both give exactly k / factor² per block. (onnxruntime's ``AveragePool`` over the one-hot image is 2.5× slower
+than the two sums at batch 1; a ``Gather`` of packed counts per pixel, as in PyTorch, slower still.)
 
 Export runs on the CPU (on CUDA ``GRUCell`` maps to a fused kernel the legacy exporter does not convert); the
 H-step decoder loop is unrolled. The TorchScript exporter is the default (fast), the dynamo exporter a choice
@@ -57,19 +59,27 @@ METADATA_KEY = "tridentnet"
 EXPORTERS: tuple[str, ...] = ("torchscript", "dynamo")
 
 
-def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor) -> torch.Tensor:
+def class_fractions_plain(fractions: ClassFractions, ids: torch.Tensor, size_px: int | None = None) -> torch.Tensor:
     """The fractions of :class:`ClassFractions` in ops every ONNX runtime has.
 
     Args:
         fractions: the model's module (its class ids and block factor).
         ids: (B, S, S) uint8 class ids.
+        size_px: S as a Python int (the export passes the model's input size, so that the traced graph has static
+            shapes and no shape arithmetic); None reads it from ``ids``.
 
     Returns:
         (B, C, S/f, S/f) float32: the share of each class in each f × f block.
     """
     onehot = (ids.unsqueeze(1) == fractions.classes.to(ids.dtype)).to(torch.float32)
     f = fractions.factor
-    return nn.functional.avg_pool2d(onehot, f) if f > 1 else onehot
+    if f == 1:
+        return onehot
+    C, S = fractions.channels, size_px if size_px is not None else ids.shape[-1]
+    n = S // f
+    # -1 for the batch: static shapes, so the graph has no shape arithmetic
+    rows = onehot.view(-1, C * n, f, S).sum(2)  # (B, C·n, S): the f rows of each block (contiguous runs)
+    return rows.view(-1, C, n, n, f).sum(4) * (1.0 / (f * f))  # counts are exact, / f² is exact
 
 
 class ExportableTridentNet(nn.Module):
@@ -91,13 +101,15 @@ class ExportableTridentNet(nn.Module):
 
     def forward(self, semantic: torch.Tensor, plan_or_route_points: torch.Tensor | None = None):
         m = self.model
-        feats = [m.semantic_encoder(class_fractions_plain(m.semantic_fractions, semantic))]
+        feats = [m.semantic_encoder(class_fractions_plain(m.semantic_fractions, semantic, self.cfg.semantic_size_px))]
         if m.plan_fractions is not None:
-            feats.append(m.plan_encoder(class_fractions_plain(m.plan_fractions, plan_or_route_points)))
+            feats.append(
+                m.plan_encoder(class_fractions_plain(m.plan_fractions, plan_or_route_points, self.cfg.plan_size_px))
+            )
         elif m.plan_encoder is not None:
             feats.append(m.plan_encoder(plan_or_route_points.float()))
         map_code = m.fusion(torch.cat(feats, dim=-1))
-        mu, sigma, rho = m.decode(map_code)
+        mu, sigma, rho = m.decode_inference(map_code)
         probs = torch.softmax(m.prior_logits(map_code), dim=-1)
         return mu, covariance_from(sigma, rho), probs
 

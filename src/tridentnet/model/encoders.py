@@ -17,8 +17,9 @@ class ClassFractions(nn.Module):
     """Class ids (B, S, S) uint8 → class fractions (B, C, S/f, S/f) float32, channels_last memory format.
 
     For an even ``factor`` the image is read as uint16 pairs of pixels; a 65,536-entry table maps each pair
-    to its per-class counts packed in the bits of an int32, the packed counts of a ``factor × factor`` block
-    are summed in one reduction, then unpacked. That is ~6× faster than comparing against every class on a
+    to its per-class counts packed in the bits of an int32 (``index_select`` with int32 indices), the packed
+    counts of a ``factor × factor`` block are summed (its rows, then the pairs of each row), then unpacked
+    straight into channels_last order. That is ~6× faster than comparing against every class on a
     2-core CPU. Other factors (and ``factor == 1``) compare against each class.
 
     Args:
@@ -26,6 +27,9 @@ class ClassFractions(nn.Module):
         factor: block side in pixels.
         drop_background: leave out class 0 (its fraction is implied).
     """
+
+    pair_lut: torch.Tensor  # (65536,) int32 packed counts per uint16 pixel pair (buffer, packed mode only)
+    shifts: torch.Tensor  # (1, C, 1, 1) int32 bit offsets of the classes (buffer, packed mode only)
 
     def __init__(self, num_classes: int, factor: int, drop_background: bool) -> None:
         super().__init__()
@@ -53,10 +57,13 @@ class ClassFractions(nn.Module):
         f = self.factor
         n = S // f
         if self.packed and ids.device.type == "cpu" and ids.dtype == torch.uint8:
-            pairs = ids.contiguous().view(torch.int16).long() & 0xFFFF  # (B, S, S/2)
-            packed = self.pair_lut[pairs].view(B, n, f, n, f // 2).sum((2, 4), dtype=torch.int32)
-            counts = (packed.unsqueeze(1) >> self.shifts) & ((1 << self.bits) - 1)
-            out = counts.float().mul_(1.0 / (f * f))
+            pairs = ids.contiguous().view(torch.uint16).view(-1).int()  # (B·S·S/2,) int32 indices
+            packed = torch.index_select(self.pair_lut, 0, pairs).view(B, n, f, n * (f // 2))
+            # the f rows of each block first (contiguous runs), then the f/2 pairs of each row
+            packed = packed.sum(2, dtype=torch.int32).view(B, n, n, f // 2).sum(3, dtype=torch.int32)
+            counts = (packed.unsqueeze(-1) >> self.shifts.view(-1)).bitwise_and_((1 << self.bits) - 1)
+            # (B, n, n, C) is already the channels_last order of (B, C, n, n)
+            out = counts.permute(0, 3, 1, 2).float().mul_(1.0 / (f * f))
         else:
             onehot = (ids.unsqueeze(1) == self.classes.to(ids.dtype)).float()
             out = nn.functional.avg_pool2d(onehot, f) if f > 1 else onehot
