@@ -40,6 +40,26 @@ def test_samples_approaching_the_t_junction_and_their_taken_exit():
     assert len(ex.find_junction_samples(j, away, np.array([[1.7, -20.0]])).index) == 0
 
 
+def test_only_samples_whose_exit_decision_is_open_and_observable_approach():
+    j = [_t_junction()]
+    east = _approach_sample((15.0, -1.7))
+    north = np.array([[1.7, -20.0]])
+    # heading north (yaw 90°) on the approach, 20 m out: approaching; 8° off still is, 12° off is already turning
+    for yaw_deg, n in ((90.0, 1), (98.0, 1), (78.0, 0), (102.0, 0)):
+        assert len(ex.find_junction_samples(j, east, north, np.deg2rad([yaw_deg])).index) == n, yaw_deg
+    # inside the junction area (7.5 m from the node, < 8 m): the turn is under way, not approaching
+    near = np.vstack([np.column_stack([np.full(3, 1.7), np.linspace(-6, -3, 3)]), np.linspace([0, 0], [21, -1.7], 8)])
+    assert len(ex.find_junction_samples(j, near[None], np.array([[1.7, -7.3]])).index) == 0
+    assert len(ex.find_junction_samples(j, near[None], np.array([[1.7, -8.3]])).index) == 1
+    # the ground truth ends 2 m along the east exit (10 m past the node, < 8 + 4 m): the decision is not
+    # observable within the horizon; 4 m along (12 m past the node) it is
+    assert len(ex.find_junction_samples(j, _approach_sample((10.0, -1.7)), north).index) == 0
+    js = ex.find_junction_samples(j, _approach_sample((12.0, -1.7)), north)
+    assert js.index.tolist() == [0] and js.taken.tolist() == [1]
+    # a custom margin of 0 takes the exit from its start on
+    assert len(ex.find_junction_samples(j, _approach_sample((10.0, -1.7)), north, decision_margin_m=0.0).index) == 1
+
+
 def test_coverage_routed_rate_entropy_and_calibration_closed_form():
     j = [_t_junction()]
     js = ex.find_junction_samples(j, _approach_sample((15.0, -1.7)), np.array([[1.7, -20.0]]))
@@ -52,6 +72,7 @@ def test_coverage_routed_rate_entropy_and_calibration_closed_form():
     probs = np.array([[0.5, 0.3, 0.2]])
     m = ex.exit_metrics(js, exits, probs)
     assert m["exit_coverage"] == 1.0 and m["routed_exit_rate"] == 0.0  # the most likely mode goes west
+    assert m["no_exit_share"] == pytest.approx(0.2)  # the straight-on mode's mass, reported on its own
     q = np.array([0.5, 0.3]) / 0.8
     assert m["exit_entropy_nats"] == pytest.approx(float(-(q * np.log(q)).sum()))
     cal = ex.calibration(js, exits, probs, [{0: 0.5, 1: 0.5}])

@@ -93,9 +93,10 @@ def evaluate_exits(
 
     Returns:
         (the metrics, merged into ``metrics.json["multimodality"]``: ``exit_coverage`` (route hidden),
-        ``routed_exit_rate`` (route shown), ``exit_entropy_route_shown_nats`` / ``_hidden_nats``, the same metrics
+        ``routed_exit_rate`` (route shown), ``exit_entropy_route_shown_nats`` / ``_hidden_nats``, ``no_exit_share_route_shown`` / ``_hidden`` (the
+        mean probability of the modes that take no exit), the same metrics
         in the other condition under ``exits_route_shown`` / ``exits_route_hidden``, ``exit_calibration_error``,
-        ``exit_ece``, ``exit_reliability``, per-junction mean exit probabilities, and ``route_hidden``: minADE_K
+        ``exit_ece``, ``exit_reliability``, per-junction mean exit probabilities (and no-exit shares), and ``route_hidden``: minADE_K
         and the other mixture metrics of the junction samples with the route hidden, and with ``input_spec``
         the road compliance of their modes with p ≥ 0.05 (``mode_compliance``: mean share of waypoints on drivable
         classes; ``modes_fully_compliant``: share of those modes with every waypoint on them);
@@ -105,7 +106,7 @@ def evaluate_exits(
     pose = np.asarray(split.frames("pose_xy_m"))[indices]
     yaw = np.asarray(split.frames("pose_yaw_rad"))[indices]
     gt_w = ex.world_from_ego(arrays["gt_xy_m"], pose, yaw)
-    js = ex.find_junction_samples(junctions, gt_w, pose)
+    js = ex.find_junction_samples(junctions, gt_w, pose, yaw)
     if len(js.index) == 0:
         return {"n_junction_samples": 0}, {}
     sel = js.index
@@ -128,6 +129,8 @@ def evaluate_exits(
         per_junction[f"node_{J.node}"] = {
             "xy_m": [round(float(v), 2) for v in J.xy_m],
             "n_samples": int(m.sum()),
+            "p_no_exit_route_hidden": float(1.0 - p_hidden[m].sum(axis=1).mean()),
+            "p_no_exit_route_shown": float(1.0 - p_shown[m].sum(axis=1).mean()),
             "exits": {
                 J.labels[e]: {
                     "taken_share": float(np.mean(js.taken[m] == e)),
@@ -143,6 +146,8 @@ def evaluate_exits(
         "routed_exit_rate": m_shown["routed_exit_rate"],
         "exit_entropy_route_shown_nats": m_shown["exit_entropy_nats"],
         "exit_entropy_route_hidden_nats": m_hidden["exit_entropy_nats"],
+        "no_exit_share_route_shown": m_shown["no_exit_share"],
+        "no_exit_share_route_hidden": m_hidden["no_exit_share"],
         "exit_calibration_error": cal["exit_calibration_error"],
         "exit_ece": cal["exit_ece"],
         "n_junction_samples": int(len(sel)),

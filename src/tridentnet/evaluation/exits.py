@@ -2,23 +2,37 @@
 it (pure numpy, no torch).
 
 **Junctions and legal exits** come from the world's road graph (``roads.osm``, :class:`~tridentnet.globalplan.
-RoadGraph`): a junction is a node with at least three distinct neighbours. A sample *approaches* a junction when
-its ground-truth future passes within ``pass_radius_m`` (6 m) of the node, the vehicle is at least
-``min_approach_m`` (3 m) before it, and the ground truth's last point lies within ``exit_radius_m`` (2 m) of the
-centre line of one of the node's legal exits: the outgoing edges of the graph (one-ways respected) except the one
-leading back toward the vehicle (no U-turns), each taken from ``exit_clearance_m`` (8 m) past the node on, so
-that the junction area itself belongs to no exit. An exit's centre line is that of its right-hand lane: the
-graph edge's line moved ``lane_offset_m`` (1.75 m, half a 3.5 m lane, the route-following baseline's offset) to
-the right of its direction of travel; 0 scores against the road's centre line itself. That exit is the sample's
-*taken* exit (the drive follows its route, so with the route shown it is the routed exit).
+RoadGraph`): a junction is a node with at least three distinct neighbours. Its legal exits are the outgoing edges
+of the graph (one-ways respected) except the one leading back toward the vehicle (no U-turns), each taken from
+``exit_clearance_m`` (8 m) past the node on, so that the junction area, the disk of that radius around the node,
+belongs to no exit. An exit's centre line is that of its right-hand lane: the graph edge's line moved
+``lane_offset_m`` (1.75 m, half a 3.5 m lane, the route-following baseline's offset) to the right of its direction
+of travel; 0 scores against the road's centre line itself.
+
+A sample *approaches* a junction when its exit decision is still open and observable within the horizon:
+
+- the ground-truth future passes within ``pass_radius_m`` (6 m) of the node;
+- the vehicle is outside the junction area (at least ``min_approach_m``, 8 m, from the node) and has not begun
+  to turn: its heading lies within ``max_heading_deg`` (10°) of the approach road's direction of travel at its
+  position (a vehicle already in the turn shows its exit by its pose);
+- the ground truth's last point lies within ``exit_radius_m`` (2 m) of the centre line of one of the legal exits
+  and at least ``decision_margin_m`` (4 m) along it past its start (``exit_clearance_m`` + 4 m = 12 m past the
+  node), so that a mode that takes the same exit a few metres shorter still ends on it, and a horizon that ends
+  in the junction area or at its edge (where no exit is told apart) does not count.
+
+That exit is the sample's *taken* exit (the drive follows its route, so with the route shown it is the routed
+exit).
 
 A mode *takes* exit e when its last point lies within ``exit_radius_m`` of e's centre line (the nearest exit if
 several; none otherwise). Per sample, the predicted probability of exit e is the summed p(z|m) of the modes that
-take it (the mass of modes that take no exit counts for none: a mode between two exits is an error).
+take it; the mass of the modes that take no exit (between two exits, off the road, or short of the exits) is
+the sample's *no-exit* share, 1 − Σ_e p(e), reported on its own (``no_exit_share``) and counted as an error by
+the calibration error (every exit's probability is short by it), never renormalised away.
 
 - ``exit_coverage``: share of the legal exits that at least one mode with p ≥ ``min_prob`` (0.05) takes (mean
   over samples; computed with the route hidden).
 - ``routed_exit_rate``: share of samples whose most likely mode takes the taken exit (route shown).
+- ``no_exit_share``: mean over samples of the probability of the modes that take no exit.
 - ``exit_entropy_nats``: entropy of the predicted exit distribution renormalised over the exits (0 when no
   mode takes an exit).
 - ``exit_calibration_error`` (worlds that record true split rates, e.g. the fork world): mean over samples
@@ -37,9 +51,14 @@ from scipy.spatial import cKDTree
 from tridentnet.errors import TridentnetError
 
 PASS_RADIUS_M = 6.0
-MIN_APPROACH_M = 3.0
 EXIT_RADIUS_M = 2.0
 EXIT_CLEARANCE_M = 8.0
+#: the vehicle is at least this far from the node (outside the junction area, the disk of the exit clearance).
+MIN_APPROACH_M = EXIT_CLEARANCE_M
+#: the vehicle's heading lies within this angle of the approach road's direction of travel (not yet turning).
+MAX_HEADING_DEG = 10.0
+#: the ground truth ends at least this far along its exit's centre line past the line's start (metres).
+DECISION_MARGIN_M = 4.0
 #: exits are scored against their right-hand lane: the graph's line moved this far right (metres).
 LANE_OFFSET_M = 1.75
 #: exits whose first direction lies within this angle of the direction back to the vehicle are the way it came.
@@ -55,6 +74,8 @@ class Junction:
         exits: per outgoing edge, its centre line (M, 2) local metres beyond ``exit_clearance_m``.
         directions: (n_out, 2) unit vectors of each outgoing edge's first few metres.
         labels: a name per outgoing edge (graph edge index, or a world's road name once matched).
+        lines: per outgoing edge, the graph's full line (M, 2) local metres from the node (the approach road's
+            direction at the vehicle is read from it; empty: the edge's first direction is used).
     """
 
     node: int
@@ -62,6 +83,7 @@ class Junction:
     exits: list[np.ndarray]
     directions: np.ndarray
     labels: list[str] = field(default_factory=list)
+    lines: list[np.ndarray] = field(default_factory=list)
 
 
 def _cut_from(p: np.ndarray, from_m: float) -> np.ndarray:
@@ -108,7 +130,8 @@ def junctions_of(
         lines = [graph.edge_points_xy_m(int(e)) for e in edges]
         exits = [offset_right(_cut_from(p, exit_clearance_m), lane_offset_m) for p in lines]
         dirs = np.array([_direction(p) for p in lines])
-        out.append(Junction(node, graph.node_xy_m[node].copy(), exits, dirs, [str(int(e)) for e in edges]))
+        labels = [str(int(e)) for e in edges]
+        out.append(Junction(node, graph.node_xy_m[node].copy(), exits, dirs, labels, [p.copy() for p in lines]))
     return out
 
 
@@ -139,45 +162,77 @@ class JunctionSamples:
     taken: np.ndarray
 
 
-def _exit_of(point: np.ndarray, junction: Junction, legal: list[int], radius_m: float) -> int:
-    """The legal exit whose centre line is nearest to ``point`` within ``radius_m``, else −1."""
-    best, best_d = -1, radius_m
+def _exit_of(point: np.ndarray, junction: Junction, legal: list[int], radius_m: float, margin_m: float = 0.0) -> int:
+    """The legal exit whose centre line is nearest to ``point`` within ``radius_m``, else −1; with ``margin_m`` > 0
+    the point must also lie at least that far along the line past its start (its nearest line point; the lines
+    are sampled every metre), else −1."""
+    best, best_d, best_at = -1, radius_m, 0
     for e in legal:
         line = junction.exits[e]
         if len(line) == 0:
             continue
-        d = float(np.min(np.hypot(*(line - point).T)))
-        if d <= best_d:
-            best, best_d = e, d
+        d_all = np.hypot(*(line - point).T)
+        i = int(np.argmin(d_all))
+        if float(d_all[i]) <= best_d:
+            best, best_d, best_at = e, float(d_all[i]), i
+    if best >= 0 and margin_m > 0 and best_at < margin_m:
+        return -1
     return best
+
+
+def _approach_direction(junction: Junction, approach: int, xy_m: np.ndarray) -> np.ndarray:
+    """Unit direction of travel toward the node (2,) on the approach edge ``approach`` at the point nearest
+    ``xy_m`` (the reverse of the outgoing edge's tangent there)."""
+    line = junction.lines[approach] if junction.lines else np.zeros((0, 2))
+    if len(line) < 2:
+        return -junction.directions[approach]
+    i = int(np.argmin(np.hypot(*(line - xy_m).T)))
+    a, b = line[max(i - 1, 0)], line[min(i + 1, len(line) - 1)]
+    t = b - a
+    return -t / max(float(np.hypot(*t)), 1e-9)
 
 
 def find_junction_samples(
     junctions: list[Junction],
     gt_world_xy: np.ndarray,
     pose_xy_m: np.ndarray,
+    yaw_rad: np.ndarray | None = None,
     pass_radius_m: float = PASS_RADIUS_M,
     min_approach_m: float = MIN_APPROACH_M,
     exit_radius_m: float = EXIT_RADIUS_M,
+    max_heading_deg: float = MAX_HEADING_DEG,
+    decision_margin_m: float = DECISION_MARGIN_M,
 ) -> JunctionSamples:
-    """The samples whose ground truth (N, H, 2) local metres goes through a junction to one of its legal exits.
+    """The samples that approach a junction (module doc): the exit decision still open at the vehicle and taken
+    by the ground truth (N, H, 2) local metres within the horizon.
 
     Args:
         junctions: from :func:`junctions_of`.
         gt_world_xy: (N, H, 2) ground truth in local metres.
         pose_xy_m: (N, 2) the vehicle's position, local metres.
+        yaw_rad: (N,) the vehicle's heading (local frame, radians); None: the direction from the vehicle to its
+            ground truth's first point.
         pass_radius_m: the ground truth passes this close to the node.
         min_approach_m: the vehicle is at least this far from the node.
         exit_radius_m: the ground truth's last point is this close to an exit's centre line.
+        max_heading_deg: the vehicle's heading lies within this angle of the approach road's direction.
+        decision_margin_m: the ground truth's last point lies at least this far along the exit's line.
     """
     idx, jun, legal_all, taken = [], [], [], []
     if not junctions:
         return JunctionSamples(np.zeros(0, np.int64), np.zeros(0, np.int64), [], np.zeros(0, np.int64))
     tree = cKDTree(np.array([j.xy_m for j in junctions]))
+    cos_back = np.cos(np.deg2rad(BACK_ANGLE_DEG))
+    cos_heading = np.cos(np.deg2rad(max_heading_deg))
     for i in range(len(gt_world_xy)):
         path = np.vstack([pose_xy_m[i][None], gt_world_xy[i]])
         hits = tree.query_ball_point(path, pass_radius_m)
         cands = sorted({j for h in hits for j in h})
+        if yaw_rad is not None:
+            heading = np.array([np.cos(yaw_rad[i]), np.sin(yaw_rad[i])])
+        else:
+            h = gt_world_xy[i, 0] - pose_xy_m[i]
+            heading = h / max(float(np.hypot(*h)), 1e-9)
         for j in cands:
             J = junctions[j]
             back = J.xy_m - pose_xy_m[i]
@@ -188,10 +243,13 @@ def find_junction_samples(
                 continue  # behind the vehicle
             to_vehicle = -back / dist
             cosang = J.directions @ to_vehicle
-            legal = [e for e in range(len(J.exits)) if cosang[e] < np.cos(np.deg2rad(BACK_ANGLE_DEG))]
+            legal = [e for e in range(len(J.exits)) if cosang[e] < cos_back]
             if len(legal) < 2:
                 continue
-            e = _exit_of(gt_world_xy[i, -1], J, legal, exit_radius_m)
+            approach = int(np.argmax(cosang))
+            if float(heading @ _approach_direction(J, approach, pose_xy_m[i])) < cos_heading:
+                continue  # already turning (or not on the approach road)
+            e = _exit_of(gt_world_xy[i, -1], J, legal, exit_radius_m, decision_margin_m)
             if e < 0:
                 continue
             idx.append(i)
@@ -233,7 +291,8 @@ def exit_probabilities(exits: np.ndarray, mode_probs: np.ndarray, n_exits: int) 
 def exit_metrics(
     js: JunctionSamples, exits: np.ndarray, mode_probs: np.ndarray, min_prob: float = 0.05
 ) -> dict[str, float]:
-    """``exit_coverage``, ``routed_exit_rate`` and ``exit_entropy_nats`` (means over the junction samples).
+    """``exit_coverage``, ``routed_exit_rate``, ``no_exit_share`` and ``exit_entropy_nats`` (means over the
+    junction samples).
 
     Args:
         js: the junction samples.
@@ -258,6 +317,7 @@ def exit_metrics(
     return {
         "exit_coverage": float(coverage.mean()),
         "routed_exit_rate": float(np.mean(top == js.taken)),
+        "no_exit_share": float(np.mean(1.0 - probs.sum(axis=1))),
         "exit_entropy_nats": float(entropy.mean()),
         "n_junction_samples": int(n),
     }

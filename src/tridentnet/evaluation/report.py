@@ -168,13 +168,16 @@ def exits_markdown(mm: Mapping) -> str:
     lines = [
         f"Junction exits ({mm['n_junction_samples']} samples approaching a junction with ≥ 2 legal exits):",
         "",
-        "| route | exit coverage (p ≥ 0.05) | most likely mode takes the driven exit | exit entropy (nats) |",
-        "|---|---:|---:|---:|",
-        f"| shown | {shown['exit_coverage']:.3f} | {shown['routed_exit_rate']:.3f} | "
-        f"{shown['exit_entropy_nats']:.3f} |",
-        f"| hidden | {hidden['exit_coverage']:.3f} | {hidden['routed_exit_rate']:.3f} | "
-        f"{hidden['exit_entropy_nats']:.3f} |",
+        "| route | exit coverage (p ≥ 0.05) | most likely mode takes the driven exit | exit entropy (nats) "
+        "| p of modes taking no exit |",
+        "|---|---:|---:|---:|---:|",
     ]
+    for name, m in (("shown", shown), ("hidden", hidden)):
+        no_exit = f"{m['no_exit_share']:.3f}" if "no_exit_share" in m else "–"
+        lines.append(
+            f"| {name} | {m['exit_coverage']:.3f} | {m['routed_exit_rate']:.3f} | {m['exit_entropy_nats']:.3f} "
+            f"| {no_exit} |"
+        )
     rh = mm.get("route_hidden") or {}
     if "mode_compliance" in rh:
         lines.append(
