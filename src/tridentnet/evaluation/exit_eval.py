@@ -93,13 +93,14 @@ def evaluate_exits(
 
     Returns:
         (the metrics, merged into ``metrics.json["multimodality"]``: ``exit_coverage`` (route hidden),
-        ``routed_exit_rate`` (route shown), ``exit_entropy_route_shown_nats`` / ``_hidden_nats``, ``no_exit_share_route_shown`` / ``_hidden`` (the
-        mean probability of the modes that take no exit), the same metrics
-        in the other condition under ``exits_route_shown`` / ``exits_route_hidden``, ``exit_calibration_error``,
-        ``exit_ece``, ``exit_reliability``, per-junction mean exit probabilities (and no-exit shares), and ``route_hidden``: minADE_K
-        and the other mixture metrics of the junction samples with the route hidden, and with ``input_spec``
-        the road compliance of their modes with p ≥ 0.05 (``mode_compliance``: mean share of waypoints on drivable
-        classes; ``modes_fully_compliant``: share of those modes with every waypoint on them);
+        ``routed_exit_rate`` (route shown), ``exit_entropy_route_shown_nats`` / ``_hidden_nats``,
+        ``no_exit_share_route_shown`` / ``_hidden`` (the mean probability of the modes that take no exit), the
+        same metrics in the other condition under ``exits_route_shown`` / ``exits_route_hidden``,
+        ``exit_calibration_error``, ``exit_ece``, ``exit_reliability``, per-junction mean exit probabilities
+        (and no-exit shares), and ``route_hidden``: minADE_K and the other mixture metrics of the junction
+        samples with the route hidden, and with ``input_spec`` the road compliance of their modes with
+        p ≥ 0.05 (``mode_compliance``: mean share of waypoints on drivable classes; ``modes_fully_compliant``:
+        share of those modes with every waypoint on them);
         the figure data: junctions, samples, world-frame modes and probabilities in both conditions).
     """
     world, graph, junctions, rates = load_world_junctions(world_dir, dataset_world_id, lane_offset_m)
