@@ -30,7 +30,7 @@ def _approach_sample(end_xy: tuple[float, float]) -> np.ndarray:
 
 def test_samples_approaching_the_t_junction_and_their_taken_exit():
     j = [_t_junction()]
-    gt = np.concatenate([_approach_sample((15.0, -1.7)), _approach_sample((-15.0, 1.7)), _approach_sample((0, 12))])
+    gt = np.concatenate([_approach_sample((16.0, -1.7)), _approach_sample((-16.0, 1.7)), _approach_sample((0, 12))])
     pose = np.array([[1.7, -20.0]] * 3)
     js = ex.find_junction_samples(j, gt, pose)
     assert js.index.tolist() == [0, 1]  # the third ends between the exits: no exit taken
@@ -42,7 +42,7 @@ def test_samples_approaching_the_t_junction_and_their_taken_exit():
 
 def test_only_samples_whose_exit_decision_is_open_and_observable_approach():
     j = [_t_junction()]
-    east = _approach_sample((15.0, -1.7))
+    east = _approach_sample((16.0, -1.7))
     north = np.array([[1.7, -20.0]])
     # heading north (yaw 90°) on the approach, 20 m out: approaching; 8° off still is, 12° off is already turning
     for yaw_deg, n in ((90.0, 1), (98.0, 1), (78.0, 0), (102.0, 0)):
@@ -51,18 +51,25 @@ def test_only_samples_whose_exit_decision_is_open_and_observable_approach():
     near = np.vstack([np.column_stack([np.full(3, 1.7), np.linspace(-6, -3, 3)]), np.linspace([0, 0], [21, -1.7], 8)])
     assert len(ex.find_junction_samples(j, near[None], np.array([[1.7, -7.3]])).index) == 0
     assert len(ex.find_junction_samples(j, near[None], np.array([[1.7, -8.3]])).index) == 1
-    # the ground truth ends 2 m along the east exit (10 m past the node, < 8 + 4 m): the decision is not
-    # observable within the horizon; 4 m along (12 m past the node) it is
-    assert len(ex.find_junction_samples(j, _approach_sample((10.0, -1.7)), north).index) == 0
-    js = ex.find_junction_samples(j, _approach_sample((12.0, -1.7)), north)
+    # the horizon (its path length) must reach 8 + 4 m past the node beyond the vehicle's distance to it, whichever
+    # exit is taken: 32.8 m from 20.1 m out does, 31.1 m (ending 6 m into the east exit) does not
+    js = ex.find_junction_samples(j, _approach_sample((16.0, -1.7)), north)
     assert js.index.tolist() == [0] and js.taken.tolist() == [1]
-    # a custom margin of 0 takes the exit from its start on
-    assert len(ex.find_junction_samples(j, _approach_sample((10.0, -1.7)), north, decision_margin_m=0.0).index) == 1
+    assert len(ex.find_junction_samples(j, _approach_sample((14.0, -1.7)), north).index) == 0
+    # a tight turn that cuts the corner reaches 4 m into its exit with a 21.2 m path from 16 m out, but a wider
+    # turn from there would not: the decision is not observable, the sample is not counted (no outcome bias)
+    tight = np.vstack(
+        [np.column_stack([np.full(5, 1.7), np.linspace(-13.5, -6, 5)]), np.linspace([1.7, -6], [12, -1.7], 6)[1:]]
+    )
+    assert ex._exit_of(tight[-1], j[0], [0, 1], 2.0, 4.0) == 1
+    assert len(ex.find_junction_samples(j, tight[None], np.array([[1.7, -16.0]])).index) == 0
+    # a margin of 0: the horizon need only reach the exits' start
+    assert len(ex.find_junction_samples(j, _approach_sample((14.0, -1.7)), north, decision_margin_m=0.0).index) == 1
 
 
 def test_coverage_routed_rate_entropy_and_calibration_closed_form():
     j = [_t_junction()]
-    js = ex.find_junction_samples(j, _approach_sample((15.0, -1.7)), np.array([[1.7, -20.0]]))
+    js = ex.find_junction_samples(j, _approach_sample((16.0, -1.7)), np.array([[1.7, -20.0]]))
     modes = np.zeros((1, 3, 10, 2))
     modes[0, 0, -1] = (-15.0, 1.5)  # west
     modes[0, 1, -1] = (15.0, -1.5)  # east (the taken exit)

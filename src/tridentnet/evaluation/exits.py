@@ -15,10 +15,15 @@ A sample *approaches* a junction when its exit decision is still open and observ
 - the vehicle is outside the junction area (at least ``min_approach_m``, 8 m, from the node) and has not begun
   to turn: its heading lies within ``max_heading_deg`` (10°) of the approach road's direction of travel at its
   position (a vehicle already in the turn shows its exit by its pose);
+- every legal exit's decision is observable within the horizon, whichever exit the vehicle takes: the distance
+  to the node plus ``exit_clearance_m`` + ``decision_margin_m`` (8 + 4 m; the way into an exit along the road's
+  L-shaped line, at least the way along any turn) is at most the horizon's path length (the ground truth's arc
+  length from the vehicle, H · S on a spatially sampled dataset). This test does not look at which exit the
+  ground truth takes: a test on the ground truth's end (does it reach its exit?) would admit tight right turns
+  from further out than wide left turns and so bias the sample set, and with it the calibration, toward the
+  exits reached by the shorter way;
 - the ground truth's last point lies within ``exit_radius_m`` (2 m) of the centre line of one of the legal exits
-  and at least ``decision_margin_m`` (4 m) along it past its start (``exit_clearance_m`` + 4 m = 12 m past the
-  node), so that a mode that takes the same exit a few metres shorter still ends on it, and a horizon that ends
-  in the junction area or at its edge (where no exit is told apart) does not count.
+  (and at least ``decision_margin_m`` along it), the exit it takes.
 
 That exit is the sample's *taken* exit (the drive follows its route, so with the route shown it is the routed
 exit).
@@ -202,6 +207,7 @@ def find_junction_samples(
     exit_radius_m: float = EXIT_RADIUS_M,
     max_heading_deg: float = MAX_HEADING_DEG,
     decision_margin_m: float = DECISION_MARGIN_M,
+    exit_clearance_m: float = EXIT_CLEARANCE_M,
 ) -> JunctionSamples:
     """The samples that approach a junction (module doc): the exit decision still open at the vehicle and taken
     by the ground truth (N, H, 2) local metres within the horizon.
@@ -216,7 +222,8 @@ def find_junction_samples(
         min_approach_m: the vehicle is at least this far from the node.
         exit_radius_m: the ground truth's last point is this close to an exit's centre line.
         max_heading_deg: the vehicle's heading lies within this angle of the approach road's direction.
-        decision_margin_m: the ground truth's last point lies at least this far along the exit's line.
+        decision_margin_m: the horizon reaches this far along every legal exit's line (module doc).
+        exit_clearance_m: where the exits' lines start past the node (as given to :func:`junctions_of`).
     """
     idx, jun, legal_all, taken = [], [], [], []
     if not junctions:
@@ -226,6 +233,7 @@ def find_junction_samples(
     cos_heading = np.cos(np.deg2rad(max_heading_deg))
     for i in range(len(gt_world_xy)):
         path = np.vstack([pose_xy_m[i][None], gt_world_xy[i]])
+        reach_m = float(np.hypot(*np.diff(path, axis=0).T).sum())
         hits = tree.query_ball_point(path, pass_radius_m)
         cands = sorted({j for h in hits for j in h})
         if yaw_rad is not None:
@@ -246,6 +254,8 @@ def find_junction_samples(
             legal = [e for e in range(len(J.exits)) if cosang[e] < cos_back]
             if len(legal) < 2:
                 continue
+            if dist + exit_clearance_m + decision_margin_m > reach_m:
+                continue  # the horizon may end before some exit: the decision is not observable
             approach = int(np.argmax(cosang))
             if float(heading @ _approach_direction(J, approach, pose_xy_m[i])) < cos_heading:
                 continue  # already turning (or not on the approach road)
