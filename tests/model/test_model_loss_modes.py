@@ -86,3 +86,26 @@ def test_single_mode_model_runs_and_bad_mi_on_is_refused():
     assert net.predict(batch)["mode_probs"].tolist() == [[1.0], [1.0]]
     with pytest.raises(ConfigError, match="mi_on"):
         LossConfig(mi_on="joint")
+
+
+def test_prior_mixture_nll_closed_form_and_its_gradient_is_p_minus_responsibility():
+    # two modes, H = 2, unit covariances: mode 0 at the truth, mode 1 offset 1 m in x at both steps
+    modes = torch.zeros(1, 2, 2, 2)
+    modes[0, 1, :, 0] = 1.0
+    y = torch.zeros(1, 2, 2)
+    prior = torch.tensor([[0.3, -0.2]], requires_grad=True)
+    cfg0 = LossConfig(mi_weight=0.0, mse_weight=0.0, nll_weight=0.0, free_bits=0.0)
+    out = _out(prior, torch.zeros(1, 2), modes)
+    total0, terms0 = tridentnet_loss(out, y, cfg0, 0.0)
+    assert "prior_nll" not in terms0  # off by default: neither computed nor logged
+    total, terms = tridentnet_loss(out, y, LossConfig(**{**cfg0.__dict__, "prior_nll_weight": 2.0}), 0.0)
+    p = torch.softmax(prior.detach(), -1)[0]
+    ll = torch.tensor([2 * -math.log(2 * math.pi), 2 * -math.log(2 * math.pi) - 0.5 * 2])  # Σ_t log N per mode
+    expected = -torch.logsumexp(p.log() + ll, 0).item() / 2
+    assert terms["prior_nll"].item() == pytest.approx(expected, rel=1e-6)
+    assert (total - total0).item() == pytest.approx(2.0 * expected, rel=1e-6)
+    total.backward()
+    r = p * ll.exp() / (p * ll.exp()).sum()  # each mode's share of the truth's likelihood
+    assert prior.grad[0].tolist() == pytest.approx((2.0 * (p - r) / 2).tolist(), abs=1e-6)
+    with pytest.raises(ConfigError, match="prior_nll_weight"):
+        LossConfig(prior_nll_weight=-1.0)

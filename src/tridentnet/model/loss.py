@@ -5,10 +5,17 @@
            + mse_weight · (1/H) Σ_t ‖y_t − μ_{z*,t}‖²                  z* the most likely mode
            − mi_weight · I(y; z)                                        I = H(E_b d) − E_b H(d), d = q or p
            + wta_weight · min_z (1/H) Σ_t ‖y_t − μ_{z,t}‖²              best-of-K (winner takes all)
+           + prior_nll_weight · −(1/H) log Σ_z p(z|m) Π_t N(y_t; μ_{z,t}, Σ_{z,t})   the prior mixture's NLL
 
 The mutual information is computed as Trajectron++ does (``mutual_inf_mc``: the entropy of the batch-mean
 distribution minus the mean entropy) on the posterior q(z|m,y) (``mi_on="posterior"``), on the prior p(z|m)
 (``"prior"``, Trajectron++'s choice) or on both (``"both"``, their sum).
+
+The prior mixture's NLL scores the distribution the model predicts at inference (the prior's weights on the
+decoded modes) as a proper scoring rule: its gradient on the prior's logits is p(z|m) − r_z, r_z the share of
+the ground truth's likelihood mode z explains, so p(z|m) is trained toward the frequency with which each mode is
+the one that happens, without the free-bits floor or the posterior encoder in between (the KL term trains the
+prior only toward q, and not at all while the batch's KL is below the floor).
 
 Every term is returned for logging. Positions in ego metres.
 """
@@ -42,6 +49,8 @@ class LossConfig:
         mi_on: the distribution the MI term is computed on: "posterior", "prior" or "both" (see module doc).
         wta_weight: weight of the best-of-K (winner-takes-all) squared error of the mode nearest the truth.
         nll_weight: weight of the reconstruction NLL (0 with every other term but the MSE: the MSE-only control).
+        prior_nll_weight: weight of the NLL of the ground truth under the prior's mixture (per waypoint, see the
+            module doc); 0 = off (the term is then neither computed nor logged).
     """
 
     kl_weight: float = 1.0
@@ -54,11 +63,13 @@ class LossConfig:
     mi_on: Literal["posterior", "prior", "both"] = "posterior"
     wta_weight: float = 0.0
     nll_weight: float = 1.0
+    prior_nll_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mi_on not in ("posterior", "prior", "both"):
             raise ConfigError(f"mi_on: must be 'posterior', 'prior' or 'both', got {self.mi_on!r}")
-        for name in ("kl_weight", "free_bits", "mi_weight", "mse_weight", "wta_weight", "nll_weight"):
+        names = ("kl_weight", "free_bits", "mi_weight", "mse_weight", "wta_weight", "nll_weight", "prior_nll_weight")
+        for name in names:
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: must be ≥ 0, got {getattr(self, name)}")
         if self.kl_anneal_steps < 0:
@@ -121,7 +132,8 @@ def tridentnet_loss(
     Returns:
         (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
         "wta", "kl_weight", "modes_used" (the perplexity exp(H(E_b q)) of the batch's mean posterior, 1 … K),
-        "prior_modes_used" (the same of the prior), all detached scalars.
+        "prior_modes_used" (the same of the prior), and "prior_nll" where ``cfg.prior_nll_weight`` > 0, all
+        detached scalars.
     """
     y = waypoints_xy_m.unsqueeze(1)  # (B, 1, H, 2)
     ll = gaussian_log_prob(y, out["modes_xy"], out["modes_sigma"], out["modes_rho"])  # (B, K, H)
@@ -156,4 +168,9 @@ def tridentnet_loss(
         "modes_used": h_q.detach().exp(),
         "prior_modes_used": h_p.detach().exp(),
     }
+    if cfg.prior_nll_weight > 0:
+        prior_nll = -(torch.logsumexp(log_p + ll.sum(-1), dim=-1) / ll.shape[-1]).mean()
+        total = total + cfg.prior_nll_weight * prior_nll
+        terms["loss"] = total.detach()
+        terms["prior_nll"] = prior_nll.detach()
     return total, terms
