@@ -71,4 +71,5 @@ def test_presets_load(name):
     if name == "default":
         assert cfg == from_dict(TrainConfig, {})  # the preset spells out the built-in defaults
     if name == "modes":
-        assert cfg.data.route_dropout_p == 0.5 and cfg.loss.wta_weight == 1.0 and cfg.loss.mi_on == "both"
+        assert cfg.data.route_dropout_p == 0.5 and cfg.loss.wta_weight == 1.0 and cfg.loss.mi_on == "posterior"
+        assert cfg.loss.free_bits == 0.0
