@@ -30,6 +30,9 @@ class DemoPlan:
 
     world_preset: str = "campus"
     dataset_preset: str = "h10s3"
+    #: recovery samples (``dataset build --perturb``): half of each training drive's samples off the logged path,
+    #: with targets that steer back; without them the model drifts off its lane in closed loop.
+    perturb_fraction: float = 0.5
     train_config: str = "default"
     train_overrides: tuple[str, ...] = ()
     seed: int = 0
@@ -89,7 +92,9 @@ def _dataset(out: Path, world_dir: Path, plan: DemoPlan) -> Path:
     from tridentnet.data.build import build_dataset, resolve_config
 
     data_dir = out / "dataset"
-    build_dataset(world_dir, data_dir, resolve_config(plan.dataset_preset, None, None))
+    build_dataset(
+        world_dir, data_dir, resolve_config(plan.dataset_preset, None, None, perturb_fraction=plan.perturb_fraction)
+    )
     return data_dir
 
 
@@ -217,12 +222,18 @@ def _report(out: Path, plan: DemoPlan, clock: StepClock, train_summary: dict, ev
             if p.suffix == ".png":
                 fig_lines.append(f"![{kind}: {p.stem}]({p.relative_to(out).as_posix()})")
     step_rows = "\n".join(f"| {k} | {v:.1f} |" for k, v in clock.seconds.items())
+    recovery = (
+        f"; recovery samples: `--perturb {plan.perturb_fraction:g}` of each training drive's"
+        if plan.perturb_fraction
+        else ""
+    )
+    overrides = (" + " + ", ".join(plan.train_overrides)) if plan.train_overrides else ""
     text = f"""# tridentnet demo report
 
 The whole system on the built-in world: a synthetic campus (`{plan.world_preset}` preset, seed {plan.seed}) written as
 real OSM XML, a semantic map and 10 Hz drive logs; the {evaluation.model_name.removeprefix("TridentNet-")} dataset
-({reader.manifest["n_train"]} train / {reader.manifest["n_test"]} test samples, split by drive); TridentNet trained
-with the `{plan.train_config}` configuration{(" + " + ", ".join(plan.train_overrides)) if plan.train_overrides else ""}
+({reader.manifest["n_train"]} train / {reader.manifest["n_test"]} test samples, split by drive{recovery});
+TridentNet trained with the `{plan.train_config}` configuration{overrides}
 for {train_summary.get("epochs_done", "?")} epochs; evaluated on the test split beside the baselines.
 
 ## Results (test split, {metrics["n_samples"]} samples)

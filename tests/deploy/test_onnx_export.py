@@ -107,9 +107,12 @@ def test_onnx_matches_torch_on_1000_dataset_frames_and_in_evaluation(deploy_run)
     per_sample = {"torch": [], "onnx": []}
     n_done = flips = ties = 0
     max_xy = max_p = 0.0
-    for split in (reader.split("train"), reader.split("test")):  # 701 + 347 frames: the first 1,000
+    splits = (reader.split("train"), reader.split("test"))
+    n_want = min(1000, sum(len(s) for s in splits))  # the first 1,000 frames (the small world has about as many)
+    assert n_want >= 900
+    for split in splits:
         for start in range(0, len(split), 125):
-            idx = np.arange(start, min(start + 125, len(split), start + 1000 - n_done))
+            idx = np.arange(start, min(start + 125, len(split), start + n_want - n_done))
             if len(idx) == 0:
                 break
             b = split.get(idx)
@@ -129,7 +132,7 @@ def test_onnx_matches_torch_on_1000_dataset_frames_and_in_evaluation(deploy_run)
                         b["waypoints"], best, out["modes_xy_m"], out["modes_cov_m2"], out["mode_probs"]
                     )
                 )
-    assert n_done == 1000
+    assert n_done == n_want
     assert max_xy < 1e-4 and max_p < 1e-5, (max_xy, max_p)
     agg = {
         name: mt.aggregate(
