@@ -375,7 +375,9 @@ def _join_pieces(pieces: list[np.ndarray], joins: list[np.ndarray]) -> list[np.n
     """Pieces joined through their corner points by tangent arcs (JOIN_RADIUS_M), as dense polylines.
 
     Each join is smoothed on its own: the last JOIN_LEAD_M of the piece before, the corner points and the first
-    JOIN_LEAD_M of the piece after, so that the corners at the pieces' ends get room for their arcs.
+    JOIN_LEAD_M of the piece after, so that the corners at the pieces' ends get room for their arcs. A join through
+    one tangent crossing leads in and out along the lanes' straight ends (up to JOIN_LEAD_CROSSING_M) and gets a
+    single arc, LEFT_TURN_RADIUS_M for a left turn of more than 60°.
     """
     out: list[np.ndarray] = []
     cur = pieces[0]
