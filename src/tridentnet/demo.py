@@ -223,7 +223,8 @@ def _report(out: Path, plan: DemoPlan, clock: StepClock, train_summary: dict, ev
                 fig_lines.append(f"![{kind}: {p.stem}]({p.relative_to(out).as_posix()})")
     step_rows = "\n".join(f"| {k} | {v:.1f} |" for k, v in clock.seconds.items())
     recovery = (
-        f"; recovery samples: `--perturb {plan.perturb_fraction:g}` of each training drive's"
+        f"; {plan.perturb_fraction:.0%} of each training drive's samples are recovery samples, "
+        f"`--perturb {plan.perturb_fraction:g}`"
         if plan.perturb_fraction
         else ""
     )
