@@ -6,6 +6,7 @@
            − mi_weight · I(y; z)                                        I = H(E_b d) − E_b H(d), d = q or p
            + wta_weight · min_z (1/H) Σ_t ‖y_t − μ_{z,t}‖²              best-of-K (winner takes all)
            + prior_nll_weight · −(1/H) log Σ_z p(z|m) Π_t N(y_t; μ_{z,t}, Σ_{z,t})   the prior mixture's NLL
+           + offroad_weight · Σ_z q(z|m,y) · offroad(μ_z)               footprints off the crop's road (offroad.py)
 
 The mutual information is computed as Trajectron++ does (``mutual_inf_mc``: the entropy of the batch-mean
 distribution minus the mean entropy) on the posterior q(z|m,y) (``mi_on="posterior"``), on the prior p(z|m)
@@ -51,6 +52,9 @@ class LossConfig:
         nll_weight: weight of the reconstruction NLL (0 with every other term but the MSE: the MSE-only control).
         prior_nll_weight: weight of the NLL of the ground truth under the prior's mixture (per waypoint, see the
             module doc); 0 = off (the term is then neither computed nor logged).
+        offroad_weight: weight of the share of a mode's planned footprint corners that lies off the drivable
+            classes of the sample's crop (:mod:`tridentnet.model.offroad`), averaged over the modes with the
+            posterior's weights q(z|m,y) (held fixed: the term moves the modes, not the responsibilities); 0 = off.
     """
 
     kl_weight: float = 1.0
@@ -64,11 +68,21 @@ class LossConfig:
     wta_weight: float = 0.0
     nll_weight: float = 1.0
     prior_nll_weight: float = 0.0
+    offroad_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mi_on not in ("posterior", "prior", "both"):
             raise ConfigError(f"mi_on: must be 'posterior', 'prior' or 'both', got {self.mi_on!r}")
-        names = ("kl_weight", "free_bits", "mi_weight", "mse_weight", "wta_weight", "nll_weight", "prior_nll_weight")
+        names = (
+            "kl_weight",
+            "free_bits",
+            "mi_weight",
+            "mse_weight",
+            "wta_weight",
+            "nll_weight",
+            "prior_nll_weight",
+            "offroad_weight",
+        )
         for name in names:
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: must be ≥ 0, got {getattr(self, name)}")
@@ -118,7 +132,11 @@ def mutual_information(log_d: torch.Tensor, d: torch.Tensor | None = None) -> tu
 
 
 def tridentnet_loss(
-    out: dict[str, torch.Tensor], waypoints_xy_m: torch.Tensor, cfg: LossConfig, kl_weight: float
+    out: dict[str, torch.Tensor],
+    waypoints_xy_m: torch.Tensor,
+    cfg: LossConfig,
+    kl_weight: float,
+    offroad: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one batch.
 
@@ -128,12 +146,14 @@ def tridentnet_loss(
         waypoints_xy_m: ground truth (B, H, 2) ego metres.
         cfg: the weights.
         kl_weight: the current β (see :meth:`LossConfig.kl_weight_at`).
+        offroad: (B, K) the off-road share of each mode's footprint (:func:`tridentnet.model.offroad.offroad_per_mode`),
+            needed when ``cfg.offroad_weight`` > 0.
 
     Returns:
         (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
         "wta", "kl_weight", "modes_used" (the perplexity exp(H(E_b q)) of the batch's mean posterior, 1 … K),
-        "prior_modes_used" (the same of the prior), and "prior_nll" where ``cfg.prior_nll_weight`` > 0, all
-        detached scalars.
+        "prior_modes_used" (the same of the prior), "prior_nll" where ``cfg.prior_nll_weight`` > 0 and "offroad"
+        where ``cfg.offroad_weight`` > 0, all detached scalars.
     """
     y = waypoints_xy_m.unsqueeze(1)  # (B, 1, H, 2)
     ll = gaussian_log_prob(y, out["modes_xy"], out["modes_sigma"], out["modes_rho"])  # (B, K, H)
@@ -173,4 +193,11 @@ def tridentnet_loss(
         total = total + cfg.prior_nll_weight * prior_nll
         terms["loss"] = total.detach()
         terms["prior_nll"] = prior_nll.detach()
+    if cfg.offroad_weight > 0:
+        if offroad is None:
+            raise ValueError("loss.offroad_weight > 0 needs the off-road shares of the modes (model.offroad)")
+        offroad_term = (q.detach() * offroad).sum(-1).mean()
+        total = total + cfg.offroad_weight * offroad_term
+        terms["loss"] = total.detach()
+        terms["offroad"] = offroad_term.detach()
     return total, terms

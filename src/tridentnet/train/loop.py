@@ -34,6 +34,7 @@ from tridentnet.evaluation.metrics import half_horizon
 from tridentnet.io import atomic_write_json, sha256_file
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
+from tridentnet.model.offroad import CropGeometry, nondrivable_field, offroad_per_mode
 from tridentnet.progress import progress
 from tridentnet.train.checkpoint import (
     check_compatible,
@@ -113,6 +114,18 @@ def seed_everything(seed: int) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- epoch
+def offroad_shares(
+    out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], loss_cfg: LossConfig, crop: CropGeometry | None
+) -> torch.Tensor | None:
+    """(B, K) off-road shares of the modes' footprints on the batch's own crops, when the loss weighs them."""
+    if loss_cfg.offroad_weight <= 0:
+        return None
+    if crop is None:
+        raise TridentnetError("loss.offroad_weight > 0 needs the dataset's crop geometry")
+    field = nondrivable_field(batch["semantic"].cpu()).to(out["modes_xy"].device)
+    return offroad_per_mode(out["modes_xy"], field, crop)
+
+
 def train_one_epoch(
     model: nn.Module,
     loader,
@@ -125,8 +138,9 @@ def train_one_epoch(
     cfg: TrainConfig,
     scaler=None,
     writer=None,
+    crop: CropGeometry | None = None,
 ) -> tuple[dict[str, float], int]:
-    """One pass over the training batches.
+    """One pass over the training batches (``crop``: the semantic crops' geometry, for the off-road term).
 
     Returns:
         (means of the loss terms over the epoch's samples, across ranks; the optimizer step count after it).
@@ -154,7 +168,8 @@ def train_one_epoch(
         with autocast_for(ctx.device, cfg.train.amp):
             out = model(batch)
         out = {k: v.float() for k, v in out.items()}
-        loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight)
+        offroad = offroad_shares(out, batch, loss_cfg, crop)
+        loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad)
         if not torch.isfinite(loss):
             raise TridentnetError(f"epoch {epoch + 1} step {step}: loss is {loss.item()} (lower train.lr?)")
         optimizer.zero_grad(set_to_none=True)
@@ -196,7 +211,14 @@ def train_one_epoch(
 
 
 @torch.inference_mode()
-def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, amp: bool = False) -> dict[str, float]:
+def evaluate(
+    model: nn.Module,
+    loader,
+    loss_cfg: LossConfig,
+    ctx: DistContext,
+    amp: bool = False,
+    crop: CropGeometry | None = None,
+) -> dict[str, float]:
     """Validation metrics over every sample (across ranks), in metres / nats.
 
     Returns:
@@ -215,7 +237,7 @@ def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, a
         with autocast_for(ctx.device, amp):
             out = net(batch)
         out = {k: v.float() for k, v in out.items()}
-        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight)
+        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight, offroad_shares(out, batch, loss_cfg, crop))
         log_p = torch.log_softmax(out["prior_logits"], -1)
         best = log_p.argmax(-1)
         idx = torch.arange(len(best), device=best.device)
@@ -444,6 +466,8 @@ def train_run(
     seed_everything(cfg.train.seed)
 
     train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed)
+    spec = reader.input_spec
+    crop = CropGeometry(spec.semantic_size_px, spec.semantic_resolution_m_per_px, spec.semantic_ego_pixel_uv)
     loader, sampler = train_loader(
         train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size, cfg.data.num_workers
     )
@@ -510,9 +534,9 @@ def train_run(
     for epoch in range(start_epoch, cfg.train.epochs):
         sampler.set_epoch(epoch)
         train_means, step = train_one_epoch(
-            model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg, scaler, writer
+            model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg, scaler, writer, crop
         )
-        val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp)
+        val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp, crop)
         history.append({"epoch": epoch + 1, "step": step, "train": train_means, "val": val})
         improved = val["ade_full_m"] < best_ade
         best_ade = min(best_ade, val["ade_full_m"])

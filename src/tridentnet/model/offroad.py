@@ -1,0 +1,131 @@
+"""The off-road term of the training loss: how far each decoded mode's planned footprint lies off the road.
+
+The open-loop loss scores waypoints against the driven path only, so a plan 0.5 m to one side costs the same on
+an open road as against a kerb; in closed loop the second is the one that leaves the road. This term reads the
+sample's own semantic crop (the model's input, nothing else): per sample a field ``off(u, v)`` in [0, 1], the
+share of non-drivable pixels around (u, v), and per mode the mean of ``off`` at the four footprint corners of
+the vehicle placed on each waypoint.
+
+- The field: the crop's non-drivable mask (every class but :data:`~tridentnet.scene.classes.DRIVABLE_CLASSES`;
+  unknown counts as non-drivable), area-averaged to ``field_px × field_px`` blocks and blurred with a Gaussian of
+  one block, so that it ramps from 0 to 1 over about ±1.5 blocks (±1.2 m at the default 0.8 m blocks of a
+  400 px, 0.2 m/px crop) around every road edge and its gradient points back onto the road.
+- The footprint: the vehicle's rear axle on waypoint t, its heading along the chord from waypoint t − 1 (the ego
+  origin for t = 0), corners at ``front_m`` ahead / ``rear_m`` behind and ``half_width_m`` to either side.
+- Sampled bilinearly (``grid_sample``); corners outside the crop read 0 (nothing is known there).
+
+Frames: waypoints are ego metres (x forward, y left, rear axle); the crop is heading-up with the ego origin on
+``ego_pixel_uv`` (:func:`tridentnet.geometry.se2.pixel_from_ego_matrix`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch.nn import functional
+
+from tridentnet.closedloop.vehicle import PACIFICA
+from tridentnet.scene.classes import DRIVABLE_CLASSES
+
+
+@dataclass(frozen=True)
+class CropGeometry:
+    """Where the ego sits in the semantic crop and how large a pixel is.
+
+    Attributes:
+        size_px: side S of the square crop, pixels.
+        resolution_m_per_px: metres per pixel.
+        ego_pixel_uv: (u, v) of the ego origin, pixel-centre coordinates.
+    """
+
+    size_px: int
+    resolution_m_per_px: float
+    ego_pixel_uv: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The vehicle's rectangle about its rear axle, metres (nuPlan's Pacifica by default, as the simulator's)."""
+
+    front_m: float = PACIFICA.front_length_m
+    rear_m: float = PACIFICA.rear_length_m
+    half_width_m: float = 0.5 * PACIFICA.width_m
+
+
+def nondrivable_field(
+    semantic_ids: np.ndarray | torch.Tensor,
+    field_px: int = 100,
+    drivable_classes: Sequence[int] = DRIVABLE_CLASSES,
+) -> torch.Tensor:
+    """The smoothed non-drivable share of each crop, (B, 1, field_px, field_px) float32 in [0, 1].
+
+    Args:
+        semantic_ids: (B, S, S) uint8 class ids, ego-centric heading-up crops.
+        field_px: side of the field (blocks of S / field_px pixels, area-averaged).
+        drivable_classes: the classes a vehicle may drive on.
+    """
+    ids = semantic_ids.numpy() if isinstance(semantic_ids, torch.Tensor) else np.asarray(semantic_ids)
+    if ids.ndim != 3 or ids.dtype != np.uint8:
+        raise ValueError(f"semantic_ids must be (B, S, S) uint8, got {ids.shape} {ids.dtype}")
+    lut = np.ones(256, dtype=np.uint8)
+    lut[list(drivable_classes)] = 0
+    out = np.empty((len(ids), field_px, field_px), dtype=np.float32)
+    for b in range(len(ids)):
+        off = cv2.LUT(np.ascontiguousarray(ids[b]), lut).astype(np.float32)
+        small = cv2.resize(off, (field_px, field_px), interpolation=cv2.INTER_AREA)
+        out[b] = cv2.GaussianBlur(small, (5, 5), 1.0, borderType=cv2.BORDER_REPLICATE)
+    return torch.from_numpy(out).unsqueeze(1)
+
+
+def footprint_corners_ego_m(xy_m: torch.Tensor, footprint: Footprint = Footprint()) -> torch.Tensor:
+    """Corners of the vehicle placed on each waypoint, (..., H, 4, 2) ego metres.
+
+    Args:
+        xy_m: (..., H, 2) waypoints, ego metres; the heading at waypoint t follows the chord from waypoint t − 1
+            (from the ego origin for t = 0).
+        footprint: the vehicle's rectangle about its rear axle.
+
+    Returns:
+        Corners in the order front-left, front-right, rear-right, rear-left.
+    """
+    prev = torch.cat([torch.zeros_like(xy_m[..., :1, :]), xy_m[..., :-1, :]], dim=-2)
+    chord = xy_m - prev
+    # a zero chord (a stopped plan) has no heading: keep ego forward there
+    forward = functional.normalize(chord + xy_m.new_tensor([1e-6, 0.0]), dim=-1)
+    left = torch.stack([-forward[..., 1], forward[..., 0]], dim=-1)
+    f, r, w = footprint.front_m, footprint.rear_m, footprint.half_width_m
+    offsets = [(f, w), (f, -w), (-r, -w), (-r, w)]
+    corners = [xy_m + a * forward + b * left for a, b in offsets]
+    return torch.stack(corners, dim=-2)
+
+
+def offroad_per_mode(
+    modes_xy_m: torch.Tensor,
+    field: torch.Tensor,
+    geometry: CropGeometry,
+    footprint: Footprint = Footprint(),
+) -> torch.Tensor:
+    """Mean non-drivable share at the footprint corners of each mode's waypoints, (B, K) in [0, 1].
+
+    Args:
+        modes_xy_m: (B, K, H, 2) decoded modes, ego metres.
+        field: (B, 1, F, F) from :func:`nondrivable_field` of the same samples' crops.
+        geometry: the crops' size, resolution and ego pixel.
+        footprint: the vehicle's rectangle about its rear axle.
+    """
+    B, K, H, _ = modes_xy_m.shape
+    corners = footprint_corners_ego_m(modes_xy_m, footprint)  # (B, K, H, 4, 2)
+    u0, v0 = geometry.ego_pixel_uv
+    k = 1.0 / geometry.resolution_m_per_px
+    u = u0 - k * corners[..., 1]
+    v = v0 - k * corners[..., 0]
+    # align_corners=False: pixel (u, v) of an S-pixel crop is at 2 (u + 0.5) / S − 1, whatever the field's size
+    grid = torch.stack([u, v], dim=-1).add(0.5).mul(2.0 / geometry.size_px).sub(1.0)
+    sampled = functional.grid_sample(
+        field.to(modes_xy_m.dtype), grid.view(B, K * H * 4, 1, 2), mode="bilinear", align_corners=False
+    )
+    return sampled.view(B, K, H * 4).mean(-1)

@@ -1,0 +1,102 @@
+"""The off-road loss term: footprint corners in closed form, the field on a drawn road, its gradient, training."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tridentnet.model.loss import LossConfig, tridentnet_loss
+from tridentnet.model.offroad import (
+    CropGeometry,
+    Footprint,
+    footprint_corners_ego_m,
+    nondrivable_field,
+    offroad_per_mode,
+)
+from tridentnet.scene.classes import LANE_MARKING, ROAD, SIDEWALK
+
+S, RES = 400, 0.2
+GEO = CropGeometry(S, RES, (200, 200))
+
+
+def band_crop(half_width_m: float, batch: int = 1) -> np.ndarray:
+    """Crops (batch, S, S): a straight road |y| ≤ half_width_m along ego x, a lane line at y = 0, sidewalk elsewhere."""
+    ids = np.full((batch, S, S), SIDEWALK, np.uint8)
+    cols = 200 - np.arange(S) + 0.0  # u → y = (200 − u) · RES
+    road = np.abs(cols * RES) <= half_width_m
+    ids[:, :, road] = ROAD
+    ids[:, :, 199:201] = LANE_MARKING
+    return ids
+
+
+def straight_modes(y_m: list[float], H: int = 10) -> torch.Tensor:
+    """(1, len(y_m), H, 2): modes straight ahead at 3 m spacing, each at its own lateral offset (ego metres)."""
+    x = torch.arange(1, H + 1, dtype=torch.float32) * 3.0
+    return torch.stack([torch.stack([x, torch.full_like(x, y)], -1) for y in y_m]).unsqueeze(0)
+
+
+def test_footprint_corners_closed_form():
+    fp = Footprint(front_m=4.0, rear_m=1.0, half_width_m=1.0)
+    # heading along +x (chord from the origin), then a step along +y: heading left
+    corners = footprint_corners_ego_m(torch.tensor([[2.0, 0.0], [2.0, 3.0]]), fp).numpy()
+    np.testing.assert_allclose(corners[0], [[6, 1], [6, -1], [1, -1], [1, 1]], atol=1e-5)
+    np.testing.assert_allclose(corners[1], [[1, 7], [3, 7], [3, 2], [1, 2]], atol=1e-5)
+
+
+def test_field_is_zero_on_the_road_and_one_off_it():
+    field = nondrivable_field(band_crop(4.0))[0, 0].numpy()
+    assert field.shape == (100, 100)
+    # field block j covers crop columns 4j … 4j + 3; the road spans y ∈ [−4, 4] m = columns 180 … 220
+    assert field[:, 48:53].max() < 1e-3  # |y| ≤ 1.6 m: well inside
+    assert field[:, :40].min() > 0.999 and field[:, 61:].min() > 0.999  # |y| ≥ 8 m: off the road
+    # the left edge lies between blocks 44 (columns 176 … 179, off) and 45 (180 … 183, road): a blurred step
+    # reads one half there, and falls monotonically onto the road
+    assert (field[50, 44] + field[50, 45]) / 2 == pytest.approx(0.5, abs=0.02)
+    assert field[50, 42] > field[50, 43] > field[50, 44] > field[50, 45] > field[50, 46] > field[50, 47]
+
+
+def test_offroad_share_of_modes_on_a_road():
+    field = nondrivable_field(band_crop(5.0))
+    # centred: corners at |y| = 1.15 m, 3.85 m from the edges; on the edge: half the corners out; far out: all
+    share = offroad_per_mode(straight_modes([0.0, 5.0, -5.0, 12.0]), field, GEO)[0].numpy()
+    assert share[0] < 0.01
+    assert 0.4 < share[1] < 0.6 and 0.4 < share[2] < 0.6
+    assert share[3] > 0.999
+
+
+def test_gradient_points_back_onto_the_road():
+    field = nondrivable_field(band_crop(5.0))
+    modes = straight_modes([4.5, -4.5]).requires_grad_()
+    offroad_per_mode(modes, field, GEO).sum().backward()
+    # waypoints 2 … 6 (their footprints lie inside the crop; the first also steers the chord from the origin)
+    dy = modes.grad[0, :, 1:6, 1]
+    assert (dy[0] > 0).all() and (dy[1] < 0).all()  # descent moves left-hand modes right and right-hand ones left
+
+
+def test_corners_outside_the_crop_read_zero():
+    field = torch.ones(1, 1, 100, 100)
+    far = straight_modes([0.0], H=10) + torch.tensor([60.0, 0.0])  # 63 … 90 m ahead: beyond the 40 m half-crop
+    assert offroad_per_mode(far, field, GEO).item() == 0.0
+
+
+def test_loss_adds_the_posterior_weighted_term():
+    B, K, H = 2, 3, 4
+    g = torch.Generator().manual_seed(0)
+    out = {
+        "prior_logits": torch.randn(B, K, generator=g),
+        "posterior_logits": torch.randn(B, K, generator=g),
+        "modes_xy": torch.randn(B, K, H, 2, generator=g),
+        "modes_sigma": torch.ones(B, K, H, 2),
+        "modes_rho": torch.zeros(B, K, H),
+    }
+    y = torch.randn(B, H, 2, generator=g)
+    offroad = torch.rand(B, K, generator=g)
+    base, _ = tridentnet_loss(out, y, LossConfig(), 1.0)
+    total, terms = tridentnet_loss(out, y, LossConfig(offroad_weight=2.0), 1.0, offroad)
+    q = torch.softmax(out["posterior_logits"], -1)
+    expected = (q * offroad).sum(-1).mean()
+    assert terms["offroad"].item() == pytest.approx(expected.item(), rel=1e-6)
+    assert total.item() == pytest.approx(base.item() + 2.0 * expected.item(), rel=1e-6)
+    with pytest.raises(ValueError, match="offroad"):
+        tridentnet_loss(out, y, LossConfig(offroad_weight=1.0), 1.0)
