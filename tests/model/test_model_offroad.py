@@ -11,7 +11,7 @@ from tridentnet.model.offroad import (
     CropGeometry,
     Footprint,
     footprint_corners_ego_m,
-    nondrivable_field,
+    offroad_distance_field,
     offroad_per_mode,
 )
 from tridentnet.scene.classes import LANE_MARKING, ROAD, SIDEWALK
@@ -44,34 +44,40 @@ def test_footprint_corners_closed_form():
     np.testing.assert_allclose(corners[1], [[1, 7], [3, 7], [3, 2], [1, 2]], atol=1e-5)
 
 
-def test_field_is_zero_on_the_road_and_one_off_it():
-    field = nondrivable_field(band_crop(4.0))[0, 0].numpy()
-    assert field.shape == (100, 100)
-    # field block j covers crop columns 4j … 4j + 3; the road spans y ∈ [−4, 4] m = columns 180 … 220
-    assert field[:, 48:53].max() < 1e-3  # |y| ≤ 1.6 m: well inside
-    assert field[:, :40].min() > 0.999 and field[:, 61:].min() > 0.999  # |y| ≥ 8 m: off the road
-    # the left edge lies between blocks 44 (columns 176 … 179, off) and 45 (180 … 183, road): a blurred step
-    # reads one half there, and falls monotonically onto the road
-    assert (field[50, 44] + field[50, 45]) / 2 == pytest.approx(0.5, abs=0.02)
-    assert field[50, 42] > field[50, 43] > field[50, 44] > field[50, 45] > field[50, 46] > field[50, 47]
+def test_field_is_the_distance_to_the_road():
+    field = offroad_distance_field(band_crop(4.0), RES)[0, 0].numpy()
+    assert field.shape == (200, 200)
+    # block j (0.4 m) covers crop columns 2j, 2j + 1, centred at y = (199.5 − 2j) · 0.2 m; the road is |y| ≤ 4 m
+    y_m = (199.5 - 2 * np.arange(200)) * RES
+    expected = np.maximum(np.abs(y_m) - 4.0 - 0.1, 0.0)  # the edge lies half a crop pixel beyond the last road pixel
+    near = np.abs(y_m) < 15.0  # OpenCV's 5 × 5 mask is exact near the road, approximate far from it
+    # within half a block: the edge is quantised to the 0.4 m blocks
+    np.testing.assert_allclose(field[100][near], expected[near], atol=0.21)
+    assert np.abs(field[100][near] - expected[near]).mean() < 0.1
+    assert (field[:, 91:110] == 0).all()  # the road: blocks 90 … 109 hold crop columns 180 … 219
 
 
-def test_offroad_share_of_modes_on_a_road():
-    field = nondrivable_field(band_crop(5.0))
-    # centred: corners at |y| = 1.15 m, 3.85 m from the edges; on the edge: half the corners out; far out: all
-    share = offroad_per_mode(straight_modes([0.0, 5.0, -5.0, 12.0]), field, GEO)[0].numpy()
-    assert share[0] < 0.01
-    assert 0.4 < share[1] < 0.6 and 0.4 < share[2] < 0.6
-    assert share[3] > 0.999
+def test_offroad_distance_of_modes_on_a_road():
+    field = offroad_distance_field(band_crop(5.0), RES)
+    modes = straight_modes([0.0, 7.0, -7.0])
+    dist = offroad_per_mode(modes, field, GEO)[0].numpy()
+    assert dist[0] == 0.0  # centred: every corner 3.85 m inside
+    # off to a side: each corner's distance beyond the edge at |y| = 5.1 m (the last road pixel's far side),
+    # within the field's 0.4 m blocks; from waypoint 2 on the corners lie at |y| = 7 ∓ 1.15 m
+    corners_y = footprint_corners_ego_m(modes)[0, 1:, :, :, 1].abs()
+    expected = (corners_y - 5.1).clamp(min=0).mean((-1, -2)).numpy()
+    np.testing.assert_allclose(dist[1:], expected, atol=0.2)
 
 
 def test_gradient_points_back_onto_the_road():
-    field = nondrivable_field(band_crop(5.0))
-    modes = straight_modes([4.5, -4.5]).requires_grad_()
+    field = offroad_distance_field(band_crop(5.0), RES)
+    modes = straight_modes([5.0, -5.0]).requires_grad_()
     offroad_per_mode(modes, field, GEO).sum().backward()
     # waypoints 2 … 6 (their footprints lie inside the crop; the first also steers the chord from the origin)
     dy = modes.grad[0, :, 1:6, 1]
     assert (dy[0] > 0).all() and (dy[1] < 0).all()  # descent moves left-hand modes right and right-hand ones left
+    # off the road the distance grows one metre per metre: two of four corners out, mean over H = 10 waypoints
+    np.testing.assert_allclose(dy.abs().numpy(), 0.5 / 10, rtol=0.1)
 
 
 def test_corners_outside_the_crop_read_zero():

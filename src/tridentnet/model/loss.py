@@ -52,9 +52,10 @@ class LossConfig:
         nll_weight: weight of the reconstruction NLL (0 with every other term but the MSE: the MSE-only control).
         prior_nll_weight: weight of the NLL of the ground truth under the prior's mixture (per waypoint, see the
             module doc); 0 = off (the term is then neither computed nor logged).
-        offroad_weight: weight of the share of a mode's planned footprint corners that lies off the drivable
-            classes of the sample's crop (:mod:`tridentnet.model.offroad`), averaged over the modes with the
-            posterior's weights q(z|m,y) (held fixed: the term moves the modes, not the responsibilities); 0 = off.
+        offroad_weight: weight (per metre) of the mean distance by which a mode's planned footprint corners lie off
+            the drivable classes of the sample's crop (:mod:`tridentnet.model.offroad`), averaged over the modes
+            with the posterior's weights q(z|m,y) (held fixed: the term moves the modes, not the
+            responsibilities); 0 = off.
     """
 
     kl_weight: float = 1.0
@@ -146,8 +147,8 @@ def tridentnet_loss(
         waypoints_xy_m: ground truth (B, H, 2) ego metres.
         cfg: the weights.
         kl_weight: the current β (see :meth:`LossConfig.kl_weight_at`).
-        offroad: (B, K) the off-road share of each mode's footprint (:func:`tridentnet.model.offroad.offroad_per_mode`),
-            needed when ``cfg.offroad_weight`` > 0.
+        offroad: (B, K) how far (m) each mode's footprint lies off the road
+            (:func:`tridentnet.model.offroad.offroad_per_mode`), needed when ``cfg.offroad_weight`` > 0.
 
     Returns:
         (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
@@ -195,7 +196,7 @@ def tridentnet_loss(
         terms["prior_nll"] = prior_nll.detach()
     if cfg.offroad_weight > 0:
         if offroad is None:
-            raise ValueError("loss.offroad_weight > 0 needs the off-road shares of the modes (model.offroad)")
+            raise ValueError("loss.offroad_weight > 0 needs the off-road distances of the modes (model.offroad)")
         offroad_term = (q.detach() * offroad).sum(-1).mean()
         total = total + cfg.offroad_weight * offroad_term
         terms["loss"] = total.detach()

@@ -2,14 +2,15 @@
 
 The open-loop loss scores waypoints against the driven path only, so a plan 0.5 m to one side costs the same on
 an open road as against a kerb; in closed loop the second is the one that leaves the road. This term reads the
-sample's own semantic crop (the model's input, nothing else): per sample a field ``off(u, v)`` in [0, 1], the
-share of non-drivable pixels around (u, v), and per mode the mean of ``off`` at the four footprint corners of
-the vehicle placed on each waypoint.
+sample's own semantic crop (the model's input, nothing else): per sample a field ``d(u, v)``, the distance in
+metres from (u, v) to the drivable area (0 on it), and per mode the mean of ``d`` at the four footprint corners
+of the vehicle placed on each waypoint.
 
 - The field: the crop's non-drivable mask (every class but :data:`~tridentnet.scene.classes.DRIVABLE_CLASSES`;
-  unknown counts as non-drivable), area-averaged to ``field_px × field_px`` blocks and blurred with a Gaussian of
-  one block, so that it ramps from 0 to 1 over about ±1.5 blocks (±1.2 m at the default 0.8 m blocks of a
-  400 px, 0.2 m/px crop) around every road edge and its gradient points back onto the road.
+  unknown counts as non-drivable) at ``field_px × field_px`` blocks (0.4 m for a 400 px, 0.2 m/px crop), and
+  OpenCV's Euclidean distance transform. A footprint on the road costs nothing, so the term does not pull a
+  ground truth that keeps to its lane (unlike a blurred mask, which charges a vehicle 0.35 m from the kerb); off
+  the road its gradient has unit length and points back onto it.
 - The footprint: the vehicle's rear axle on waypoint t, its heading along the chord from waypoint t − 1 (the ego
   origin for t = 0), corners at ``front_m`` ahead / ``rear_m`` behind and ``half_width_m`` to either side.
 - Sampled bilinearly (``grid_sample``); corners outside the crop read 0 (nothing is known there).
@@ -56,28 +57,35 @@ class Footprint:
     half_width_m: float = 0.5 * PACIFICA.width_m
 
 
-def nondrivable_field(
+def offroad_distance_field(
     semantic_ids: np.ndarray | torch.Tensor,
-    field_px: int = 100,
+    resolution_m_per_px: float,
+    field_px: int = 200,
     drivable_classes: Sequence[int] = DRIVABLE_CLASSES,
 ) -> torch.Tensor:
-    """The smoothed non-drivable share of each crop, (B, 1, field_px, field_px) float32 in [0, 1].
+    """How far each point of each crop lies off the drivable classes, (B, 1, field_px, field_px) float32 metres.
+
+    The crop is area-averaged to ``field_px × field_px`` blocks; a block is off the road when most of it is not
+    drivable; an off-road block holds the Euclidean distance from its centre to the nearest drivable block's
+    centre less half a block (so ≈ the distance from its centre to the road's edge), a drivable block 0.
 
     Args:
         semantic_ids: (B, S, S) uint8 class ids, ego-centric heading-up crops.
-        field_px: side of the field (blocks of S / field_px pixels, area-averaged).
+        resolution_m_per_px: metres per crop pixel.
+        field_px: side of the field (blocks of S / field_px pixels).
         drivable_classes: the classes a vehicle may drive on.
     """
     ids = semantic_ids.numpy() if isinstance(semantic_ids, torch.Tensor) else np.asarray(semantic_ids)
     if ids.ndim != 3 or ids.dtype != np.uint8:
         raise ValueError(f"semantic_ids must be (B, S, S) uint8, got {ids.shape} {ids.dtype}")
-    lut = np.ones(256, dtype=np.uint8)
+    block_m = resolution_m_per_px * ids.shape[-1] / field_px
+    lut = np.full(256, 255, dtype=np.uint8)
     lut[list(drivable_classes)] = 0
     out = np.empty((len(ids), field_px, field_px), dtype=np.float32)
     for b in range(len(ids)):
-        off = cv2.LUT(np.ascontiguousarray(ids[b]), lut).astype(np.float32)
-        small = cv2.resize(off, (field_px, field_px), interpolation=cv2.INTER_AREA)
-        out[b] = cv2.GaussianBlur(small, (5, 5), 1.0, borderType=cv2.BORDER_REPLICATE)
+        off = cv2.resize(cv2.LUT(np.ascontiguousarray(ids[b]), lut), (field_px, field_px), interpolation=cv2.INTER_AREA)
+        blocks = cv2.distanceTransform((off > 127).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+        out[b] = np.maximum(blocks - 0.5, 0.0) * block_m
     return torch.from_numpy(out).unsqueeze(1)
 
 
@@ -109,11 +117,11 @@ def offroad_per_mode(
     geometry: CropGeometry,
     footprint: Footprint = Footprint(),
 ) -> torch.Tensor:
-    """Mean non-drivable share at the footprint corners of each mode's waypoints, (B, K) in [0, 1].
+    """Mean distance (m) of the footprint corners of each mode's waypoints off the drivable area, (B, K) ≥ 0.
 
     Args:
         modes_xy_m: (B, K, H, 2) decoded modes, ego metres.
-        field: (B, 1, F, F) from :func:`nondrivable_field` of the same samples' crops.
+        field: (B, 1, F, F) from :func:`offroad_distance_field` of the same samples' crops.
         geometry: the crops' size, resolution and ego pixel.
         footprint: the vehicle's rectangle about its rear axle.
     """

@@ -34,7 +34,7 @@ from tridentnet.evaluation.metrics import half_horizon
 from tridentnet.io import atomic_write_json, sha256_file
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
-from tridentnet.model.offroad import CropGeometry, nondrivable_field, offroad_per_mode
+from tridentnet.model.offroad import CropGeometry, offroad_distance_field, offroad_per_mode
 from tridentnet.progress import progress
 from tridentnet.train.checkpoint import (
     check_compatible,
@@ -114,15 +114,15 @@ def seed_everything(seed: int) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- epoch
-def offroad_shares(
+def offroad_distances(
     out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], loss_cfg: LossConfig, crop: CropGeometry | None
 ) -> torch.Tensor | None:
-    """(B, K) off-road shares of the modes' footprints on the batch's own crops, when the loss weighs them."""
+    """(B, K) how far (m) the modes' footprints lie off the batch's own crops' roads, when the loss weighs it."""
     if loss_cfg.offroad_weight <= 0:
         return None
     if crop is None:
         raise TridentnetError("loss.offroad_weight > 0 needs the dataset's crop geometry")
-    field = nondrivable_field(batch["semantic"].cpu()).to(out["modes_xy"].device)
+    field = offroad_distance_field(batch["semantic"].cpu(), crop.resolution_m_per_px).to(out["modes_xy"].device)
     return offroad_per_mode(out["modes_xy"], field, crop)
 
 
@@ -168,7 +168,7 @@ def train_one_epoch(
         with autocast_for(ctx.device, cfg.train.amp):
             out = model(batch)
         out = {k: v.float() for k, v in out.items()}
-        offroad = offroad_shares(out, batch, loss_cfg, crop)
+        offroad = offroad_distances(out, batch, loss_cfg, crop)
         loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad)
         if not torch.isfinite(loss):
             raise TridentnetError(f"epoch {epoch + 1} step {step}: loss is {loss.item()} (lower train.lr?)")
@@ -237,7 +237,7 @@ def evaluate(
         with autocast_for(ctx.device, amp):
             out = net(batch)
         out = {k: v.float() for k, v in out.items()}
-        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight, offroad_shares(out, batch, loss_cfg, crop))
+        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight, offroad_distances(out, batch, loss_cfg, crop))
         log_p = torch.log_softmax(out["prior_logits"], -1)
         best = log_p.argmax(-1)
         idx = torch.arange(len(best), device=best.device)
@@ -563,10 +563,11 @@ def train_run(
                 writer.flush()
             if cfg.log.plot:
                 write_loss_curves(history, out_dir / "loss_curves.png")
+            offroad = f" offroad {train_means['offroad']:.3f}" if "offroad" in train_means else ""
             log.info(
                 f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
                 f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
-                f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
+                f"mi {train_means['mi']:.3f}{offroad}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
                 f"{val['ade_full_m']:.3f} m FDE {val['fde_m']:.3f} m minADE {val['min_ade_k_m']:.3f} m "
                 f"nll {val['nll']:.3f}"
                 f"{' *' if improved else ''}"
