@@ -32,6 +32,9 @@ from torch.nn import functional
 from tridentnet.closedloop.vehicle import PACIFICA
 from tridentnet.scene.classes import DRIVABLE_CLASSES
 
+#: Batch key of the off-road distance fields, (B, 1, F, F) float32 metres (the training datasets add it).
+OFFROAD_FIELD = "offroad_field_m"
+
 
 @dataclass(frozen=True)
 class CropGeometry:

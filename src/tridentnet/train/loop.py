@@ -34,7 +34,7 @@ from tridentnet.evaluation.metrics import half_horizon
 from tridentnet.io import atomic_write_json, sha256_file
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
-from tridentnet.model.offroad import CropGeometry, offroad_distance_field, offroad_per_mode
+from tridentnet.model.offroad import OFFROAD_FIELD, CropGeometry, offroad_per_mode
 from tridentnet.progress import progress
 from tridentnet.train.checkpoint import (
     check_compatible,
@@ -117,13 +117,16 @@ def seed_everything(seed: int) -> None:
 def offroad_distances(
     out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], loss_cfg: LossConfig, crop: CropGeometry | None
 ) -> torch.Tensor | None:
-    """(B, K) how far (m) the modes' footprints lie off the batch's own crops' roads, when the loss weighs it."""
+    """(B, K) how far (m) the modes' footprints lie off the batch's own crops' roads, when the loss weighs it.
+
+    The batch holds the crops' distance fields (:data:`~tridentnet.model.offroad.OFFROAD_FIELD`, made by the
+    datasets of :func:`~tridentnet.train.torch_data.train_val_datasets` with ``offroad_field``).
+    """
     if loss_cfg.offroad_weight <= 0:
         return None
-    if crop is None:
-        raise TridentnetError("loss.offroad_weight > 0 needs the dataset's crop geometry")
-    field = offroad_distance_field(batch["semantic"].cpu(), crop.resolution_m_per_px).to(out["modes_xy"].device)
-    return offroad_per_mode(out["modes_xy"], field, crop)
+    if crop is None or OFFROAD_FIELD not in batch:
+        raise TridentnetError("loss.offroad_weight > 0 needs the batches' off-road fields and the crop geometry")
+    return offroad_per_mode(out["modes_xy"], batch[OFFROAD_FIELD], crop)
 
 
 def train_one_epoch(
@@ -465,7 +468,7 @@ def train_run(
         torch.set_num_threads(cfg.train.threads)
     seed_everything(cfg.train.seed)
 
-    train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed)
+    train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed, cfg.loss.offroad_weight > 0)
     spec = reader.input_spec
     crop = CropGeometry(spec.semantic_size_px, spec.semantic_resolution_m_per_px, spec.semantic_ego_pixel_uv)
     loader, sampler = train_loader(

@@ -19,6 +19,7 @@ from tridentnet.batch import MODEL_INPUT_KEYS, SAMPLE_ID
 from tridentnet.data.store import SAMPLE_ID_STRIDE, DatasetReader, SplitView
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.route_conditions import RouteConditions
+from tridentnet.model.offroad import OFFROAD_FIELD, offroad_distance_field
 from tridentnet.train.config import DataConfig
 
 
@@ -38,12 +39,22 @@ class BatchDataset(Dataset):
         view: a split of the dataset.
         indices: (N,) the split's sample indices this dataset covers.
         conditions: route dropout / shift applied to each batch (None: the samples as built).
+        offroad_field_resolution_m_per_px: when set (the crops' resolution), each batch also holds
+            :data:`OFFROAD_FIELD` (B, 1, F, F) float32, the distance (m) off the drivable area of each sample's crop
+            (:func:`tridentnet.model.offroad.offroad_distance_field`), for the off-road loss term.
     """
 
-    def __init__(self, view: SplitView, indices: np.ndarray, conditions: RouteConditions | None = None) -> None:
+    def __init__(
+        self,
+        view: SplitView,
+        indices: np.ndarray,
+        conditions: RouteConditions | None = None,
+        offroad_field_resolution_m_per_px: float | None = None,
+    ) -> None:
         self.view = view
         self.indices = np.asarray(indices, dtype=np.int64)
         self.conditions = conditions
+        self.offroad_field_resolution_m_per_px = offroad_field_resolution_m_per_px
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -54,6 +65,8 @@ class BatchDataset(Dataset):
             arrays = self.conditions.apply(arrays, arrays[SAMPLE_ID])
         out = {k: torch.from_numpy(arrays[k]) for k in MODEL_INPUT_KEYS}
         out[SAMPLE_ID] = torch.from_numpy(arrays[SAMPLE_ID])
+        if self.offroad_field_resolution_m_per_px is not None:
+            out[OFFROAD_FIELD] = offroad_distance_field(arrays["semantic"], self.offroad_field_resolution_m_per_px)
         return out
 
 
@@ -72,10 +85,12 @@ class ShardedBatches(Sampler[list[int]]):
         return math.ceil(len(self.positions) / self.batch_size)
 
 
-def train_val_datasets(reader: DatasetReader, cfg: DataConfig, seed: int = 0) -> tuple[BatchDataset, BatchDataset]:
+def train_val_datasets(
+    reader: DatasetReader, cfg: DataConfig, seed: int = 0, offroad_field: bool = False
+) -> tuple[BatchDataset, BatchDataset]:
     """The training and validation datasets of a run (held-out drives or the test split, see DataConfig); the
     training one applies the route conditions of ``cfg`` (drawn with ``seed``), validation sees the samples as
-    built."""
+    built. With ``offroad_field`` both batch the crops' off-road distance fields too (:class:`BatchDataset`)."""
     train = reader.split("train")
     all_idx = np.arange(len(train), dtype=np.int64)
     if cfg.val_split == "test":
@@ -105,7 +120,11 @@ def train_val_datasets(reader: DatasetReader, cfg: DataConfig, seed: int = 0) ->
         reader.input_spec.plan_resolution_m_per_px,
         seed,
     )
-    return BatchDataset(train, train_idx, conditions if conditions.active else None), BatchDataset(val_view, val_idx)
+    res = reader.input_spec.semantic_resolution_m_per_px if offroad_field else None
+    return (
+        BatchDataset(train, train_idx, conditions if conditions.active else None, res),
+        BatchDataset(val_view, val_idx, None, res),
+    )
 
 
 def train_loader(
