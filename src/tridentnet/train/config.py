@@ -33,6 +33,10 @@ class DataConfig:
             valid route points; :mod:`tridentnet.evaluation.route_conditions`). Validation stays as built.
         route_shift_p: probability that a training sample's (shown) route is shifted, a stale plan.
         route_shift_m: radius of that shift, metres (uniform in a disk, ego frame).
+        manoeuvre_balance: α of manoeuvre-balanced sampling: each epoch draws as many training samples as there
+            are, with replacement, sample i with probability ∝ n(m_i)^−α (n(m) the training samples of
+            manoeuvre m: straight, left, right, U-turn, curve), so manoeuvre m takes a share ∝ n(m)^(1−α) of
+            the epoch; 0 = every sample once per epoch (shuffled), 1 = every manoeuvre equally often.
     """
 
     val_split: Literal["holdout", "test"] = "holdout"
@@ -43,8 +47,11 @@ class DataConfig:
     route_dropout_p: float = 0.0
     route_shift_p: float = 0.0
     route_shift_m: float = 0.0
+    manoeuvre_balance: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0 <= self.manoeuvre_balance <= 1:
+            raise ConfigError(f"manoeuvre_balance: must be in [0, 1], got {self.manoeuvre_balance}")
         for name in ("route_dropout_p", "route_shift_p"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ConfigError(f"{name}: must be in [0, 1], got {getattr(self, name)}")

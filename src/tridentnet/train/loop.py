@@ -472,7 +472,13 @@ def train_run(
     spec = reader.input_spec
     crop = CropGeometry(spec.semantic_size_px, spec.semantic_resolution_m_per_px, spec.semantic_ego_pixel_uv)
     loader, sampler = train_loader(
-        train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size, cfg.data.num_workers
+        train_ds,
+        cfg.train.batch_size,
+        cfg.train.seed,
+        ctx.rank,
+        ctx.world_size,
+        cfg.data.num_workers,
+        cfg.data.manoeuvre_balance,
     )
     val_loader = eval_loader(val_ds, cfg.train.batch_size, ctx.rank, ctx.world_size, cfg.data.num_workers)
     steps_per_epoch = (

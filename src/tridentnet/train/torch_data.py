@@ -70,6 +70,36 @@ class BatchDataset(Dataset):
         return out
 
 
+class BalancedSampler(Sampler[int]):
+    """Manoeuvre-balanced positions for one rank: each epoch ``len(labels)`` draws with replacement, position i
+    with probability ∝ n(labels[i])^−α, split across ranks like :class:`DistributedSampler` (rank r takes draws
+    r, r + world, …). The draws depend only on (seed, epoch): reproducible, and resumable.
+
+    Args:
+        labels: (N,) int manoeuvre label of each position.
+        alpha: the balance exponent α in [0, 1] (``DataConfig.manoeuvre_balance``).
+    """
+
+    def __init__(self, labels: np.ndarray, alpha: float, seed: int, rank: int = 0, world_size: int = 1) -> None:
+        labels = np.asarray(labels, dtype=np.int64)
+        counts = np.bincount(labels)
+        weights = counts[labels].astype(np.float64) ** -alpha
+        self.probs = weights / weights.sum()
+        self.seed, self.rank, self.world_size, self.epoch = seed, rank, world_size, 0
+        self.num_samples = math.ceil(len(labels) / world_size)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self) -> Iterator[int]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        draws = rng.choice(len(self.probs), size=self.num_samples * self.world_size, p=self.probs)
+        return iter(draws[self.rank :: self.world_size].tolist())
+
+    def __len__(self) -> int:
+        return self.num_samples
+
+
 class ShardedBatches(Sampler[list[int]]):
     """In-order batches of the positions ``rank, rank + world, …`` (evaluation: no padding, no duplicates)."""
 
@@ -128,10 +158,24 @@ def train_val_datasets(
 
 
 def train_loader(
-    ds: BatchDataset, batch_size: int, seed: int, rank: int = 0, world_size: int = 1, num_workers: int = 0
-) -> tuple[DataLoader, DistributedSampler]:
-    """Shuffled batches (the last incomplete one dropped); call ``sampler.set_epoch(e)`` before each epoch."""
-    sampler = DistributedSampler(ds, num_replicas=world_size, rank=rank, shuffle=True, seed=seed)
+    ds: BatchDataset,
+    batch_size: int,
+    seed: int,
+    rank: int = 0,
+    world_size: int = 1,
+    num_workers: int = 0,
+    manoeuvre_balance: float = 0.0,
+) -> tuple[DataLoader, DistributedSampler | BalancedSampler]:
+    """Shuffled batches (the last incomplete one dropped); call ``sampler.set_epoch(e)`` before each epoch.
+
+    With ``manoeuvre_balance`` > 0 the epoch's samples are drawn by :class:`BalancedSampler`.
+    """
+    sampler: DistributedSampler | BalancedSampler
+    if manoeuvre_balance > 0:
+        labels = np.asarray(ds.view.manoeuvre)[ds.indices]
+        sampler = BalancedSampler(labels, manoeuvre_balance, seed, rank, world_size)
+    else:
+        sampler = DistributedSampler(ds, num_replicas=world_size, rank=rank, shuffle=True, seed=seed)
     drop_last = len(ds) // world_size >= batch_size
     batches = BatchSampler(sampler, batch_size, drop_last=drop_last)
     loader = DataLoader(
