@@ -26,6 +26,7 @@ from tridentnet.batch import (
     Prediction,
 )
 from tridentnet.model.config import NUM_PLAN_CODES, ModelConfig
+from tridentnet.model.decoder_loop import gru_decoder_loop
 from tridentnet.model.encoders import ClassFractions, ConvEncoder, FutureEncoder, RoutePointsEncoder
 
 
@@ -36,6 +37,14 @@ def bounded_logits(raw: torch.Tensor, bound: float) -> torch.Tensor:
     """
     centred = raw - raw.mean(dim=-1, keepdim=True)
     return bound * torch.tanh(centred / bound)
+
+
+def _autocast_enabled(device_type: str) -> bool:
+    """Whether autocast (mixed precision) is on for this device type."""
+    try:
+        return torch.is_autocast_enabled(device_type)
+    except TypeError:  # torch < 2.4 takes no argument (and answers for CUDA)
+        return torch.is_autocast_enabled() if device_type == "cuda" else False
 
 
 def covariance_from(sigma_m: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
@@ -165,11 +174,51 @@ class TridentNet(nn.Module):
         rho = cfg.rho_max * torch.tanh(out[..., 4])
         return out[..., :2], sigma, rho
 
+    def _decoder_operands(
+        self, map_code: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The regrouped decoder's operands (see :meth:`decode_inference`), differentiable in the parameters.
+
+        Args:
+            map_code: (B, D).
+
+        Returns:
+            gi_const (B·K, 3·n_h) the GRU input projection's constant part ``W_ih[:, :K+D] · [z, h_m] + b_ih``;
+            h0 (B·K, n_h) the initial hidden state; w_step (3·n_h + 5, n_h) the stacked ``[W_hh; W_o]``;
+            b_step (3·n_h + 5,) ``[b_hh; b_o]``; w_mu_t (2, 3·n_h) the input weights of the position feedback
+            ``μ_{t−1} / (scale·H)`` divided by H (the feedback is ``o[:2]`` summed, or ``o[:2]``, over H).
+        """
+        cfg = self.cfg
+        K, H, D = cfg.num_modes, cfg.horizon, cfg.map_code_dim
+        gru = self.decoder
+
+        def per_mode(weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+            """``weight · [z_k, h_m] + bias`` for every sample and mode, (B·K, out): the one-hot z_k picks
+            column k, so it is the map code's projection plus one column per mode (no [z, h_m] rows built)."""
+            from_map = nn.functional.linear(map_code, weight[:, K:], bias)  # (B, out)
+            return (from_map.unsqueeze(1) + weight[:, :K].t().unsqueeze(0)).reshape(-1, weight.shape[0])
+
+        h0 = torch.tanh(per_mode(self.decoder_init.weight, self.decoder_init.bias))
+        gi_const = per_mode(gru.weight_ih[:, : K + D], gru.bias_ih)
+        w_step = torch.cat([gru.weight_hh, self.decoder_out.weight])
+        b_step = torch.cat([gru.bias_hh, self.decoder_out.bias])
+        w_mu_t = gru.weight_ih[:, K + D :].t() * (1.0 / H)
+        return gi_const, h0, w_step, b_step, w_mu_t
+
+    def _mixture_from_raw(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Raw step outputs (B, K, H, 5) → (mu_xy_m, sigma_m, rho) as :meth:`decode` returns them."""
+        cfg = self.cfg
+        scale = cfg.step_scale_m
+        mu = scale * (out[..., :2].cumsum(dim=2) if cfg.position_mode == "delta" else out[..., :2])
+        sigma = nn.functional.softplus(out[..., 2:4]) + cfg.sigma_min_m
+        rho = cfg.rho_max * torch.tanh(out[..., 4])
+        return mu, sigma, rho
+
     def decode_inference(self, map_code: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """:meth:`decode` with fewer, larger ops per step, for inference (``predict`` and the ONNX export).
 
         The same function of the same parameters, regrouped (equal to :meth:`decode` within float32 rounding,
-        not bit for bit; training keeps :meth:`decode`):
+        not bit for bit; training runs the same ops through :meth:`decode_training`):
 
         - the GRU's input is ``[z, h_m, μ_{t−1} / (scale·H)]``; its ``[z, h_m]`` part does not change over the
           steps, so ``W_ih[:, :K+D] · [z, h_m] + b_ih`` is computed once, before the loop, and (as for the initial
@@ -187,23 +236,11 @@ class TridentNet(nn.Module):
             As :meth:`decode`: mu_xy_m (B, K, H, 2) ego metres, sigma_m (B, K, H, 2) metres, rho (B, K, H).
         """
         cfg = self.cfg
-        K, H, D = cfg.num_modes, cfg.horizon, cfg.map_code_dim
-        gru = self.decoder
-        n_h = gru.hidden_size
-
-        def per_mode(weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-            """``weight · [z_k, h_m] + bias`` for every sample and mode, (B·K, out): the one-hot z_k picks
-            column k, so it is the map code's projection plus one column per mode (no [z, h_m] rows built)."""
-            from_map = nn.functional.linear(map_code, weight[:, K:], bias)  # (B, out)
-            return (from_map.unsqueeze(1) + weight[:, :K].t().unsqueeze(0)).reshape(-1, weight.shape[0])
-
-        h = torch.tanh(per_mode(self.decoder_init.weight, self.decoder_init.bias))  # (B·K, n_h)
-        w_mu_t = gru.weight_ih[:, K + D :].t() * (1.0 / H)  # (2, 3·n_h): input weights of μ / (scale·H), / H
-        w_step_t = torch.cat([gru.weight_hh, self.decoder_out.weight]).t().contiguous()  # (n_h, 3·n_h + 5)
-        b_step = torch.cat([gru.bias_hh, self.decoder_out.bias])
-        gi_const = per_mode(gru.weight_ih[:, : K + D], gru.bias_ih)  # (B·K, 3·n_h)
+        K, H, n_h = cfg.num_modes, cfg.horizon, self.decoder.hidden_size
+        gi_const, h, w_step, b_step, w_mu_t = self._decoder_operands(map_code)
+        w_step_t = w_step.t().contiguous()  # (n_h, 3·n_h + 5)
         gi = gi_const
-        gh = nn.functional.linear(h, gru.weight_hh, gru.bias_hh)
+        gh = nn.functional.linear(h, self.decoder.weight_hh, self.decoder.bias_hh)
         outs = []
         for _ in range(H):
             rz = torch.sigmoid(gi[:, : 2 * n_h] + gh[:, : 2 * n_h])
@@ -214,11 +251,26 @@ class TridentNet(nn.Module):
             gi = torch.addmm(gi if cfg.position_mode == "delta" else gi_const, o[:, :2], w_mu_t)
             outs.append(o)
         out = torch.stack(outs, dim=1).view(-1, K, H, 5)  # (B, K, H, 5); -1 keeps shape ops out of an export
-        scale = cfg.step_scale_m
-        mu = scale * (out[..., :2].cumsum(dim=2) if cfg.position_mode == "delta" else out[..., :2])
-        sigma = nn.functional.softplus(out[..., 2:4]) + cfg.sigma_min_m
-        rho = cfg.rho_max * torch.tanh(out[..., 4])
-        return mu, sigma, rho
+        return self._mixture_from_raw(out)
+
+    def decode_training(self, map_code: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`decode_inference`'s ops with the GRU loop as one autograd node (:mod:`tridentnet.model.decoder_loop`),
+        for training: the same forward values as :meth:`decode_inference` (bit for bit), a hand-written backward
+        that computes each weight gradient in one matmul over all H steps. Under autocast (mixed precision) it
+        falls back to :meth:`decode_inference` recorded by autograd.
+
+        Args:
+            map_code: (B, D).
+
+        Returns:
+            As :meth:`decode`: mu_xy_m (B, K, H, 2) ego metres, sigma_m (B, K, H, 2) metres, rho (B, K, H).
+        """
+        if _autocast_enabled(map_code.device.type):
+            return self.decode_inference(map_code)
+        cfg = self.cfg
+        gi_const, h0, w_step, b_step, w_mu_t = self._decoder_operands(map_code)
+        out = gru_decoder_loop(gi_const, h0, w_step, b_step, w_mu_t, cfg.horizon, cfg.position_mode == "delta")
+        return self._mixture_from_raw(out.view(-1, cfg.num_modes, cfg.horizon, 5))
 
     # ------------------------------------------------------------------ entry points
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -229,7 +281,7 @@ class TridentNet(nn.Module):
             (B, K, H, 2) ego metres; "modes_sigma" (B, K, H, 2) metres; "modes_rho" (B, K, H).
         """
         map_code = self.encode_map(batch)
-        mu, sigma, rho = self.decode(map_code)
+        mu, sigma, rho = self.decode_training(map_code)
         out = {"prior_logits": self.prior_logits(map_code), "modes_xy": mu, "modes_sigma": sigma, "modes_rho": rho}
         if "waypoints" in batch:
             out["posterior_logits"] = self.posterior_logits(map_code, batch["waypoints"].float())
