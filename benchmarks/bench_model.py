@@ -2,18 +2,25 @@
 parameters and FLOPs per sample, for the default and the reference configs; and how far from the compute bound.
 
 The image downsampling (class fractions from the uint8 ids) runs inside the model and is included in every
-figure; it is also timed alone. Batch-1 inference is split into its stages (class fractions, encoders, the decoder
-loop, the mixture's outputs) and also timed in onnxruntime on the same weights. Each figure has its baseline
-measured in the same run, interleaved with it: the code before the speed work (the old class fractions, the
-training decoder in ``predict``, the old exported graph), so that a loaded machine slows both alike. Figures are
-per-call medians and the best call; the machine's load average is recorded before and after.
+figure; it is also timed alone. Each figure has its baseline measured in the same run, interleaved with it, so
+that a loaded machine slows both alike. Training: each variant runs in a fresh child process (the host-memory
+setting is per process), alternating — the training step as the loop runs it now (the training decoder as one
+autograd node, fused AdamW, freed host memory kept for the next step) against the step as it was before that
+change (``decode``'s GRUCell loop, foreach AdamW, glibc's default malloc) — and each part of the step is also timed
+alone. Batch-1 inference is split into its stages (class fractions, encoders, the decoder loop, the mixture's
+outputs) and also timed in onnxruntime on the same weights, beside the code before the inference speed work (the
+old class fractions, the training decoder in ``predict``, the old exported graph). Figures are per-call medians
+and the best call; the machine's load average is recorded before and after.
 ``python benchmarks/bench_model.py`` → benchmarks/results/model.json.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import resource
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -24,6 +31,8 @@ from _common import summary_ms, time_calls, write_result
 from tridentnet.model.cvae import TridentNet, covariance_from
 from tridentnet.model.loss import tridentnet_loss
 from tridentnet.train.config import resolve_config
+from tridentnet.train.host_memory import retain_freed_host_memory
+from tridentnet.train.loop import make_optimizer
 
 #: Sustained fp32 GEMM/conv rate of this 2-core machine, as measured by the lead (GFLOP/s).
 MACHINE_GFLOPS = 200.0
@@ -47,10 +56,17 @@ def predict_flops_of(model: TridentNet, batch: dict[str, torch.Tensor]) -> int:
     return int(counter.get_total_flops())
 
 
-def forward_flops(model: TridentNet, batch: dict[str, torch.Tensor]) -> int:
+def forward_flops(model: TridentNet, batch: dict[str, torch.Tensor], decoder: str = "decode_training") -> int:
+    """FLOPs of the model's forward as it runs (``decoder="decode_training"``) or with the plain GRUCell loop that
+    defines the function (``"decode"``: the input projection of the constant [z, h_m] recomputed every step)."""
+    if decoder != "decode_training":
+        model.decode_training = getattr(model, decoder)
     counter = FlopCounterMode(display=False)
-    with counter, torch.no_grad():
-        model(batch)
+    try:
+        with counter, torch.no_grad():
+            model(batch)
+    finally:
+        model.__dict__.pop("decode_training", None)
     return int(counter.get_total_flops())
 
 
@@ -193,6 +209,120 @@ def latency_rounds(model: TridentNet, one: dict[str, torch.Tensor], calls: int, 
     return out
 
 
+def train_child(name: str, variant: str, steps: int) -> dict:
+    """Training steps of one variant, in this process (a fresh child of :func:`train_rounds`), 2 threads.
+
+    Variants: "new", the step as ``tridentnet train`` runs it (host memory kept, ``make_optimizer``'s fused AdamW,
+    ``forward`` with ``decode_training``); "baseline", the step before this change (glibc's default malloc, foreach
+    AdamW, ``forward`` with ``decode``'s GRUCell loop); "split", each part of the new step timed alone.
+
+    Returns:
+        "step_ms" (each timed step), "minor_faults_per_step", "peak_rss_mb"; for "split" the per-part medians (ms).
+    """
+    if variant in ("new", "split"):
+        retain_freed_host_memory()
+    torch.set_num_threads(2)
+    cfg = resolve_config(name)
+    torch.manual_seed(0)
+    model = TridentNet(cfg.model).to(memory_format=torch.channels_last)
+    batch = make_batch(BATCH, cfg.model.horizon)
+    if variant == "baseline":
+        model.decode_training = model.decode
+        opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay, foreach=True)
+    else:
+        opt = make_optimizer(model, cfg.train)
+
+    def step() -> None:
+        out = model(batch)
+        loss, _ = tridentnet_loss(out, batch["waypoints"], cfg.loss, cfg.loss.kl_weight)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    if variant == "split":
+        return train_split(model, batch, cfg, step, steps)
+    for _ in range(2):  # warm-up
+        step()
+    faults0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    step_ms = time_calls(step, steps, warmup=0)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults0
+    return {
+        "step_ms": step_ms.tolist(),
+        "minor_faults_per_step": round(faults / steps),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    }
+
+
+def train_split(model: TridentNet, batch: dict[str, torch.Tensor], cfg, step, calls: int) -> dict:
+    """Median ms of each part of a training step at batch 32, forward and backward, each timed alone (their sum is
+    close to, not exactly, the step): the class fractions (no backward: the inputs are ids), each image encoder
+    (its convs, FC and LeakyReLUs), the fusion, prior and posterior (with its BiLSTM), the decoder (the training
+    one and, as the baseline, ``decode``), the loss, the optimizer step (fused and foreach), the whole step."""
+    sem_in = model.semantic_fractions(batch["semantic"])
+    plan_in = model.plan_fractions(batch["plan"]) if model.plan_fractions is not None else None
+    map_code = model.encode_map(batch).detach().requires_grad_()
+    out = model(batch)
+    out = {k: v.detach().requires_grad_() for k, v in out.items()}
+    grads = torch.Generator().manual_seed(1)
+
+    def f_and_b(fn):
+        """``fn``'s forward then its backward with fixed random gradients of its outputs (a tensor or a tuple)."""
+
+        def outputs() -> tuple:
+            r = fn()
+            return r if isinstance(r, tuple) else (r,)
+
+        g = [torch.randn(o.shape, generator=grads) for o in outputs()]
+        return lambda: torch.autograd.backward(outputs(), g)
+
+    def fractions() -> None:
+        with torch.no_grad():
+            model.semantic_fractions(batch["semantic"])
+            if model.plan_fractions is not None:
+                model.plan_fractions(batch["plan"])
+
+    def heads():
+        return model.prior_logits(map_code), model.posterior_logits(map_code, batch["waypoints"])
+
+    def loss() -> None:
+        tridentnet_loss(out, batch["waypoints"], cfg.loss, cfg.loss.kl_weight)[0].backward()
+
+    parts = {
+        "class_fractions": fractions,
+        "semantic_encoder": f_and_b(lambda: model.semantic_encoder(sem_in)),
+        "decoder_training": f_and_b(lambda: model.decode_training(map_code)),
+        "decoder_baseline_decode": f_and_b(lambda: model.decode(map_code)),
+        "prior_and_posterior": f_and_b(heads),
+        "loss": loss,
+    }
+    if plan_in is not None:
+        parts["plan_encoder"] = f_and_b(lambda: model.plan_encoder(plan_in))
+    step()  # the optimizer's state exists
+    fused = make_optimizer(model, cfg.train)
+    foreach = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr, foreach=True)
+    step()
+    foreach.load_state_dict(fused.state_dict())
+    parts |= {"optimizer_fused": fused.step, "optimizer_foreach_baseline": foreach.step, "whole_step": step}
+    return {k: round(float(np.median(time_calls(fn, calls, warmup=2))), 2) for k, fn in parts.items()}
+
+
+def train_rounds(name: str, steps: int, rounds: int) -> dict:
+    """The "new" and "baseline" training steps of :func:`train_child`, each in a fresh child process, alternating
+    ``rounds`` times (so that both see the same load), then the "split" once."""
+
+    def child(variant: str) -> dict:
+        cmd = [sys.executable, __file__, "--train-child", name, variant, str(steps)]
+        done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    runs: dict = {"new": [], "baseline": []}
+    for _ in range(rounds):
+        for variant in ("new", "baseline"):
+            runs[variant].append(child(variant))
+    runs["split"] = child("split")
+    return runs
+
+
 def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     cfg = resolve_config(name)
     torch.manual_seed(0)
@@ -200,44 +330,21 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     H = cfg.model.horizon
     n_params = sum(p.numel() for p in model.parameters())
     batch = make_batch(BATCH, H)
-    fwd_flops = forward_flops(model, batch) / BATCH
+    fwd_flops = forward_flops(model, batch) / BATCH  # what the training forward executes
+    fwd_flops_decode = forward_flops(model, batch, decoder="decode") / BATCH  # the function with decode's loop
     train_flops = 3 * fwd_flops  # backward ≈ 2 × forward
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, foreach=True)  # as the training loop
-    opt_base = torch.optim.AdamW(model.parameters(), lr=1e-3)  # the per-parameter loop: the baseline
-
-    def step(optimizer=opt):
-        out = model(batch)
-        loss, _ = tridentnet_loss(out, batch["waypoints"], cfg.loss, cfg.loss.kl_weight)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-
-    def with_baseline_fractions(fn):  # the step as before: the old fractions (bit-identical), per-parameter AdamW
-        def run() -> None:
-            mods = [m for m in (model.semantic_fractions, model.plan_fractions) if m is not None and m.packed]
-            for m in mods:
-                m.forward = lambda ids, m=m: baseline_fractions(m, ids)
-            try:
-                fn()
-            finally:
-                for m in mods:
-                    del m.forward
-
-        return run
-
-    model.train()
-    rounds: dict[str, list[np.ndarray]] = {"new": [], "baseline": []}
-    for _ in range(2):  # interleaved, so that both see the same load
-        rounds["new"].append(time_calls(step, train_steps, warmup=2))
-        rounds["baseline"].append(time_calls(with_baseline_fractions(lambda: step(opt_base)), train_steps, warmup=2))
-    step_ms = np.concatenate(rounds["new"])
-    base_ms = np.concatenate(rounds["baseline"])
+    runs = train_rounds(name, train_steps, rounds=2)
+    step_ms = np.concatenate([r["step_ms"] for r in runs["new"]])
+    base_ms = np.concatenate([r["step_ms"] for r in runs["baseline"]])
     sps = BATCH / (np.median(step_ms) / 1e3)
     best_sps = BATCH / (step_ms.min() / 1e3)
     bound_sps = MACHINE_GFLOPS * 1e9 / train_flops
+    bound_sps_decode = MACHINE_GFLOPS * 1e9 / (3 * fwd_flops_decode)
     model.eval()
     one = {k: v[:1] for k, v in batch.items() if k != "waypoints"}
-    infer_flops = forward_flops(model, one)  # the model's forward without waypoints: encoders, prior, all K modes
+    # the model's function without waypoints (encoders, prior, all K modes), its FLOPs counted with decode's loop as
+    # before; what predict executes is counted apart below
+    infer_flops = forward_flops(model, one, decoder="decode")
     bound_ms = infer_flops / (MACHINE_GFLOPS * 1e9) * 1e3
     predict_flops = predict_flops_of(model, one)  # what predict executes (the inference decoder hoists FLOPs)
     frac = model.semantic_fractions
@@ -253,13 +360,24 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     fig = {
         "parameters": n_params,
         "forward_mflop_per_sample": round(fwd_flops / 1e6, 1),
+        "forward_mflop_per_sample_with_decode": round(fwd_flops_decode / 1e6, 1),
         "train_mflop_per_sample": round(train_flops / 1e6, 1),
         "train_samples_per_s": round(float(sps), 1),
+        "train_samples_per_s_baseline_same_run": round(float(BATCH / (np.median(base_ms) / 1e3)), 1),
         "train_step_ms": summary_ms(step_ms) | {"best_ms": float(step_ms.min())},
         "train_step_ms_baseline_same_run": summary_ms(base_ms) | {"best_ms": float(base_ms.min())},
+        "train_round_medians_ms": {k: [round(float(np.median(r["step_ms"])), 2) for r in v] for k, v in runs.items()},
         "train_compute_bound_samples_per_s": round(bound_sps, 1),
         "train_fraction_of_bound": round(float(sps / bound_sps), 3),
         "train_fraction_of_bound_best_step": round(float(best_sps / bound_sps), 3),
+        "train_compute_bound_samples_per_s_at_decode_flops": round(bound_sps_decode, 1),
+        "train_fraction_of_bound_at_decode_flops": round(float(sps / bound_sps_decode), 3),
+        "train_fraction_of_bound_at_decode_flops_baseline": round(
+            float(BATCH / (np.median(base_ms) / 1e3) / bound_sps_decode), 3
+        ),
+        "train_minor_page_faults_per_step": {k: [r["minor_faults_per_step"] for r in v] for k, v in runs.items()},
+        "train_peak_rss_mb": {k: max(r["peak_rss_mb"] for r in v) for k, v in runs.items()},
+        "train_split_ms_batch32": runs["split"],
         "semantic_downsample_ms_per_batch32": round(ds_ms, 2),
         "semantic_downsample_ms_per_batch32_baseline": round(ds_base_ms, 2),
         "inference_batch1": infer,
@@ -283,8 +401,10 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     }
     print(
         f"[{name}] {n_params / 1e6:.2f} M params, {train_flops / 1e6:.0f} MFLOP/train sample: "
-        f"{sps:.0f} samples/s (compute bound {bound_sps:.0f}/s at {MACHINE_GFLOPS:.0f} GFLOP/s, "
-        f"{100 * sps / bound_sps:.0f}% of it); inference batch 1 median {infer['median_ms']:.2f} ms "
+        f"{sps:.0f} samples/s, step {np.median(step_ms):.1f} ms (baseline {np.median(base_ms):.1f} ms; compute "
+        f"bound {bound_sps:.0f}/s at {MACHINE_GFLOPS:.0f} GFLOP/s, {100 * sps / bound_sps:.0f}% of it; "
+        f"{100 * sps / bound_sps_decode:.0f}% of {bound_sps_decode:.0f}/s at decode's FLOPs); "
+        f"inference batch 1 median {infer['median_ms']:.2f} ms "
         f"p99 {infer['p99_ms']:.2f} ms best {infer['best_ms']:.2f} ms (bound {bound_ms:.2f} ms, "
         f"{infer['median_ms'] / bound_ms:.1f}x); onnxruntime median {onnx.get('median_ms', float('nan')):.2f} ms "
         f"best {onnx.get('best_ms', float('nan')):.2f} ms ({onnx.get('median_ms', float('nan')) / bound_ms:.1f}x); "
@@ -294,6 +414,9 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
 
 
 def main() -> None:
+    if len(sys.argv) == 5 and sys.argv[1] == "--train-child":
+        print(json.dumps(train_child(sys.argv[2], sys.argv[3], int(sys.argv[4]))))
+        return
     torch.set_num_threads(2)
     load_before = os.getloadavg()
     t0 = time.perf_counter()
