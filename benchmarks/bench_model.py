@@ -209,6 +209,33 @@ def latency_rounds(model: TridentNet, one: dict[str, torch.Tensor], calls: int, 
     return out
 
 
+def compiled_latency(model: TridentNet, one: dict[str, torch.Tensor], calls: int, rounds: int) -> dict:
+    """Batch-1 ``predict`` compiled by ``torch.compile`` (inductor: generated C++ kernels, needs a C++ compiler at
+    run time), interleaved with eager ``predict`` in ``rounds`` rounds: compile seconds, the largest difference of
+    the outputs from eager, per-call medians and best calls. Not used by the package: a measurement of what the
+    supported compiler gives on this machine."""
+    fn = torch.compile(TridentNet.predict.__wrapped__)  # predict without its inference_mode wrapper
+
+    def compiled():
+        with torch.inference_mode():
+            return fn(model, one)
+
+    t0 = time.perf_counter()
+    got = compiled()
+    compile_s = time.perf_counter() - t0
+    want = model.predict(one)
+    diff = max(float((got[k].float() - want[k].float()).abs().max()) for k in want)
+    samples: dict[str, list[np.ndarray]] = {"torch_eager": [], "torch_compile": []}
+    for _ in range(rounds):
+        samples["torch_eager"].append(time_calls(lambda: model.predict(one), calls, warmup=5))
+        samples["torch_compile"].append(time_calls(compiled, calls, warmup=5))
+    out: dict = {"compile_s": round(compile_s, 1), "max_abs_diff_from_eager": diff}
+    for name, per_round in samples.items():
+        every = np.concatenate(per_round)
+        out[name] = summary_ms(every) | {"best_ms": float(every.min())}
+    return out
+
+
 def train_child(name: str, variant: str, steps: int) -> dict:
     """Training steps of one variant, in this process (a fresh child of :func:`train_rounds`), 2 threads.
 
@@ -356,6 +383,7 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         ds_base_ms = ds_ms
     split = inference_split(model, one, infer_calls)
     lat = latency_rounds(model, one, infer_calls, rounds=3)
+    compiled = compiled_latency(model, one, infer_calls, rounds=3) if name == "default" else None
     infer, onnx = lat["torch"], lat.get("onnxruntime", {})
     fig = {
         "parameters": n_params,
@@ -392,6 +420,10 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         "inference_onnxruntime_x_over_bound": round(onnx["median_ms"] / bound_ms, 2) if "median_ms" in onnx else None,
         "inference_onnxruntime_best_x_over_bound": round(onnx["best_ms"] / bound_ms, 2) if onnx else None,
         "inference_baselines_same_run": {k: v for k, v in lat.items() if k not in ("torch", "onnxruntime")},
+        "inference_torch_compile_batch1": compiled,
+        "inference_torch_compile_x_over_bound": (
+            round(compiled["torch_compile"]["median_ms"] / bound_ms, 2) if compiled else None
+        ),
         "num_modes": cfg.model.num_modes,
         "inputs": {
             "semantic_px": cfg.model.semantic_input_px,
