@@ -236,19 +236,21 @@ def compiled_latency(model: TridentNet, one: dict[str, torch.Tensor], calls: int
     return out
 
 
-def train_child(name: str, variant: str, steps: int) -> dict:
-    """Training steps of one variant, in this process (a fresh child of :func:`train_rounds`), 2 threads.
+def train_child(name: str, variant: str, steps: int, threads: int = 2) -> dict:
+    """Training steps of one variant, in this process (a fresh child of :func:`train_rounds`), on ``threads``.
 
     Variants: "new", the step as ``tridentnet train`` runs it (host memory kept, ``make_optimizer``'s fused AdamW,
     ``forward`` with ``decode_training``); "baseline", the step before this change (glibc's default malloc, foreach
     AdamW, ``forward`` with ``decode``'s GRUCell loop); "split", each part of the new step timed alone.
 
     Returns:
-        "step_ms" (each timed step), "minor_faults_per_step", "peak_rss_mb"; for "split" the per-part medians (ms).
+        "step_ms" (each timed step, wall clock), "step_cpu_ms" (the process's CPU time per step: on one thread the
+        work itself, barely touched by other jobs' load), "minor_faults_per_step", "peak_rss_mb"; for "split" the
+        per-part medians (ms).
     """
     if variant in ("new", "split"):
         retain_freed_host_memory()
-    torch.set_num_threads(2)
+    torch.set_num_threads(threads)
     cfg = resolve_config(name)
     torch.manual_seed(0)
     model = TridentNet(cfg.model).to(memory_format=torch.channels_last)
@@ -271,10 +273,16 @@ def train_child(name: str, variant: str, steps: int) -> dict:
     for _ in range(2):  # warm-up
         step()
     faults0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    step_ms = time_calls(step, steps, warmup=0)
+    step_ms, cpu_ms = [], []
+    for _ in range(steps):
+        t0, c0 = time.perf_counter(), time.process_time()
+        step()
+        step_ms.append((time.perf_counter() - t0) * 1e3)
+        cpu_ms.append((time.process_time() - c0) * 1e3)
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults0
     return {
-        "step_ms": step_ms.tolist(),
+        "step_ms": step_ms,
+        "step_cpu_ms": cpu_ms,
         "minor_faults_per_step": round(faults / steps),
         "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
     }
@@ -335,17 +343,21 @@ def train_split(model: TridentNet, batch: dict[str, torch.Tensor], cfg, step, ca
 
 def train_rounds(name: str, steps: int, rounds: int) -> dict:
     """The "new" and "baseline" training steps of :func:`train_child`, each in a fresh child process, alternating
-    ``rounds`` times (so that both see the same load), then the "split" once."""
+    ``rounds`` times (so that both see the same load) on 2 threads and again on 1 thread (its CPU times), then
+    the "split" once."""
 
-    def child(variant: str) -> dict:
-        cmd = [sys.executable, __file__, "--train-child", name, variant, str(steps)]
+    def child(variant: str, threads: int = 2) -> dict:
+        cmd = [sys.executable, __file__, "--train-child", name, variant, str(steps), str(threads)]
         done = subprocess.run(cmd, capture_output=True, text=True, check=True)
         return json.loads(done.stdout.strip().splitlines()[-1])
 
-    runs: dict = {"new": [], "baseline": []}
+    runs: dict = {"new": [], "baseline": [], "new_1_thread": [], "baseline_1_thread": []}
     for _ in range(rounds):
         for variant in ("new", "baseline"):
             runs[variant].append(child(variant))
+    for _ in range(rounds):
+        for variant in ("new", "baseline"):
+            runs[f"{variant}_1_thread"].append(child(variant, threads=1))
     runs["split"] = child("split")
     return runs
 
@@ -394,7 +406,13 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         "train_samples_per_s_baseline_same_run": round(float(BATCH / (np.median(base_ms) / 1e3)), 1),
         "train_step_ms": summary_ms(step_ms) | {"best_ms": float(step_ms.min())},
         "train_step_ms_baseline_same_run": summary_ms(base_ms) | {"best_ms": float(base_ms.min())},
-        "train_round_medians_ms": {k: [round(float(np.median(r["step_ms"])), 2) for r in v] for k, v in runs.items()},
+        "train_round_medians_ms": {
+            k: [round(float(np.median(r["step_ms"])), 2) for r in v] for k, v in runs.items() if k != "split"
+        },
+        "train_step_cpu_ms_1_thread": {
+            k: summary_ms(np.concatenate([r["step_cpu_ms"] for r in runs[f"{k}_1_thread"]]))
+            for k in ("new", "baseline")
+        },
         "train_compute_bound_samples_per_s": round(bound_sps, 1),
         "train_fraction_of_bound": round(float(sps / bound_sps), 3),
         "train_fraction_of_bound_best_step": round(float(best_sps / bound_sps), 3),
@@ -403,8 +421,10 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         "train_fraction_of_bound_at_decode_flops_baseline": round(
             float(BATCH / (np.median(base_ms) / 1e3) / bound_sps_decode), 3
         ),
-        "train_minor_page_faults_per_step": {k: [r["minor_faults_per_step"] for r in v] for k, v in runs.items()},
-        "train_peak_rss_mb": {k: max(r["peak_rss_mb"] for r in v) for k, v in runs.items()},
+        "train_minor_page_faults_per_step": {
+            k: [r["minor_faults_per_step"] for r in v] for k, v in runs.items() if k != "split"
+        },
+        "train_peak_rss_mb": {k: max(r["peak_rss_mb"] for r in v) for k, v in runs.items() if k != "split"},
         "train_split_ms_batch32": runs["split"],
         "semantic_downsample_ms_per_batch32": round(ds_ms, 2),
         "semantic_downsample_ms_per_batch32_baseline": round(ds_base_ms, 2),
@@ -446,8 +466,8 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
 
 
 def main() -> None:
-    if len(sys.argv) == 5 and sys.argv[1] == "--train-child":
-        print(json.dumps(train_child(sys.argv[2], sys.argv[3], int(sys.argv[4]))))
+    if len(sys.argv) == 6 and sys.argv[1] == "--train-child":
+        print(json.dumps(train_child(sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]))))
         return
     torch.set_num_threads(2)
     load_before = os.getloadavg()
