@@ -12,8 +12,9 @@ pytestmark = pytest.mark.skipif(
     platform.system() != "Linux" or platform.libc_ver()[0] != "glibc", reason="glibc's malloc only"
 )
 
-# Ten "steps" that each allocate 48 MB in 4 MB blocks, write every page, and free them all (as a training step's
-# activations); prints the minor page faults of the last five steps.
+# Ten "steps" that each allocate twelve 4 MB blocks and one of 40 MB (over glibc's largest mmap threshold, as the
+# reference config's conv outputs), write every page, and free them all (as a training step's activations); prints
+# the minor page faults of the last five steps.
 _STEPS = """
 import resource, sys
 import numpy as np
@@ -21,7 +22,7 @@ from tridentnet.train.host_memory import retain_freed_host_memory
 if sys.argv[1] == "retain":
     assert retain_freed_host_memory() and retain_freed_host_memory()
 def step():
-    blocks = [np.empty(1 << 20, dtype=np.float32) for _ in range(12)]
+    blocks = [np.empty(1 << 20, dtype=np.float32) for _ in range(12)] + [np.empty(10 << 20, dtype=np.float32)]
     for b in blocks:
         b.fill(1.0)
 for _ in range(5):
@@ -40,6 +41,6 @@ def _faults(mode: str) -> int:
 
 def test_freed_memory_is_reused_without_page_faults():
     default, retained = _faults("default"), _faults("retain")
-    # 5 steps × 48 MB = 60,000 pages of 4 KiB if every step faults its memory back in
-    assert default > 10_000, default
+    # 5 steps × 88 MB = 110,000 pages of 4 KiB; glibc by default faults back in at least the 40 MB blocks (50,000)
+    assert default > 20_000, default
     assert retained < 500, retained
