@@ -41,6 +41,6 @@ def _faults(mode: str) -> int:
 
 def test_freed_memory_is_reused_without_page_faults():
     default, retained = _faults("default"), _faults("retain")
-    # 5 steps × 88 MB = 110,000 pages of 4 KiB; glibc by default faults back in at least the 40 MB blocks (50,000)
+    # 5 steps × 88 MB = 110,000 pages of 4 KiB; with glibc's defaults ~33,000 of them fault back in (measured)
     assert default > 20_000, default
     assert retained < 500, retained
