@@ -61,8 +61,10 @@ def make_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
     step against ~3.4 ms for ``foreach`` (the multi-tensor loop), equal to it within float32 rounding, not bit for
     bit. Older torch gets ``foreach``.
     """
-    kernel = {"fused": True} if TorchVersion(torch.__version__) >= "2.4" else {"foreach": True}
-    return torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, **kernel)
+    fused = TorchVersion(torch.__version__) >= "2.4"
+    return torch.optim.AdamW(
+        model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=fused or None, foreach=not fused or None
+    )
 
 
 def lr_factor(step: int, total_steps: int, cfg: OptimConfig) -> float:
