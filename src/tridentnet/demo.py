@@ -33,6 +33,9 @@ class DemoPlan:
     #: recovery samples (``dataset build --perturb``): half of each training drive's samples off the logged path,
     #: with targets that steer back; without them the model drifts off its lane in closed loop.
     perturb_fraction: float = 0.5
+    #: manoeuvre-balanced sampling (``data.manoeuvre_balance``): turns and U-turns drawn more often than their
+    #: share of the campus's drives (docs/closed-loop.md: U-turn ADE halved, overall ADE no worse).
+    manoeuvre_balance: float = 0.5
     train_config: str = "default"
     train_overrides: tuple[str, ...] = ()
     seed: int = 0
@@ -103,7 +106,8 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
     from tridentnet.train.loop import train_run
 
     run_dir = out / "run"
-    cfg = resolve_config(plan.train_config, plan.train_overrides)
+    overrides = _train_overrides(plan)
+    cfg = resolve_config(plan.train_config, overrides)
     resume = (run_dir / "checkpoints" / "last.pt").is_file()
     if resume:
         from tridentnet.config import to_dict
@@ -115,7 +119,13 @@ def _train(out: Path, data_dir: Path, plan: DemoPlan) -> dict:
                 f"{run_dir}: holds a run of another demo configuration (choose another output folder, or delete it)"
             )
         log.info("train: continuing %s", run_dir)
-    return train_run(cfg, data_dir, run_dir, resume=resume, overrides=plan.train_overrides)
+    return train_run(cfg, data_dir, run_dir, resume=resume, overrides=overrides)
+
+
+def _train_overrides(plan: DemoPlan) -> tuple[str, ...]:
+    """The training overrides of the plan: its manoeuvre balance, then its own overrides."""
+    balance = (f"data.manoeuvre_balance={plan.manoeuvre_balance:g}",) if plan.manoeuvre_balance else ()
+    return (*balance, *plan.train_overrides)
 
 
 def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
@@ -228,7 +238,7 @@ def _report(out: Path, plan: DemoPlan, clock: StepClock, train_summary: dict, ev
         if plan.perturb_fraction
         else ""
     )
-    overrides = (" + " + ", ".join(plan.train_overrides)) if plan.train_overrides else ""
+    overrides = (" + " + ", ".join(_train_overrides(plan))) if _train_overrides(plan) else ""
     text = f"""# tridentnet demo report
 
 The whole system on the built-in world: a synthetic campus (`{plan.world_preset}` preset, seed {plan.seed}) written as
