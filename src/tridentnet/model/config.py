@@ -43,7 +43,9 @@ class ModelConfig:
         fusion_hidden, map_code_dim: fusion MLP [features] → fusion_hidden → map_code_dim (= h_m).
         future_hidden: BiLSTM hidden size of the recognition model (its code is 4 × future_hidden).
         decoder_hidden: GRU hidden size.
-        logit_bound: prior/posterior logits are mean-centred and softly bounded to ±logit_bound.
+        logit_bound: prior/posterior logits are mean-centred and softly bounded to ±logit_bound (at inference;
+            training may anneal toward it, ``loss.logit_bound_start``). The largest p(z) it allows tends to
+            1 / (1 + (K − 1) e^(−2 · logit_bound)) (0.931 for 2.5 and K = 12) as the raw logits spread.
         sigma_min_m: floor of the per-axis standard deviation (metres); σ = softplus(·) + sigma_min_m.
         rho_max: |correlation| bound, ρ = rho_max · tanh(·).
         position_mode: "absolute" emits ego-frame points; "delta" emits steps that are summed.

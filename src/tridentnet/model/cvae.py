@@ -32,7 +32,10 @@ from tridentnet.model.encoders import ClassFractions, ConvEncoder, FutureEncoder
 def bounded_logits(raw: torch.Tensor, bound: float) -> torch.Tensor:
     """Mean-centre logits over the last axis and bound them softly to ±bound (``bound · tanh(x / bound)``).
 
-    The reference clips at ±2.5; the tanh keeps the same range without a zero-gradient region.
+    The reference clips at ±2.5; the tanh keeps the same range without a zero-gradient region. The centring comes
+    before the bound, so the bounded logits need not be mean zero: one mode at +bound against K − 1 at −bound gives
+    the largest p(z), 1 / (1 + (K − 1) e^(−2 · bound)) (0.931 for 2.5 and K = 12), approached as the raw logits
+    spread (a raw spread of 20 gives 0.84) while the tanh's gradient vanishes.
     """
     centred = raw - raw.mean(dim=-1, keepdim=True)
     return bound * torch.tanh(centred / bound)
@@ -126,14 +129,19 @@ class TridentNet(nn.Module):
             feats.append(self.plan_encoder(batch["route_points"].float()))
         return self.fusion(torch.cat(feats, dim=-1))
 
-    def prior_logits(self, map_code: torch.Tensor) -> torch.Tensor:
-        """log p(z | m) up to a constant, (B, K)."""
-        return bounded_logits(self.prior(map_code), self.cfg.logit_bound)
+    def prior_logits(self, map_code: torch.Tensor, logit_bound: float | None = None) -> torch.Tensor:
+        """log p(z | m) up to a constant, (B, K), bounded to ±logit_bound (None: the model's ``cfg.logit_bound``;
+        training passes an annealed bound, ``LossConfig.logit_bound_at``)."""
+        bound = self.cfg.logit_bound if logit_bound is None else logit_bound
+        return bounded_logits(self.prior(map_code), bound)
 
-    def posterior_logits(self, map_code: torch.Tensor, waypoints_xy_m: torch.Tensor) -> torch.Tensor:
-        """log q(z | m, y) up to a constant, (B, K); waypoints (B, H, 2) ego metres."""
+    def posterior_logits(
+        self, map_code: torch.Tensor, waypoints_xy_m: torch.Tensor, logit_bound: float | None = None
+    ) -> torch.Tensor:
+        """log q(z | m, y) up to a constant, (B, K); waypoints (B, H, 2) ego metres; logit_bound as for the prior."""
         code = torch.cat([map_code, self.future_encoder(waypoints_xy_m)], dim=-1)
-        return bounded_logits(self.posterior(code), self.cfg.logit_bound)
+        bound = self.cfg.logit_bound if logit_bound is None else logit_bound
+        return bounded_logits(self.posterior(code), bound)
 
     # ------------------------------------------------------------------ decoder
     def decode(self, map_code: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -221,8 +229,8 @@ class TridentNet(nn.Module):
         return mu, sigma, rho
 
     # ------------------------------------------------------------------ entry points
-    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Everything the loss needs.
+    def forward(self, batch: dict[str, torch.Tensor], logit_bound: float | None = None) -> dict[str, torch.Tensor]:
+        """Everything the loss needs; ``logit_bound`` bounds both logits (None: ``cfg.logit_bound``).
 
         Returns:
             "prior_logits" (B, K); "posterior_logits" (B, K) when the batch has "waypoints"; "modes_xy"
@@ -230,9 +238,10 @@ class TridentNet(nn.Module):
         """
         map_code = self.encode_map(batch)
         mu, sigma, rho = self.decode(map_code)
-        out = {"prior_logits": self.prior_logits(map_code), "modes_xy": mu, "modes_sigma": sigma, "modes_rho": rho}
+        prior = self.prior_logits(map_code, logit_bound)
+        out = {"prior_logits": prior, "modes_xy": mu, "modes_sigma": sigma, "modes_rho": rho}
         if "waypoints" in batch:
-            out["posterior_logits"] = self.posterior_logits(map_code, batch["waypoints"].float())
+            out["posterior_logits"] = self.posterior_logits(map_code, batch["waypoints"].float(), logit_bound)
         return out
 
     @torch.inference_mode()

@@ -51,6 +51,11 @@ class LossConfig:
         nll_weight: weight of the reconstruction NLL (0 with every other term but the MSE: the MSE-only control).
         prior_nll_weight: weight of the NLL of the ground truth under the prior's mixture (per waypoint, see the
             module doc); 0 = off (the term is then neither computed nor logged).
+        logit_bound_start: the bound of the prior and posterior logits at step 0 when the bound is annealed (as
+            Trajectron++ anneals its z_logit_clip, 0.05 → 5.0) to the model's ``logit_bound``; None = no annealing,
+            the model's bound throughout. See :meth:`logit_bound_at`.
+        logit_bound_crossover_steps: the optimizer step at which an annealed bound is half-way (Trajectron++: 300).
+        logit_bound_divisor: the sigmoid's width is crossover / divisor steps (Trajectron++: 5).
     """
 
     kl_weight: float = 1.0
@@ -64,6 +69,9 @@ class LossConfig:
     wta_weight: float = 0.0
     nll_weight: float = 1.0
     prior_nll_weight: float = 0.0
+    logit_bound_start: float | None = None
+    logit_bound_crossover_steps: int = 300
+    logit_bound_divisor: float = 5.0
 
     def __post_init__(self) -> None:
         if self.mi_on not in ("posterior", "prior", "both"):
@@ -74,12 +82,32 @@ class LossConfig:
                 raise ConfigError(f"{name}: must be ≥ 0, got {getattr(self, name)}")
         if self.kl_anneal_steps < 0:
             raise ConfigError(f"kl_anneal_steps: must be ≥ 0, got {self.kl_anneal_steps}")
+        if self.logit_bound_start is not None and not self.logit_bound_start > 0:
+            raise ConfigError(f"logit_bound_start: must be > 0 or null, got {self.logit_bound_start}")
+        if self.logit_bound_crossover_steps < 1:
+            raise ConfigError(f"logit_bound_crossover_steps: must be ≥ 1, got {self.logit_bound_crossover_steps}")
+        if not self.logit_bound_divisor > 0:
+            raise ConfigError(f"logit_bound_divisor: must be > 0, got {self.logit_bound_divisor}")
 
     def kl_weight_at(self, step: int) -> float:
         """β at optimizer step ``step`` (0-based)."""
         if self.kl_anneal_steps == 0:
             return self.kl_weight
         return self.kl_weight * min(1.0, step / self.kl_anneal_steps)
+
+    def logit_bound_at(self, step: int, final_bound: float) -> float:
+        """The logit bound at optimizer step ``step`` (0-based), for a model whose ``logit_bound`` is final_bound.
+
+        Without annealing (``logit_bound_start`` None) the final bound. With it Trajectron++'s sigmoid ramp:
+        start + (final − start) · σ((step − crossover) / (crossover / divisor)): σ(−divisor) of the way (0.7 % for
+        divisor 5) at step 0, half-way at the crossover, 99.3 % of the way at twice it. Inference always uses the
+        final bound (the model's own ``logit_bound``).
+        """
+        if self.logit_bound_start is None:
+            return final_bound
+        width = self.logit_bound_crossover_steps / self.logit_bound_divisor
+        ramp = 0.5 * (1.0 + math.tanh(0.5 * (step - self.logit_bound_crossover_steps) / width))  # σ, overflow-free
+        return self.logit_bound_start + (final_bound - self.logit_bound_start) * ramp
 
 
 def gaussian_log_prob(xy: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:

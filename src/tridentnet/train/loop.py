@@ -151,10 +151,12 @@ def train_one_epoch(
             break
         batch = to_device(batch, ctx.device)
         kl_weight = loss_cfg.kl_weight_at(step)
+        logit_bound = loss_cfg.logit_bound_at(step, cfg.model.logit_bound)
         with autocast_for(ctx.device, cfg.train.amp):
-            out = model(batch)
+            out = model(batch, logit_bound=logit_bound)
         out = {k: v.float() for k, v in out.items()}
         loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight)
+        terms["logit_bound"] = torch.tensor(logit_bound)
         if not torch.isfinite(loss):
             raise TridentnetError(f"epoch {epoch + 1} step {step}: loss is {loss.item()} (lower train.lr?)")
         optimizer.zero_grad(set_to_none=True)
