@@ -89,6 +89,7 @@ def test_coverage_routed_rate_entropy_and_calibration_closed_form():
     assert [b["n"] for b in cal["reliability"]] == [1, 1]
     m = ex.exit_metrics(js, exits, np.array([[0.03, 0.9, 0.07]]))
     assert m["exit_coverage"] == 0.5 and m["routed_exit_rate"] == 1.0  # west's mode is below p = 0.05
+    assert ex.sample_coverage(js, exits, np.array([[0.03, 0.9, 0.07]])).tolist() == [0.5]
     doc = {"n_junction_samples": 1, "exits_route_shown": m, "exits_route_hidden": m, **cal, "n_calibration_samples": 1}
     assert "| hidden | 0.500 | 1.000 |" in exits_markdown(doc)
 
@@ -140,6 +141,10 @@ def test_evaluate_with_world_writes_exit_metrics_and_figures(tiny_run, tmp_path,
     for key in ("exit_coverage", "routed_exit_rate", "exit_entropy_route_shown_nats", "exit_entropy_route_hidden_nats"):
         assert 0.0 <= mm[key] <= (math.log(12) if "entropy" in key else 1.0)
     assert mm["exit_calibration_error"] is None  # the small world records no split rates
+    per_j = mm["junctions"].values()
+    assert all("exit_calibration_error" not in j for j in per_j)
+    mean_coverage = sum(j["exit_coverage_route_hidden"] * j["n_samples"] for j in per_j) / mm["n_junction_samples"]
+    assert mean_coverage == pytest.approx(mm["exit_coverage"])
     assert mm["route_hidden"]["min_ade_at_1_m"] > 0
     assert 0.0 <= mm["route_hidden"]["modes_fully_compliant"] <= mm["route_hidden"]["mode_compliance"] <= 1.0
     assert (tmp_path / "metrics_mode_fans.png").stat().st_size > 10_000

@@ -122,14 +122,18 @@ def evaluate_exits(
     width = max(len(j.exits) for j in junctions)
     p_hidden = ex.exit_probabilities(exits_hidden, hidden["mode_probs"], width)
     p_shown = ex.exit_probabilities(exits_shown, arrays["mode_probs"][sel], width)
+    coverage_hidden = ex.sample_coverage(js, exits_hidden, hidden["mode_probs"])
     per_junction = {}
     for j in np.unique(js.junction):
         m = js.junction == j
         J = junctions[j]
         legal = sorted({e for s in np.flatnonzero(m) for e in js.legal[s]})
+        rate_error = [abs(p_hidden[m, e] - r).mean() for e, r in rates[j].items()] if rates[j] else []
         per_junction[f"node_{J.node}"] = {
             "xy_m": [round(float(v), 2) for v in J.xy_m],
             "n_samples": int(m.sum()),
+            "exit_coverage_route_hidden": float(coverage_hidden[m].mean()),
+            **({"exit_calibration_error": float(np.mean(rate_error))} if rate_error else {}),
             "p_no_exit_route_hidden": float(1.0 - p_hidden[m].sum(axis=1).mean()),
             "p_no_exit_route_shown": float(1.0 - p_shown[m].sum(axis=1).mean()),
             "exits": {

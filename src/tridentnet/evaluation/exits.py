@@ -298,6 +298,18 @@ def exit_probabilities(exits: np.ndarray, mode_probs: np.ndarray, n_exits: int) 
     return out
 
 
+def sample_coverage(
+    js: JunctionSamples, exits: np.ndarray, mode_probs: np.ndarray, min_prob: float = 0.05
+) -> np.ndarray:
+    """(n,) per junction sample, the share of its legal exits that some mode with p ≥ min_prob takes; ``exits``
+    (n, K) from :func:`mode_exits`, ``mode_probs`` (n, K)."""
+    out = np.empty(len(js.index))
+    for s in range(len(js.index)):
+        reached = {int(e) for e, p in zip(exits[s], mode_probs[s], strict=True) if e >= 0 and p >= min_prob}
+        out[s] = len(reached & set(js.legal[s])) / len(js.legal[s])
+    return out
+
+
 def exit_metrics(
     js: JunctionSamples, exits: np.ndarray, mode_probs: np.ndarray, min_prob: float = 0.05
 ) -> dict[str, float]:
@@ -315,11 +327,9 @@ def exit_metrics(
         raise TridentnetError("no sample approaches a junction with two or more legal exits")
     width = int(max(max(lg) for lg in js.legal)) + 1
     probs = exit_probabilities(exits, mode_probs, width)
-    coverage = np.empty(n)
+    coverage = sample_coverage(js, exits, mode_probs, min_prob)
     entropy = np.empty(n)
     for s in range(n):
-        reached = {int(e) for e, p in zip(exits[s], mode_probs[s], strict=True) if e >= 0 and p >= min_prob}
-        coverage[s] = len(reached & set(js.legal[s])) / len(js.legal[s])
         q = probs[s][probs[s] > 0]
         q = q / q.sum() if q.size else q
         entropy[s] = float(-(q * np.log(q)).sum()) if q.size else 0.0
