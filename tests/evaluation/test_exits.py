@@ -35,6 +35,12 @@ def test_samples_approaching_the_t_junction_and_their_taken_exit():
     js = ex.find_junction_samples(j, gt, pose)
     assert js.index.tolist() == [0, 1]  # the third ends between the exits: no exit taken
     assert js.taken.tolist() == [1, 0] and js.legal == [[0, 1], [0, 1]]  # south (back to the vehicle) not legal
+    # a wide right turn passes 7.8 m from the node: through the junction area (8 m), so it approaches; the former
+    # 6 m pass radius left out every such turn (the fork world's J1 right turns pass 6.1 m from the node)
+    wide = np.array([[1.7, -14.0], [1.7, -9.0], [5.0, -6.0], [9.0, -2.5], [13.0, -1.7], [17.0, -1.7], [22.0, -1.7]])
+    wide_pose = np.array([[1.7, -20.0]])
+    assert ex.find_junction_samples(j, wide[None], wide_pose).taken.tolist() == [1]
+    assert len(ex.find_junction_samples(j, wide[None], wide_pose, pass_radius_m=6.0).index) == 0
     # a junction behind the vehicle (driving away from it) is not approached
     away = np.column_stack([np.full(10, 1.7), np.linspace(-25, -40, 10)])[None]
     assert len(ex.find_junction_samples(j, away, np.array([[1.7, -20.0]])).index) == 0
@@ -44,8 +50,8 @@ def test_only_samples_whose_exit_decision_is_open_and_observable_approach():
     j = [_t_junction()]
     east = _approach_sample((16.0, -1.7))
     north = np.array([[1.7, -20.0]])
-    # heading north (yaw 90°) on the approach, 20 m out: approaching; 8° off still is, 12° off is already turning
-    for yaw_deg, n in ((90.0, 1), (98.0, 1), (78.0, 0), (102.0, 0)):
+    # heading north (yaw 90°) on the approach, 20 m out: approaching; 2° off still is, 4° off is already turning
+    for yaw_deg, n in ((90.0, 1), (92.0, 1), (88.0, 1), (86.0, 0), (94.0, 0)):
         assert len(ex.find_junction_samples(j, east, north, np.deg2rad([yaw_deg])).index) == n, yaw_deg
     # inside the junction area (7.5 m from the node, < 8 m): the turn is under way, not approaching
     near = np.vstack([np.column_stack([np.full(3, 1.7), np.linspace(-6, -3, 3)]), np.linspace([0, 0], [21, -1.7], 8)])

@@ -11,10 +11,12 @@ of travel; 0 scores against the road's centre line itself.
 
 A sample *approaches* a junction when its exit decision is still open and observable within the horizon:
 
-- the ground-truth future passes within ``pass_radius_m`` (6 m) of the node;
+- the ground-truth future passes through the junction area, within ``pass_radius_m`` (8 m, the exit clearance)
+  of the node (6 m excluded every right turn of the fork world's J1, whose ground truth passes 6.1 m from it);
 - the vehicle is outside the junction area (at least ``min_approach_m``, 8 m, from the node) and has not begun
-  to turn: its heading lies within ``max_heading_deg`` (10°) of the approach road's direction of travel at its
-  position (a vehicle already in the turn shows its exit by its pose);
+  to turn: its heading lies within ``max_heading_deg`` (3°) of the approach road's direction of travel at its
+  position (a vehicle already in the turn shows its exit by its pose and its semantic crop: on the fork world
+  the turns begin 10–12 m before the node, and 8–10 m out the heading is already 5° (left) to 11° (right) off);
 - every legal exit's decision is observable within the horizon, whichever exit the vehicle takes: the distance
   to the node plus ``exit_clearance_m`` + ``decision_margin_m`` (8 + 4 m; the way into an exit along the road's
   L-shaped line, at least the way along any turn) is at most the horizon's path length (the ground truth's arc
@@ -55,13 +57,14 @@ from scipy.spatial import cKDTree
 
 from tridentnet.errors import TridentnetError
 
-PASS_RADIUS_M = 6.0
 EXIT_RADIUS_M = 2.0
 EXIT_CLEARANCE_M = 8.0
+#: the ground truth passes this close to the node: through the junction area.
+PASS_RADIUS_M = EXIT_CLEARANCE_M
 #: the vehicle is at least this far from the node (outside the junction area, the disk of the exit clearance).
 MIN_APPROACH_M = EXIT_CLEARANCE_M
 #: the vehicle's heading lies within this angle of the approach road's direction of travel (not yet turning).
-MAX_HEADING_DEG = 10.0
+MAX_HEADING_DEG = 3.0
 #: the ground truth ends at least this far along its exit's centre line past the line's start (metres).
 DECISION_MARGIN_M = 4.0
 #: exits are scored against their right-hand lane: the graph's line moved this far right (metres).
