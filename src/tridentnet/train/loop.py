@@ -34,6 +34,7 @@ from tridentnet.evaluation.metrics import half_horizon
 from tridentnet.io import atomic_write_json, sha256_file
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
+from tridentnet.model.offroad import OFFROAD_FIELD, CropGeometry, offroad_per_mode
 from tridentnet.progress import progress
 from tridentnet.train.checkpoint import (
     check_compatible,
@@ -113,6 +114,21 @@ def seed_everything(seed: int) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- epoch
+def offroad_distances(
+    out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], loss_cfg: LossConfig, crop: CropGeometry | None
+) -> torch.Tensor | None:
+    """(B, K) how far (m) the modes' footprints lie off the batch's own crops' roads, when the loss weighs it.
+
+    The batch holds the crops' distance fields (:data:`~tridentnet.model.offroad.OFFROAD_FIELD`, made by the
+    datasets of :func:`~tridentnet.train.torch_data.train_val_datasets` with ``offroad_field``).
+    """
+    if loss_cfg.offroad_weight <= 0:
+        return None
+    if crop is None or OFFROAD_FIELD not in batch:
+        raise TridentnetError("loss.offroad_weight > 0 needs the batches' off-road fields and the crop geometry")
+    return offroad_per_mode(out["modes_xy"], batch[OFFROAD_FIELD], crop)
+
+
 def train_one_epoch(
     model: nn.Module,
     loader,
@@ -125,8 +141,9 @@ def train_one_epoch(
     cfg: TrainConfig,
     scaler=None,
     writer=None,
+    crop: CropGeometry | None = None,
 ) -> tuple[dict[str, float], int]:
-    """One pass over the training batches.
+    """One pass over the training batches (``crop``: the semantic crops' geometry, for the off-road term).
 
     Returns:
         (means of the loss terms over the epoch's samples, across ranks; the optimizer step count after it).
@@ -155,7 +172,8 @@ def train_one_epoch(
         with autocast_for(ctx.device, cfg.train.amp):
             out = model(batch, logit_bound=logit_bound)
         out = {k: v.float() for k, v in out.items()}
-        loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight)
+        offroad = offroad_distances(out, batch, loss_cfg, crop)
+        loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad)
         terms["logit_bound"] = torch.tensor(logit_bound)
         if not torch.isfinite(loss):
             raise TridentnetError(f"epoch {epoch + 1} step {step}: loss is {loss.item()} (lower train.lr?)")
@@ -198,7 +216,14 @@ def train_one_epoch(
 
 
 @torch.inference_mode()
-def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, amp: bool = False) -> dict[str, float]:
+def evaluate(
+    model: nn.Module,
+    loader,
+    loss_cfg: LossConfig,
+    ctx: DistContext,
+    amp: bool = False,
+    crop: CropGeometry | None = None,
+) -> dict[str, float]:
     """Validation metrics over every sample (across ranks), in metres / nats.
 
     Returns:
@@ -217,7 +242,7 @@ def evaluate(model: nn.Module, loader, loss_cfg: LossConfig, ctx: DistContext, a
         with autocast_for(ctx.device, amp):
             out = net(batch)
         out = {k: v.float() for k, v in out.items()}
-        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight)
+        _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight, offroad_distances(out, batch, loss_cfg, crop))
         log_p = torch.log_softmax(out["prior_logits"], -1)
         best = log_p.argmax(-1)
         idx = torch.arange(len(best), device=best.device)
@@ -445,9 +470,17 @@ def train_run(
         torch.set_num_threads(cfg.train.threads)
     seed_everything(cfg.train.seed)
 
-    train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed)
+    train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed, cfg.loss.offroad_weight > 0)
+    spec = reader.input_spec
+    crop = CropGeometry(spec.semantic_size_px, spec.semantic_resolution_m_per_px, spec.semantic_ego_pixel_uv)
     loader, sampler = train_loader(
-        train_ds, cfg.train.batch_size, cfg.train.seed, ctx.rank, ctx.world_size, cfg.data.num_workers
+        train_ds,
+        cfg.train.batch_size,
+        cfg.train.seed,
+        ctx.rank,
+        ctx.world_size,
+        cfg.data.num_workers,
+        cfg.data.manoeuvre_balance,
     )
     val_loader = eval_loader(val_ds, cfg.train.batch_size, ctx.rank, ctx.world_size, cfg.data.num_workers)
     steps_per_epoch = (
@@ -512,9 +545,9 @@ def train_run(
     for epoch in range(start_epoch, cfg.train.epochs):
         sampler.set_epoch(epoch)
         train_means, step = train_one_epoch(
-            model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg, scaler, writer
+            model, loader, optimizer, scheduler, cfg.loss, ctx, step, epoch, cfg, scaler, writer, crop
         )
-        val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp)
+        val = evaluate(model, val_loader, cfg.loss, ctx, cfg.train.amp, crop)
         history.append({"epoch": epoch + 1, "step": step, "train": train_means, "val": val})
         improved = val["ade_full_m"] < best_ade
         best_ade = min(best_ade, val["ade_full_m"])
@@ -541,10 +574,11 @@ def train_run(
                 writer.flush()
             if cfg.log.plot:
                 write_loss_curves(history, out_dir / "loss_curves.png")
+            offroad = f" offroad {train_means['offroad']:.3f}" if "offroad" in train_means else ""
             log.info(
                 f"epoch {epoch + 1}/{cfg.train.epochs}: train loss {train_means['loss']:.3f} "
                 f"(nll {train_means['nll']:.3f} kl {train_means['kl']:.3f} mse {train_means['mse']:.3f} "
-                f"mi {train_means['mi']:.3f}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
+                f"mi {train_means['mi']:.3f}{offroad}, {train_means['samples_per_s']:.0f} samples/s) | val ADE "
                 f"{val['ade_full_m']:.3f} m FDE {val['fde_m']:.3f} m minADE {val['min_ade_k_m']:.3f} m "
                 f"nll {val['nll']:.3f}"
                 f"{' *' if improved else ''}"
