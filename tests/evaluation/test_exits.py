@@ -35,6 +35,12 @@ def test_samples_approaching_the_t_junction_and_their_taken_exit():
     js = ex.find_junction_samples(j, gt, pose)
     assert js.index.tolist() == [0, 1]  # the third ends between the exits: no exit taken
     assert js.taken.tolist() == [1, 0] and js.legal == [[0, 1], [0, 1]]  # south (back to the vehicle) not legal
+    # a wide right turn passes 7.8 m from the node: through the junction area (8 m), so it approaches; the former
+    # 6 m pass radius left out every such turn (the fork world's J1 right turns pass 6.1 m from the node)
+    wide = np.array([[1.7, -14.0], [1.7, -9.0], [5.0, -6.0], [9.0, -2.5], [13.0, -1.7], [17.0, -1.7], [22.0, -1.7]])
+    wide_pose = np.array([[1.7, -20.0]])
+    assert ex.find_junction_samples(j, wide[None], wide_pose).taken.tolist() == [1]
+    assert len(ex.find_junction_samples(j, wide[None], wide_pose, pass_radius_m=6.0).index) == 0
     # a junction behind the vehicle (driving away from it) is not approached
     away = np.column_stack([np.full(10, 1.7), np.linspace(-25, -40, 10)])[None]
     assert len(ex.find_junction_samples(j, away, np.array([[1.7, -20.0]])).index) == 0
@@ -44,8 +50,8 @@ def test_only_samples_whose_exit_decision_is_open_and_observable_approach():
     j = [_t_junction()]
     east = _approach_sample((16.0, -1.7))
     north = np.array([[1.7, -20.0]])
-    # heading north (yaw 90°) on the approach, 20 m out: approaching; 8° off still is, 12° off is already turning
-    for yaw_deg, n in ((90.0, 1), (98.0, 1), (78.0, 0), (102.0, 0)):
+    # heading north (yaw 90°) on the approach, 20 m out: approaching; 2° off still is, 4° off is already turning
+    for yaw_deg, n in ((90.0, 1), (92.0, 1), (88.0, 1), (86.0, 0), (94.0, 0)):
         assert len(ex.find_junction_samples(j, east, north, np.deg2rad([yaw_deg])).index) == n, yaw_deg
     # inside the junction area (7.5 m from the node, < 8 m): the turn is under way, not approaching
     near = np.vstack([np.column_stack([np.full(3, 1.7), np.linspace(-6, -3, 3)]), np.linspace([0, 0], [21, -1.7], 8)])
@@ -89,6 +95,7 @@ def test_coverage_routed_rate_entropy_and_calibration_closed_form():
     assert [b["n"] for b in cal["reliability"]] == [1, 1]
     m = ex.exit_metrics(js, exits, np.array([[0.03, 0.9, 0.07]]))
     assert m["exit_coverage"] == 0.5 and m["routed_exit_rate"] == 1.0  # west's mode is below p = 0.05
+    assert ex.sample_coverage(js, exits, np.array([[0.03, 0.9, 0.07]])).tolist() == [0.5]
     doc = {"n_junction_samples": 1, "exits_route_shown": m, "exits_route_hidden": m, **cal, "n_calibration_samples": 1}
     assert "| hidden | 0.500 | 1.000 |" in exits_markdown(doc)
 
@@ -140,6 +147,10 @@ def test_evaluate_with_world_writes_exit_metrics_and_figures(tiny_run, tmp_path,
     for key in ("exit_coverage", "routed_exit_rate", "exit_entropy_route_shown_nats", "exit_entropy_route_hidden_nats"):
         assert 0.0 <= mm[key] <= (math.log(12) if "entropy" in key else 1.0)
     assert mm["exit_calibration_error"] is None  # the small world records no split rates
+    per_j = mm["junctions"].values()
+    assert all("exit_calibration_error" not in j for j in per_j)
+    mean_coverage = sum(j["exit_coverage_route_hidden"] * j["n_samples"] for j in per_j) / mm["n_junction_samples"]
+    assert mean_coverage == pytest.approx(mm["exit_coverage"])
     assert mm["route_hidden"]["min_ade_at_1_m"] > 0
     assert 0.0 <= mm["route_hidden"]["modes_fully_compliant"] <= mm["route_hidden"]["mode_compliance"] <= 1.0
     assert (tmp_path / "metrics_mode_fans.png").stat().st_size > 10_000
