@@ -489,7 +489,8 @@ def train_run(
 
     train_ds, val_ds = train_val_datasets(reader, cfg.data, cfg.train.seed, cfg.loss.offroad_weight > 0)
     spec = reader.input_spec
-    crop = CropGeometry(spec.semantic_size_px, spec.semantic_resolution_m_per_px, spec.semantic_ego_pixel_uv)
+    ego_uv = spec.semantic_ego_pixel_uv or (spec.semantic_size_px // 2, spec.semantic_size_px // 2)  # set by InputSpec
+    crop = CropGeometry(spec.semantic_size_px, spec.semantic_resolution_m_per_px, ego_uv)
     loader, sampler = train_loader(
         train_ds,
         cfg.train.batch_size,
