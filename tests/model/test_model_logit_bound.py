@@ -6,21 +6,12 @@ import math
 
 import pytest
 import torch
+from tests.model.test_model_cvae import TINY
 
 from tridentnet.config import ConfigError
 from tridentnet.model.config import ModelConfig
 from tridentnet.model.cvae import TridentNet, bounded_logits
 from tridentnet.model.loss import LossConfig
-
-TINY = dict(
-    conv_channels=(8, 8, 8, 8),
-    image_feature_dim=32,
-    fusion_hidden=32,
-    map_code_dim=32,
-    decoder_hidden=32,
-    route_points_hidden=32,
-    future_hidden=8,
-)
 
 
 def one_vs_rest(spread: float, k: int) -> torch.Tensor:

@@ -6,25 +6,12 @@ import json
 
 import pytest
 import torch
+from tests.train.test_train_run import tiny_cfg
 
 from tridentnet.data.store import DatasetReader
 from tridentnet.model.cvae import bounded_logits
 from tridentnet.train.checkpoint import load_checkpoint
-from tridentnet.train.config import resolve_config
 from tridentnet.train.loop import train_run
-
-TINY = [
-    "model.conv_channels=[8,8,8,8]",
-    "model.image_feature_dim=32",
-    "model.fusion_hidden=32",
-    "model.map_code_dim=32",
-    "model.decoder_hidden=32",
-    "model.num_modes=4",
-    "train.batch_size=8",
-    "log.progress=false",
-    "log.tensorboard=false",
-    "log.plot=false",
-]
 
 
 def test_annealed_logit_bound_per_step_and_final_at_inference(fake_dataset, tmp_path):
@@ -34,7 +21,7 @@ def test_annealed_logit_bound_per_step_and_final_at_inference(fake_dataset, tmp_
         "loss.logit_bound_start=0.5",
         "loss.logit_bound_crossover_steps=3",
     ]
-    cfg = resolve_config(None, [*TINY, *extra, "loss.logit_bound_divisor=2"])
+    cfg = tiny_cfg("log.tensorboard=false", "log.plot=false", *extra, "loss.logit_bound_divisor=2")
     train_run(cfg, fake_dataset, tmp_path / "run")
     history = json.loads((tmp_path / "run" / "history.json").read_text())
     # the fixture's one training drive (the other is held out) gives 24 samples: 3 full batches per epoch
