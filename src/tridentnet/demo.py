@@ -238,7 +238,8 @@ def _report(out: Path, plan: DemoPlan, clock: StepClock, train_summary: dict, ev
         if plan.perturb_fraction
         else ""
     )
-    overrides = (" + " + ", ".join(_train_overrides(plan))) if _train_overrides(plan) else ""
+    train_overrides = _train_overrides(plan)
+    overrides = (" + " + ", ".join(train_overrides)) if train_overrides else ""
     text = f"""# tridentnet demo report
 
 The whole system on the built-in world: a synthetic campus (`{plan.world_preset}` preset, seed {plan.seed}) written as

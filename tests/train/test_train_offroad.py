@@ -15,3 +15,5 @@ def test_training_logs_the_offroad_term(fake_dataset, tmp_path):
     epoch = json.loads((tmp_path / "run" / "history.json").read_text())[0]
     for split in ("train", "val"):
         assert 0.0 <= epoch[split]["offroad"] < 20.0  # metres: finite, inside the 80 m crop
+    # the untrained model's plans leave the fake dataset's narrow drawn roads: the term sees them
+    assert epoch["train"]["offroad"] > 0.05

@@ -30,6 +30,7 @@ import torch
 from torch.nn import functional
 
 from tridentnet.closedloop.vehicle import PACIFICA
+from tridentnet.geometry.se2 import pixel_from_ego_matrix
 from tridentnet.scene.classes import DRIVABLE_CLASSES
 
 #: Batch key of the off-road distance fields, (B, 1, F, F) float32 metres (the training datasets add it).
@@ -130,12 +131,10 @@ def offroad_per_mode(
     """
     B, K, H, _ = modes_xy_m.shape
     corners = footprint_corners_ego_m(modes_xy_m, footprint)  # (B, K, H, 4, 2)
-    u0, v0 = geometry.ego_pixel_uv
-    k = 1.0 / geometry.resolution_m_per_px
-    u = u0 - k * corners[..., 1]
-    v = v0 - k * corners[..., 0]
+    pixel_from_ego = corners.new_tensor(pixel_from_ego_matrix(geometry.resolution_m_per_px, geometry.ego_pixel_uv))
+    uv = corners @ pixel_from_ego[:2, :2].T + pixel_from_ego[:2, 2]  # (B, K, H, 4, 2) crop pixels (u, v)
     # align_corners=False: pixel (u, v) of an S-pixel crop is at 2 (u + 0.5) / S − 1, whatever the field's size
-    grid = torch.stack([u, v], dim=-1).add(0.5).mul(2.0 / geometry.size_px).sub(1.0)
+    grid = uv.add(0.5).mul(2.0 / geometry.size_px).sub(1.0)
     sampled = functional.grid_sample(
         field.to(modes_xy_m.dtype), grid.view(B, K * H * 4, 1, 2), mode="bilinear", align_corners=False
     )
