@@ -20,8 +20,8 @@ from tridentnet.cli_args import add_quiet, non_negative_int, positive_float, pos
 from tridentnet.errors import TridentnetError
 
 #: Every planner, in report order.
-PLANNERS = ("tridentnet", "best_of_modes", "expert", "route_following", "constant_heading")
-MODEL_PLANNERS = ("tridentnet", "best_of_modes")
+PLANNERS = ("tridentnet", "tridentnet_refined", "best_of_modes", "expert", "route_following", "constant_heading")
+MODEL_PLANNERS = ("tridentnet", "tridentnet_refined", "best_of_modes")
 #: The issue's summary keys (means over episodes, 0 … 1).
 SUMMARY_KEYS = (
     "route_completion",
@@ -152,6 +152,8 @@ def _make_planner(name: str, ctx: dict):
         return cp.ConstantHeadingPlanner(h, s)
     if name == "tridentnet":
         return ctx["model"]
+    if name == "tridentnet_refined":
+        return cp.RefinedPlanner(ctx["model"])
     if name == "best_of_modes":
         return cp.BestOfModesPlanner(ctx["model"], ctx["drivable"], controller=ctx["tracker"])
     raise TridentnetError(f"--planners: unknown planner {name!r} (choose from {', '.join(PLANNERS)})")
@@ -272,7 +274,7 @@ def run_drive(
     if unknown:
         raise TridentnetError(f"--planners: unknown planner {unknown[0]!r} (choose from {', '.join(PLANNERS)})")
     if any(p in MODEL_PLANNERS for p in planners) and run is None:
-        raise TridentnetError("--run is required for the tridentnet and best_of_modes planners")
+        raise TridentnetError("--run is required for the model planners (" + ", ".join(MODEL_PLANNERS) + ")")
     world = World(world_dir)
     run = Path(run) if run is not None else None
     ids = select_drive_ids(world, drives, episodes, run, Path(data) if data is not None else None)

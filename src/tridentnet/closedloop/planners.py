@@ -7,6 +7,8 @@ frame (and, for the model, all K modes with their probabilities).
 
 - :class:`TridentNetPlanner`: the trained model through :class:`tridentnet.inference.OnlinePlanner` (crop at
   the simulated pose, route from the simulated GPS pose, the model's most likely mode z*).
+- :class:`RefinedPlanner`: the model's z*, moved sideways where its footprint would cross the crop's road edge
+  (:mod:`tridentnet.refinement`; reads only the crop the model read).
 - :class:`BestOfModesPlanner`: the same model's K modes, each rolled out briefly through the same tracker and
   vehicle, scored with the closed-loop metrics (drivable area, direction, progress along the GPS route, comfort;
   PDM-style), the best executed. Shows what the mixture is worth beyond z*.
@@ -209,6 +211,7 @@ class TridentNetPlanner:
     def __init__(self, online) -> None:
         self.online = online
         self.last_route_points: np.ndarray | None = None
+        self.last_frame = None  # the last PlannedFrame (its inputs and the model's result)
 
     @classmethod
     def from_run(
@@ -234,6 +237,7 @@ class TridentNetPlanner:
     def plan(self, state: VehicleState, pose: Pose2, gps_pose: Pose2, t_s: float) -> Plan:
         frame = self.online.step(pose, gps_pose=gps_pose)
         r = frame.result
+        self.last_frame = frame
         self.last_route_points = getattr(frame.inputs, "route_points", None)
         modes = pose.to_parent(np.asarray(r.modes_xy_m, dtype=np.float64))
         return Plan(
@@ -241,6 +245,44 @@ class TridentNetPlanner:
             modes_xy_local_m=modes,
             mode_probs=np.asarray(r.mode_probs, dtype=np.float64),
             mode=int(r.best_mode),
+        )
+
+
+class RefinedPlanner:
+    """The model's z* refined on the drivable area of the crop it read (:func:`tridentnet.refinement.
+    refine_plan_on_drivable`): waypoints move sideways only where the footprint would come within
+    ``config.margin_m`` of the road's edge; elsewhere the plan is z* unchanged.
+
+    Attributes:
+        last_refined: the last step's :class:`tridentnet.refinement.RefinedPlan`.
+    """
+
+    name = "tridentnet_refined"
+
+    def __init__(self, model_planner: TridentNetPlanner, config=None) -> None:
+        from tridentnet.refinement import RefineConfig
+
+        self.model = model_planner
+        self.config = config or RefineConfig()
+        self.last_refined = None
+
+    def reset(self, episode: EpisodeSpec) -> None:
+        self.model.reset(episode)
+
+    def plan(self, state: VehicleState, pose: Pose2, gps_pose: Pose2, t_s: float) -> Plan:
+        from tridentnet.refinement import refine_plan_on_drivable
+
+        base = self.model.plan(state, pose, gps_pose, t_s)
+        frame = self.model.last_frame
+        refined = refine_plan_on_drivable(
+            frame.result.best_xy_m, frame.inputs.semantic, self.model.online.spec, self.config
+        )
+        self.last_refined = refined
+        return Plan(
+            pose.to_parent(refined.xy_ego_m),
+            modes_xy_local_m=base.modes_xy_local_m,
+            mode_probs=base.mode_probs,
+            mode=base.mode,
         )
 
 

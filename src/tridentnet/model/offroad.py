@@ -6,11 +6,11 @@ sample's own semantic crop (the model's input, nothing else): per sample a field
 metres from (u, v) to the drivable area (0 on it), and per mode the mean of ``d`` at the four footprint corners
 of the vehicle placed on each waypoint.
 
-- The field: the crop's non-drivable mask (every class but :data:`~tridentnet.scene.classes.DRIVABLE_CLASSES`;
-  unknown counts as non-drivable) at ``field_px × field_px`` blocks (0.4 m for a 400 px, 0.2 m/px crop), and
-  OpenCV's Euclidean distance transform. A footprint on the road costs nothing, so the term does not pull a
-  ground truth that keeps to its lane (unlike a blurred mask, which charges a vehicle 0.35 m from the kerb); off
-  the road its gradient has unit length and points back onto it.
+- The field: :func:`tridentnet.scene.drivable_field.offroad_distance_m` of each crop (its non-drivable mask at
+  ``field_px × field_px`` blocks, 0.4 m for a 400 px, 0.2 m/px crop, and OpenCV's Euclidean distance
+  transform). A footprint on the road costs nothing, so the term does not pull a ground truth that keeps to its
+  lane (unlike a blurred mask, which charges a vehicle 0.35 m from the kerb); off the road its gradient has unit
+  length and points back onto it.
 - The footprint: the vehicle's rear axle on waypoint t, its heading along the chord from waypoint t − 1 (the ego
   origin for t = 0), corners at ``front_m`` ahead / ``rear_m`` behind and ``half_width_m`` to either side.
 - Sampled bilinearly (``grid_sample``); corners outside the crop read 0 (nothing is known there).
@@ -24,7 +24,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import torch
 from torch.nn import functional
@@ -32,6 +31,7 @@ from torch.nn import functional
 from tridentnet.closedloop.vehicle import PACIFICA
 from tridentnet.geometry.se2 import pixel_from_ego_matrix
 from tridentnet.scene.classes import DRIVABLE_CLASSES
+from tridentnet.scene.drivable_field import offroad_distance_m
 
 #: Batch key of the off-road distance fields, (B, 1, F, F) float32 metres (the training datasets add it).
 OFFROAD_FIELD = "offroad_field_m"
@@ -82,14 +82,9 @@ def offroad_distance_field(
     ids = semantic_ids.numpy() if isinstance(semantic_ids, torch.Tensor) else np.asarray(semantic_ids)
     if ids.ndim != 3 or ids.dtype != np.uint8:
         raise ValueError(f"semantic_ids must be (B, S, S) uint8, got {ids.shape} {ids.dtype}")
-    block_m = resolution_m_per_px * ids.shape[-1] / field_px
-    lut = np.full(256, 255, dtype=np.uint8)
-    lut[list(drivable_classes)] = 0
     out = np.empty((len(ids), field_px, field_px), dtype=np.float32)
     for b in range(len(ids)):
-        off = cv2.resize(cv2.LUT(np.ascontiguousarray(ids[b]), lut), (field_px, field_px), interpolation=cv2.INTER_AREA)
-        blocks = cv2.distanceTransform((off > 127).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
-        out[b] = np.maximum(blocks - 0.5, 0.0) * block_m
+        out[b] = offroad_distance_m(ids[b], resolution_m_per_px, field_px, drivable_classes)
     return torch.from_numpy(out).unsqueeze(1)
 
 
