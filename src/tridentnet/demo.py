@@ -187,7 +187,8 @@ def _closed_loop_section(closed: dict) -> str:
     return f"""
 ## Closed loop ({len(closed["episodes"])} test drives, `tridentnet drive`)
 
-Each planner drives the vehicle (kinematic bicycle, pure pursuit) from the drive's start to its destination at 10 Hz;
+Each planner drives the vehicle (kinematic bicycle, pure pursuit) from the drive's start to its destination at 10 Hz
+(`tridentnet_refined`: the model's z* moved sideways where its footprint would cross the crop's road edge);
 see [`closedloop/report.md`](closedloop/report.md) for every metric and `docs/closed-loop.md` for their definitions.
 
 | planner | route completion | DAC | comfort (time) | composite (agent-free) | × real time |
