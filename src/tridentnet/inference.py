@@ -34,6 +34,7 @@ from tridentnet.model.cvae import TridentNet
 if TYPE_CHECKING:
     from tridentnet.data.frame_inputs import FrameInputs
     from tridentnet.geometry.projection import LocalProjection
+    from tridentnet.refinement import RefineConfig, RefinedPlan
     from tridentnet.scene.semantic_map import SemanticMap
 
 
@@ -274,13 +275,17 @@ class PlannedFrame:
 
     Attributes:
         result: the model's output (ego frame at the precise pose, metres).
-        best_xy_local_m: (H, 2) the most likely trajectory in the world's local frame, metres.
+        best_xy_local_m: (H, 2) the trajectory to drive in the world's local frame, metres: the most likely mode,
+            refined on the crop's drivable area when the planner refines (``refined``).
         inputs: the model's inputs for this frame (crop, plan codes, route points).
+        refined: the refinement of the most likely mode (:class:`tridentnet.refinement.RefinedPlan`, ego frame),
+            None when the planner does not refine.
     """
 
     result: GenerationResult
     best_xy_local_m: np.ndarray
     inputs: Frame
+    refined: RefinedPlan | None = None
 
 
 class OnlinePlanner:
@@ -295,6 +300,11 @@ class OnlinePlanner:
     >>> planner.set_destination(goal_xy_local_m)
     >>> frame = planner.step(Pose2(x, y, yaw), gps_pose=Pose2(gx, gy, gyaw))
     >>> frame.best_xy_local_m        # (H, 2) where to drive, local metres
+
+    ``refine`` (a :class:`tridentnet.refinement.RefineConfig`): the most likely mode is refined on the drivable
+    area of the crop the model read (waypoints moved sideways where the footprint would come within the config's
+    margin of the road's edge; ``docs/closed-loop.md``) before it is returned as ``best_xy_local_m``; the model's
+    own output stays in ``result``.
     """
 
     def __init__(
@@ -303,6 +313,7 @@ class OnlinePlanner:
         semantic_map: SemanticMap,
         osm_path: str | Path,
         projection: LocalProjection,
+        refine: RefineConfig | None = None,
     ) -> None:
         from tridentnet.data.frame_inputs import plan_renderer
         from tridentnet.globalplan import Router, load_road_graph
@@ -313,6 +324,7 @@ class OnlinePlanner:
         self.graph = load_road_graph(osm_path, projection=projection)
         self.router = Router(self.graph)
         self.renderer = plan_renderer(self.graph, self.spec)
+        self.refine = refine
         self._inputs: FrameInputs | None = None
 
     @classmethod
@@ -323,16 +335,26 @@ class OnlinePlanner:
         device: str = "auto",
         backend: str = "torch",
         threads: int = 0,
+        refine: RefineConfig | None = None,
     ) -> OnlinePlanner:
         """Load a run folder or checkpoint and a tridentnet world folder (its semantic map and roads.osm).
 
-        ``backend``/``threads``: see :meth:`TrajectoryGenerator.from_checkpoint` ("torch" or "onnx").
+        ``backend``/``threads``: see :meth:`TrajectoryGenerator.from_checkpoint` ("torch" or "onnx"); ``refine``:
+        see the class docstring.
         """
         from tridentnet.world.format import World
 
         world = World(world_dir)
         gen = TrajectoryGenerator.from_checkpoint(checkpoint, device=device, threads=threads, backend=backend)
-        return cls(gen, world.semantic_map, world.osm_path, world.projection)
+        return cls(gen, world.semantic_map, world.osm_path, world.projection, refine=refine)
+
+    def _refined(self, result: GenerationResult, semantic: np.ndarray) -> RefinedPlan | None:
+        """The most likely mode refined on the crop's drivable area (None when this planner does not refine)."""
+        if self.refine is None:
+            return None
+        from tridentnet.refinement import refine_plan_on_drivable
+
+        return refine_plan_on_drivable(result.best_xy_m, semantic, self.spec, self.refine)
 
     def set_destination(self, destination_xy_local_m: np.ndarray) -> None:
         """Set (or change) the goal, local metres (``graph.projection.to_local(lat, lon)`` converts a GPS goal)."""
@@ -355,7 +377,9 @@ class OnlinePlanner:
             raise TridentnetError("online planner: call set_destination() before step()")
         frame = self._inputs.frame(pose, pose if gps_pose is None else gps_pose)
         result = self.generator.generate(frame.semantic, frame.plan, frame.route_points, n_samples=n_samples, seed=seed)
-        return PlannedFrame(result, pose.to_parent(result.best_xy_m), frame)
+        refined = self._refined(result, frame.semantic)
+        best = result.best_xy_m if refined is None else refined.xy_ego_m
+        return PlannedFrame(result, pose.to_parent(best), frame, refined)
 
     # ------------------------------------------------------------------ what a vehicle has (additive API)
     def set_destination_latlon(self, latitude_deg: float, longitude_deg: float, vehicle_id: str = "ego") -> None:
@@ -452,12 +476,13 @@ class OnlinePlanner:
             observations, frames, gps_poses, states, results, strict=True
         ):
             pose = ob.pose_local
+            refined = self._refined(res, frame.semantic)
             steps.append(
                 PlanStep(
                     vehicle_id=ob.vehicle_id,
                     stamp_s=ob.stamp_s,
                     result=res,
-                    best_xy_local_m=pose.to_parent(res.best_xy_m),
+                    best_xy_local_m=pose.to_parent(res.best_xy_m if refined is None else refined.xy_ego_m),
                     modes_xy_local_m=pose.to_parent(res.modes_xy_m),
                     gps_pose_local=gps,
                     routed=frame.routed,
@@ -465,6 +490,7 @@ class OnlinePlanner:
                     n_replans=n_replans,
                     inputs=frame,
                     stage_ms={},
+                    refined=refined,
                 )
             )
         t3 = time.perf_counter()
@@ -472,7 +498,7 @@ class OnlinePlanner:
             "crop": crop_s * 1e3,
             "route_and_plan": route_s * 1e3,
             "model": (t2 - t1) * 1e3,
-            "result": (t3 - t2) * 1e3,
+            "result": (t3 - t2) * 1e3,  # the refinement included, when the planner refines
             "total": (t3 - t0) * 1e3,
         }
         for s in steps:
@@ -525,14 +551,16 @@ class PlanStep:
     Attributes:
         vehicle_id, stamp_s: from the observation.
         result: the model's output (ego frame at the localised pose, metres).
-        best_xy_local_m: (H, 2) the most likely trajectory in the world's local frame, metres.
+        best_xy_local_m: (H, 2) the trajectory to drive in the world's local frame, metres: the most likely mode,
+            refined when the planner refines (``refined``).
         modes_xy_local_m: (K, H, 2) every mode in the local frame (probabilities in ``result.mode_probs``).
         gps_pose_local: the pose the route was followed from (the fix's, or the localised pose).
         routed: whether a route to the destination was available (else the plan shows roads only).
         replanned: whether this step computed a new route; n_replans: routes computed so far for the vehicle.
         inputs: the model's inputs (crop, plan codes, route points).
         stage_ms: wall time of the batch's stages, milliseconds: "crop", "route_and_plan" (route advance or
-            replan, plan render, route points), "model", "result", "total".
+            replan, plan render, route points), "model", "result" (the refinement included), "total".
+        refined: the most likely mode's refinement (ego frame), None when the planner does not refine.
     """
 
     vehicle_id: str
@@ -546,3 +574,4 @@ class PlanStep:
     n_replans: int
     inputs: Frame
     stage_ms: dict[str, float]
+    refined: RefinedPlan | None = None

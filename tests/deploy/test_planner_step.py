@@ -97,3 +97,29 @@ def test_replans_when_the_fix_leaves_the_route_and_refuses_bad_steps(deploy_run)
         planner.set_destination_latlon(123.0, 0.0)
     with pytest.raises(TridentnetError, match="not finite"):
         planner.plan(VehicleObservation(100.0, Pose2(float("nan"), 0.0, 0.0)))
+
+
+def test_a_refining_planner_drives_the_refined_mode_and_keeps_the_models_output(deploy_run):
+    from tridentnet.refinement import RefineConfig, refine_plan_on_drivable
+
+    drive_id = DatasetReader(deploy_run.dataset).manifest["splits"]["test"][0]
+    obs, _arrays, goal = _drive_inputs(deploy_run, drive_id, 4)
+    plain = OnlinePlanner.from_world(deploy_run.run, deploy_run.world, device="cpu")
+    refining = OnlinePlanner.from_world(deploy_run.run, deploy_run.world, device="cpu", refine=RefineConfig())
+    for p in (plain, refining):
+        p.set_destination_latlon(*goal, vehicle_id=drive_id)
+    moved = 0
+    for ob in obs:
+        a, b = plain.plan(ob), refining.plan(ob)
+        assert a.refined is None and b.refined is not None
+        np.testing.assert_allclose(b.result.best_xy_m, a.result.best_xy_m, atol=1e-5)  # the model's own output
+        expected = refine_plan_on_drivable(b.result.best_xy_m, b.inputs.semantic, refining.spec).xy_ego_m
+        np.testing.assert_allclose(b.best_xy_local_m, ob.pose_local.to_parent(expected), atol=1e-9)
+        moved += b.refined.iterations > 0
+    # the single-vehicle step refines the same way
+    refining.set_destination(np.asarray(obs[0].pose_local.xy) + 100.0)
+    frame = refining.step(obs[0].pose_local)
+    expected = refine_plan_on_drivable(frame.result.best_xy_m, frame.inputs.semantic, refining.spec).xy_ego_m
+    np.testing.assert_allclose(frame.best_xy_local_m, obs[0].pose_local.to_parent(expected), atol=1e-9)
+    assert frame.refined is not None
+    assert moved > 0  # some plan was moved (the tiny run grazes the kerb): the comparison checks the refinement

@@ -54,6 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--probs-topic", default="/tridentnet/mode_probs", help="output Float32MultiArray topic")
     b.add_argument("--backend", choices=("torch", "onnx"), default="onnx", help="inference backend (default onnx)")
     b.add_argument("--threads", type=positive_int, default=2, help="inference threads (default 2)")
+    b.add_argument(
+        "--refine",
+        action="store_true",
+        help="publish the most likely mode refined on the crop's drivable area (docs/closed-loop.md)",
+    )
     b.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_quiet(b)
     b.set_defaults(func=_plan_bag)
@@ -74,7 +79,12 @@ def _plan_bag(args: argparse.Namespace) -> int:
     goal = args.goal
     fix = None if args.fix_topic.lower() in ("", "none") else args.fix_topic
     topics = BagTopics(args.pose_topic, fix, args.path_topic, args.modes_topic, args.probs_topic)
-    planner = OnlinePlanner.from_world(args.run, args.world, device="cpu", backend=args.backend, threads=args.threads)
+    from tridentnet.refinement import RefineConfig
+
+    refine = RefineConfig() if args.refine else None
+    planner = OnlinePlanner.from_world(
+        args.run, args.world, device="cpu", backend=args.backend, threads=args.threads, refine=refine
+    )
     summary = plan_bag(args.bag, args.out, planner, goal, topics, progress=not args.quiet)
     doc = summary.as_dict()
     if args.json:
