@@ -241,18 +241,14 @@ class DrivableArea:
 
 def _synthetic_truth_map(world) -> SemanticMap | None:
     """The noise-free semantic map of a synthetic world (None: not synthetic, or not reproducible here)."""
-    extra = world.manifest.extra or {}
-    if world.manifest.source != "synthetic" or extra.get("generator") != "tridentnet.world.synth":
-        return None
-    from tridentnet.world.synth import GENERATOR_VERSION, PRESETS, _rng
-    from tridentnet.world.synth.road_network import build_road_network
+    from tridentnet.world.synth import _rng, true_road_network
     from tridentnet.world.synth.semantic_raster import rasterize
 
-    preset, seed = extra.get("preset"), extra.get("seed")
-    if extra.get("generator_version") != GENERATOR_VERSION or preset not in PRESETS or not isinstance(seed, int):
+    regenerated = true_road_network(world)
+    if regenerated is None:
         return None
-    p = PRESETS[preset]
-    truth = rasterize(build_road_network(p, _rng(seed, 0)), p, _rng(seed, 2), world.manifest.world_id, noise=False)
+    net, p, seed = regenerated
+    truth = rasterize(net, p, _rng(seed, 2), world.manifest.world_id, noise=False)
     smap = world.semantic_map
     same_frame = truth.class_ids.shape == smap.class_ids.shape and np.allclose(
         truth.pixel_from_local, smap.pixel_from_local

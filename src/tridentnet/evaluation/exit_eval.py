@@ -18,16 +18,26 @@ from tridentnet.evaluation.predict import batch_indices, predict_numpy
 from tridentnet.evaluation.route_conditions import hide_route
 from tridentnet.progress import progress as progress_bar
 
+#: A synthetic world's regenerated junctions are used only when each lies this close to a node of its road graph
+#: (the OSM nodes are offset at most 3 m: ``tridentnet.world.synth.osm_writer.OFFSET_RANGE_M``), metres.
+TRUE_JUNCTION_MATCH_M = 4.0
+
 
 def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None, lane_offset_m: float = ex.LANE_OFFSET_M):
-    """(world, road graph, its junctions (exit lanes ``lane_offset_m`` right of the graph's lines), true rates per
-    junction or None) of the world a dataset was built from.
+    """(world, road graph, its junctions, true rates per junction or None, where the junctions came from) of the
+    world a dataset was built from.
+
+    The junctions are the synthetic world's true road network's (:func:`~tridentnet.evaluation.exits.
+    junctions_of_network`) when the world can be generated again and every true junction lies within
+    :data:`TRUE_JUNCTION_MATCH_M` of a junction node of its road graph; else the road graph's
+    (:func:`~tridentnet.evaluation.exits.junctions_of`, exit lanes ``lane_offset_m`` right of the graph's lines).
 
     Raises:
         InputFileError: the world is not the dataset's (another world id).
     """
     from tridentnet.globalplan import load_road_graph
     from tridentnet.world.format import World
+    from tridentnet.world.synth import true_road_network
 
     world = World(world_dir)
     if dataset_world_id and world.manifest.world_id != dataset_world_id:
@@ -37,9 +47,19 @@ def load_world_junctions(world_dir: str | Path, dataset_world_id: str | None, la
         )
     graph = load_road_graph(world.osm_path, projection=world.projection)
     junctions = ex.junctions_of(graph, lane_offset_m=lane_offset_m)
+    source = "the world's road graph (roads.osm)"
+    regenerated = true_road_network(world)
+    if regenerated is not None and junctions:
+        net, preset, seed = regenerated
+        true_junctions = ex.junctions_of_network(net, lane_offset_m=lane_offset_m)
+        graph_xy = np.array([j.xy_m for j in junctions])
+        near = [float(np.min(np.hypot(*(graph_xy - j.xy_m).T))) <= TRUE_JUNCTION_MATCH_M for j in true_junctions]
+        if true_junctions and all(near):
+            junctions = true_junctions
+            source = f"true road network of the synthetic world (preset {preset.name}, seed {seed}, generated again)"
     splits = world.manifest.extra.get("junction_splits") if isinstance(world.manifest.extra, dict) else None
     rates = ex.match_true_rates(junctions, splits) if splits else [None] * len(junctions)
-    return world, graph, junctions, rates
+    return world, graph, junctions, rates, source
 
 
 def predict_route_hidden(
@@ -103,13 +123,13 @@ def evaluate_exits(
         share of those modes with every waypoint on them);
         the figure data: junctions, samples, world-frame modes and probabilities in both conditions).
     """
-    world, graph, junctions, rates = load_world_junctions(world_dir, dataset_world_id, lane_offset_m)
+    world, graph, junctions, rates, source = load_world_junctions(world_dir, dataset_world_id, lane_offset_m)
     pose = np.asarray(split.frames("pose_xy_m"))[indices]
     yaw = np.asarray(split.frames("pose_yaw_rad"))[indices]
     gt_w = ex.world_from_ego(arrays["gt_xy_m"], pose, yaw)
     js = ex.find_junction_samples(junctions, gt_w, pose, yaw)
     if len(js.index) == 0:
-        return {"n_junction_samples": 0}, {}
+        return {"n_junction_samples": 0, "junction_geometry_source": source}, {}
     sel = js.index
     hidden = predict_route_hidden(model, split, indices[sel], batch_size, progress, input_spec)
     shown_w = ex.world_from_ego(arrays["modes_xy_m"][sel], pose[sel], yaw[sel])
@@ -163,6 +183,7 @@ def evaluate_exits(
         "junctions": per_junction,
         "route_hidden": multimodality_metrics(arrays["gt_xy_m"][sel], hidden["modes_xy_m"], hidden["mode_probs"]),
         "world": str(world.manifest.name),
+        "junction_geometry_source": source,
     }
     if "modes_compliance" in hidden:
         likely = hidden["mode_probs"] >= 0.05

@@ -2,7 +2,10 @@
 it (pure numpy, no torch).
 
 **Junctions and legal exits** come from the world's road graph (``roads.osm``, :class:`~tridentnet.globalplan.
-RoadGraph`): a junction is a node with at least three distinct neighbours. Its legal exits are the outgoing edges
+RoadGraph`; :func:`junctions_of`), or for a synthetic world from its true road network, generated again from its
+manifest (:func:`junctions_of_network`; the campus's OSM ways are offset 0.5–3 m from the true roads by design, as
+real OSM is, which is more than the 2 m exit radius): a junction is a node with at least three distinct
+neighbours. Its legal exits are the outgoing edges
 of the graph (one-ways respected) except the one leading back toward the vehicle (no U-turns), each taken from
 ``exit_clearance_m`` (8 m) past the node on, so that the junction area, the disk of that radius around the node,
 belongs to no exit. An exit's centre line is that of its right-hand lane: the graph edge's line moved
@@ -140,6 +143,33 @@ def junctions_of(
         dirs = np.array([_direction(p) for p in lines])
         labels = [str(int(e)) for e in edges]
         out.append(Junction(node, graph.node_xy_m[node].copy(), exits, dirs, labels, [p.copy() for p in lines]))
+    return out
+
+
+def junctions_of_network(
+    network, exit_clearance_m: float = EXIT_CLEARANCE_M, lane_offset_m: float = LANE_OFFSET_M
+) -> list[Junction]:
+    """The junctions of a synthetic world's true road network (:class:`tridentnet.world.synth.road_network.
+    RoadNetwork`): every junction with ≥ 3 distinct neighbours, its outgoing directed edges (one-ways respected)
+    with their true right-hand lane centre lines (``lane_offset_m`` > 0; the road's own lane offset, not the
+    number) or true centre lines (``lane_offset_m`` 0), from ``exit_clearance_m`` on. Labels are the road's
+    name and the exit's compass direction ("Gilman Drive NE"); ``node`` is the network's junction id."""
+    edges = network.directed_edges()
+    compass = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
+    out = []
+    for jn in network.junctions:
+        outgoing = [e for e in edges if e.tail == jn.id]
+        if len({e.head for e in outgoing} | {e.tail for e in edges if e.head == jn.id}) < 3:
+            continue
+        lines = [network.edge_centre(e) for e in outgoing]
+        lanes = [network.edge_lane(e) if lane_offset_m > 0 else network.edge_centre(e) for e in outgoing]
+        exits = [_cut_from(p, exit_clearance_m) for p in lanes]
+        dirs = np.array([_direction(p) for p in lines])
+        labels = []
+        for e, d in zip(outgoing, dirs, strict=True):
+            label = f"{network.roads[e.road].name} {compass[int(np.round(np.arctan2(d[1], d[0]) / (np.pi / 4))) % 8]}"
+            labels.append(label if label not in labels else f"{label} ({e.id})")
+        out.append(Junction(jn.id, np.asarray(jn.xy_m, dtype=np.float64).copy(), exits, dirs, labels, lines))
     return out
 
 

@@ -53,6 +53,27 @@ def _rng(seed: int, component: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), component])
 
 
+def true_road_network(world) -> tuple[RoadNetwork, SynthPreset, int] | None:
+    """The true road network of a synthetic world, generated again from its manifest's preset and seed.
+
+    Args:
+        world: a :class:`tridentnet.world.format.World`.
+
+    Returns:
+        ``(network, preset, seed)``; None when the world is not this generator's, or was made by another
+        generator version (its network would differ).
+    """
+    extra = world.manifest.extra or {}
+    if world.manifest.source != "synthetic" or extra.get("generator") != "tridentnet.world.synth":
+        return None
+    preset, seed = extra.get("preset"), extra.get("seed")
+    if extra.get("generator_version") != GENERATOR_VERSION or preset not in PRESETS or not isinstance(seed, int):
+        return None
+    p = PRESETS[preset]
+    net = build_fork_network(_rng(seed, 0)) if p.name == "fork" else build_road_network(p, _rng(seed, 0))
+    return net, p, seed
+
+
 def generate_world(
     preset: str | SynthPreset = "small",
     seed: int = 0,
