@@ -164,3 +164,36 @@ def test_evaluate_with_world_writes_exit_metrics_and_figures(tiny_run, tmp_path,
     assert main([*argv, "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(other) in err and "dataset was built from" in err
+
+
+def test_a_synthetic_worlds_exits_come_from_its_true_network_and_fall_back_to_the_osm(tmp_path):
+    from scipy.spatial import cKDTree
+
+    from tridentnet.evaluation.exit_eval import TRUE_JUNCTION_MATCH_M, load_world_junctions
+    from tridentnet.world.format import World
+    from tridentnet.world.synth import synthesize_world, true_road_network
+
+    root = synthesize_world(tmp_path / "w", "small", seed=3)
+    _world, graph, junctions, _rates, source = load_world_junctions(root, None)
+    assert source.startswith("true road network") and "seed 3" in source
+    net = true_road_network(World(root))[0]
+    osm = ex.junctions_of(graph)
+    offsets = [min(float(np.hypot(*(o.xy_m - j.xy_m))) for o in osm) for j in junctions]
+    assert max(offsets) <= TRUE_JUNCTION_MATCH_M and max(offsets) > 0.5  # the OSM nodes are offset, the truth not
+    edges = {e.id: e for e in net.directed_edges()}
+    for jn in junctions:
+        assert np.allclose(jn.xy_m, net.junctions[jn.node].xy_m)
+        for line in jn.exits:  # every exit line lies on a true right-hand lane, from 8 m past the node on
+            if len(line) == 0:
+                continue
+            lane_d = min(
+                float(np.max(cKDTree(net.edge_lane(e)).query(line)[0])) for e in edges.values() if e.tail == jn.node
+            )
+            assert lane_d < 0.6  # resampled at 1 m from the 0.5 m true line
+            assert float(np.hypot(*(line[0] - jn.xy_m))) == pytest.approx(8.0, abs=1.0)
+    # a manifest whose seed does not regenerate this world: its road graph is used
+    manifest = root / "manifest.json"
+    doc = json.loads(manifest.read_text())
+    doc["extra"]["seed"] = 4
+    manifest.write_text(json.dumps(doc))
+    assert load_world_junctions(root, None)[4] == "the world's road graph (roads.osm)"
