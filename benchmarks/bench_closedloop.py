@@ -2,8 +2,9 @@
 whole loop, planner included, and the planner's latency per 10 Hz call, on the ``small`` synthetic world.
 
 The TridentNet planners use an untrained model of the default architecture (the same compute as a trained one),
-in torch (one thread, as ``tridentnet drive``) and in onnxruntime (``--backend onnx``, one intra-op thread); each
-planner drives the world's first two drives. ``tridentnet_onnx_2_workers`` runs the same two episodes in two
+in torch (one thread, as ``tridentnet drive``) and in onnxruntime (``--backend onnx``, one intra-op thread; also
+with the plan refined on the drivable area, ``tridentnet_refined``); each planner drives the world's first two
+drives. ``tridentnet_onnx_2_workers`` runs the same two episodes in two
 forked processes at once (``--workers 2``: both cores of a 2-core machine), its figure the simulated seconds over
 the wall-clock time both took together. The figures depend on the machine's load: the JSON records the load
 average; "per CPU s" divides by the process's CPU time instead of the wall clock."""
@@ -75,6 +76,7 @@ def main() -> None:
         planners = {
             "tridentnet": model,
             "tridentnet_onnx": model_onnx,
+            "tridentnet_refined_onnx": cp.RefinedPlanner(model_onnx),
             "best_of_modes_onnx": cp.BestOfModesPlanner(model_onnx, drivable),
             "expert": cp.ExpertPlanner(),
             "route_following": cp.RouteFollowingPlanner(Router(graph)),
