@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from tridentnet.config import ConfigError
 from tridentnet.model.loss import LossConfig, tridentnet_loss
 from tridentnet.model.offroad import (
     CropGeometry,
@@ -106,3 +107,10 @@ def test_loss_adds_the_posterior_weighted_term():
     assert total.item() == pytest.approx(base.item() + 2.0 * expected.item(), rel=1e-6)
     with pytest.raises(ValueError, match="offroad"):
         tridentnet_loss(out, y, LossConfig(offroad_weight=1.0), 1.0)
+    # the prior's weights, or every mode alike
+    p = torch.softmax(out["prior_logits"], -1)
+    for weighting, w in (("prior", p), ("uniform", torch.full_like(p, 1.0 / K))):
+        _, terms = tridentnet_loss(out, y, LossConfig(offroad_weight=2.0, offroad_weighting=weighting), 1.0, offroad)
+        assert terms["offroad"].item() == pytest.approx((w * offroad).sum(-1).mean().item(), rel=1e-6)
+    with pytest.raises(ConfigError, match="offroad_weighting"):
+        LossConfig(offroad_weighting="best")

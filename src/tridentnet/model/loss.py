@@ -6,7 +6,7 @@
            − mi_weight · I(y; z)                                        I = H(E_b d) − E_b H(d), d = q or p
            + wta_weight · min_z (1/H) Σ_t ‖y_t − μ_{z,t}‖²              best-of-K (winner takes all)
            + prior_nll_weight · −(1/H) log Σ_z p(z|m) Π_t N(y_t; μ_{z,t}, Σ_{z,t})   the prior mixture's NLL
-           + offroad_weight · Σ_z q(z|m,y) · offroad(μ_z)               footprints off the crop's road (offroad.py)
+           + offroad_weight · Σ_z w_z · offroad(μ_z)                    footprints off the crop's road (offroad.py)
 
 The mutual information is computed as Trajectron++ does (``mutual_inf_mc``: the entropy of the batch-mean
 distribution minus the mean entropy) on the posterior q(z|m,y) (``mi_on="posterior"``), on the prior p(z|m)
@@ -59,8 +59,11 @@ class LossConfig:
         logit_bound_divisor: the sigmoid's width is crossover / divisor steps (Trajectron++: 5).
         offroad_weight: weight (per metre) of the mean distance by which a mode's planned footprint corners lie off
             the drivable classes of the sample's crop (:mod:`tridentnet.model.offroad`), averaged over the modes
-            with the posterior's weights q(z|m,y) (held fixed: the term moves the modes, not the
+            with the weights ``offroad_weighting`` names (held fixed: the term moves the modes, not the
             responsibilities); 0 = off.
+        offroad_weighting: the weights w_z of the off-road term: "posterior" q(z|m,y) (the modes that explain
+            the ground truth), "prior" p(z|m) (the modes the planner would execute or sample) or "uniform" 1/K
+            (every mode).
     """
 
     kl_weight: float = 1.0
@@ -78,10 +81,15 @@ class LossConfig:
     logit_bound_crossover_steps: int = 300
     logit_bound_divisor: float = 5.0
     offroad_weight: float = 0.0
+    offroad_weighting: Literal["posterior", "prior", "uniform"] = "posterior"
 
     def __post_init__(self) -> None:
         if self.mi_on not in ("posterior", "prior", "both"):
             raise ConfigError(f"mi_on: must be 'posterior', 'prior' or 'both', got {self.mi_on!r}")
+        if self.offroad_weighting not in ("posterior", "prior", "uniform"):
+            raise ConfigError(
+                f"offroad_weighting: must be 'posterior', 'prior' or 'uniform', got {self.offroad_weighting!r}"
+            )
         names = (
             "kl_weight",
             "free_bits",
@@ -225,7 +233,13 @@ def tridentnet_loss(
     if cfg.offroad_weight > 0:
         if offroad is None:
             raise ValueError("loss.offroad_weight > 0 needs the off-road distances of the modes (model.offroad)")
-        offroad_term = (q.detach() * offroad).sum(-1).mean()
+        if cfg.offroad_weighting == "posterior":
+            weights = q.detach()
+        elif cfg.offroad_weighting == "prior":
+            weights = log_p.detach().exp()
+        else:
+            weights = torch.full_like(offroad, 1.0 / offroad.shape[-1])
+        offroad_term = (weights * offroad).sum(-1).mean()
         total = total + cfg.offroad_weight * offroad_term
         terms["loss"] = total.detach()
         terms["offroad"] = offroad_term.detach()
