@@ -10,8 +10,9 @@ offset ``o_t`` that minimises (Gauss-Newton, a few iterations)
 - ``d``: the crop's signed distance to its drivable area's edge (:func:`tridentnet.scene.drivable_field.
   signed_drivable_distance_m`; > 0 off the road), sampled bilinearly with its exact gradient.
 - ``c_t,k``: the four corners of the vehicle's footprint with its rear axle on waypoint t, heading along the chord
-  from waypoint t − 1 (the vehicle for t = 0), as the off-road loss term and the simulator's DAC place it. The
-  normals and headings are the model's (held fixed), so the waypoints keep their spacing along the path.
+  from waypoint t − 1 (the vehicle for t = 0), as the off-road loss term places it (DAC uses the same Pacifica
+  at the simulated pose). The normals and headings are the model's (held fixed), so the waypoints keep their
+  spacing along the path.
 - ``D o``: second differences of the offsets along the path with the vehicle's own position and heading fixed
   (two zero offsets before waypoint 0), so the refined path leaves the vehicle smoothly.
 - ``margin``: how far inside the edge the corners should stay (0.3 m: nuPlan's DAC tolerance is 0.3 m outside).
