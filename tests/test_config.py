@@ -62,7 +62,7 @@ def test_set_coercion():
         apply_overrides(cfg, ["train.epochs"])
 
 
-@pytest.mark.parametrize("name", ["default", "quick", "reference", "modes"])
+@pytest.mark.parametrize("name", ["default", "quick", "reference", "modes", "closedloop"])
 def test_presets_load(name):
     cfg = resolve_config(name)
     assert cfg == from_dict(TrainConfig, yaml.safe_load(dump_yaml(cfg)))
@@ -73,3 +73,6 @@ def test_presets_load(name):
     if name == "modes":
         assert cfg.data.route_dropout_p == 0.5 and cfg.loss.wta_weight == 1.0 and cfg.loss.mi_on == "posterior"
         assert cfg.loss.free_bits == 0.0
+    if name == "closedloop":
+        assert cfg.loss.offroad_weight == 30.0 and cfg.data.manoeuvre_balance == 0.5
+        assert cfg.model == resolve_config("default").model

@@ -38,7 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--config",
         default=None,
-        help="YAML config file or preset name (default, quick, reference); default: built-in defaults",
+        help="YAML config file or preset name (default, quick, reference, modes, closedloop); default: built-in "
+        "defaults",
     )
     p.add_argument(
         "--set",
