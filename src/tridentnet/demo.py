@@ -163,7 +163,8 @@ def _visualize(out: Path, data_dir: Path, plan: DemoPlan, evaluation) -> dict:
 
 
 def _closed_loop(out: Path, plan: DemoPlan) -> dict:
-    """Closed-loop driving on the first test drives (``tridentnet drive``) into ``out/closedloop``, one GIF."""
+    """Closed-loop driving on the first test drives (``tridentnet drive --backend onnx``) into ``out/closedloop``,
+    one GIF."""
     from tridentnet.closedloop.cli import run_drive
 
     return run_drive(
@@ -173,6 +174,7 @@ def _closed_loop(out: Path, plan: DemoPlan) -> dict:
         episodes=plan.closedloop_episodes,
         data=out / "dataset",
         threads=1,
+        backend="onnx",  # the same plans as torch, 1.5x faster (docs/closed-loop.md, "Speed")
     )
 
 
