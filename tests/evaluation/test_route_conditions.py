@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tridentnet.config import ConfigError
-from tridentnet.evaluation.route_conditions import RouteConditions, hide_route, shift_route
+from tridentnet.evaluation.route_conditions import ROUTE_HIDDEN, RouteConditions, hide_route, shift_route
 from tridentnet.train.config import DataConfig
 
 
@@ -56,6 +56,10 @@ def test_conditions_draw_at_their_rates_and_repeat_for_the_same_batch():
     plan, rp = _plan_and_points(64)
     out = RouteConditions(dropout_p=1.0).apply({"plan": plan, "route_points": rp, "x": 1}, np.arange(64))
     assert not (out["plan"] == 2).any() and (out["route_points"] == 0).all() and out["x"] == 1
+    assert out[ROUTE_HIDDEN].dtype == np.bool_ and out[ROUTE_HIDDEN].all()
+    half = c.apply({"plan": plan, "route_points": rp}, np.arange(64))
+    hidden_rows = ~(half["plan"] == 2).any(axis=(1, 2))  # every test plan has route pixels: hidden ⇔ none left
+    np.testing.assert_array_equal(half[ROUTE_HIDDEN], hidden_rows)
     assert not RouteConditions().active
 
 

@@ -109,3 +109,20 @@ def test_prior_mixture_nll_closed_form_and_its_gradient_is_p_minus_responsibilit
     assert prior.grad[0].tolist() == pytest.approx((2.0 * (p - r) / 2).tolist(), abs=1e-6)
     with pytest.raises(ConfigError, match="prior_nll_weight"):
         LossConfig(prior_nll_weight=-1.0)
+
+
+def test_mse_can_leave_out_the_samples_whose_route_was_hidden():
+    g = torch.Generator().manual_seed(3)
+    b, k, h = 4, 3, 5
+    out = _out(torch.randn(b, k, generator=g), torch.randn(b, k, generator=g), torch.randn(b, k, h, 2, generator=g))
+    y = torch.randn(b, h, 2, generator=g)
+    best = out["prior_logits"].argmax(-1)
+    sq = ((out["modes_xy"][torch.arange(b), best] - y) ** 2).sum(-1).mean(-1)  # (B,) per sample
+    hidden = torch.tensor([True, False, True, False])
+    _, default = tridentnet_loss(out, y, LossConfig(), 1.0, route_hidden=hidden)
+    assert default["mse"].item() == pytest.approx(sq.mean().item(), rel=1e-6)  # the default keeps every sample
+    _, shown = tridentnet_loss(out, y, LossConfig(mse_route_hidden=False), 1.0, route_hidden=hidden)
+    assert shown["mse"].item() == pytest.approx(sq[~hidden].mean().item(), rel=1e-6)
+    assert shown["nll"].item() == pytest.approx(default["nll"].item())  # only the MSE changes
+    _, none = tridentnet_loss(out, y, LossConfig(mse_route_hidden=False), 1.0, route_hidden=torch.ones(b, dtype=bool))
+    assert none["mse"].item() == 0.0  # every route hidden: no MSE at all

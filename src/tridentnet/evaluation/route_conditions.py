@@ -23,6 +23,8 @@ import numpy as np
 from tridentnet.batch import PLAN, ROUTE_POINT_VALID, ROUTE_POINTS
 
 ROAD_CODE, ROUTE_CODE = 1, 2
+#: Batch key :meth:`RouteConditions.apply` adds: (B,) bool, which samples' route was hidden.
+ROUTE_HIDDEN = "route_hidden"
 
 
 def hide_route(plan: np.ndarray, route_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -114,7 +116,8 @@ class RouteConditions:
         return hidden, shifted, np.column_stack([r * np.cos(a), r * np.sin(a)])
 
     def apply(self, batch: dict[str, np.ndarray], sample_ids: np.ndarray) -> dict[str, np.ndarray]:
-        """``batch`` with "plan" and "route_points" changed per :meth:`draw` (other keys as they were)."""
+        """``batch`` with "plan" and "route_points" changed per :meth:`draw`, and :data:`ROUTE_HIDDEN` (B,) bool
+        (other keys as they were)."""
         if not self.active:
             return batch
         hidden, shifted, off = self.draw(sample_ids)
@@ -125,4 +128,4 @@ class RouteConditions:
             )
         if hidden.any():
             plan[hidden], rp[hidden] = hide_route(plan[hidden], rp[hidden])
-        return {**batch, PLAN: plan, ROUTE_POINTS: rp}
+        return {**batch, PLAN: plan, ROUTE_POINTS: rp, ROUTE_HIDDEN: hidden}

@@ -61,6 +61,9 @@ class LossConfig:
             the drivable classes of the sample's crop (:mod:`tridentnet.model.offroad`), averaged over the modes
             with the weights ``offroad_weighting`` names (held fixed: the term moves the modes, not the
             responsibilities); 0 = off.
+        mse_route_hidden: False: the MSE of the picked mode leaves out the samples whose route was hidden in
+            training (route dropout), whose exit at a junction the prior cannot know (asked for it, the prior's
+            z* is pulled between the exits); their NLL, KL and MI terms stay.
         offroad_weighting: the weights w_z of the off-road term: "posterior" q(z|m,y) (the modes that explain
             the ground truth), "prior" p(z|m) (the modes the planner would execute or sample) or "uniform" 1/K
             (every mode).
@@ -82,6 +85,7 @@ class LossConfig:
     logit_bound_divisor: float = 5.0
     offroad_weight: float = 0.0
     offroad_weighting: Literal["posterior", "prior", "uniform"] = "posterior"
+    mse_route_hidden: bool = True
 
     def __post_init__(self) -> None:
         if self.mi_on not in ("posterior", "prior", "both"):
@@ -174,6 +178,7 @@ def tridentnet_loss(
     cfg: LossConfig,
     kl_weight: float,
     offroad: torch.Tensor | None = None,
+    route_hidden: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one batch.
 
@@ -185,6 +190,8 @@ def tridentnet_loss(
         kl_weight: the current β (see :meth:`LossConfig.kl_weight_at`).
         offroad: (B, K) how far (m) each mode's footprint lies off the road
             (:func:`tridentnet.model.offroad.offroad_per_mode`), needed when ``cfg.offroad_weight`` > 0.
+        route_hidden: (B,) bool, the samples whose route was hidden (route dropout); with
+            ``cfg.mse_route_hidden`` False they are left out of the MSE (None: none hidden).
 
     Returns:
         (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
@@ -209,7 +216,12 @@ def tridentnet_loss(
     picker = out["prior_logits"] if cfg.mse_mode == "prior" else out["posterior_logits"]
     best = picker.argmax(-1)
     best_xy = out["modes_xy"][torch.arange(len(best), device=best.device), best]  # (B, H, 2)
-    mse = ((best_xy - waypoints_xy_m) ** 2).sum(-1).mean()
+    sq_err = ((best_xy - waypoints_xy_m) ** 2).sum(-1).mean(-1)  # (B,)
+    if not cfg.mse_route_hidden and route_hidden is not None:
+        shown = (~route_hidden.bool()).to(sq_err.dtype)
+        mse = (sq_err * shown).sum() / shown.sum().clamp(min=1.0)
+    else:
+        mse = sq_err.mean()
     wta = ((out["modes_xy"] - y) ** 2).sum(-1).mean(-1).min(-1).values.mean()
     total = cfg.nll_weight * nll + kl_weight * kl_term + cfg.mse_weight * mse - cfg.mi_weight * mi
     if cfg.wta_weight > 0:

@@ -32,6 +32,7 @@ from tridentnet.config import apply_overrides, dump_yaml, from_dict
 from tridentnet.data.store import DatasetReader
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.metrics import half_horizon
+from tridentnet.evaluation.route_conditions import ROUTE_HIDDEN
 from tridentnet.io import atomic_write_json, sha256_file
 from tridentnet.model.cvae import TridentNet
 from tridentnet.model.loss import LossConfig, gaussian_log_prob, tridentnet_loss
@@ -188,7 +189,9 @@ def train_one_epoch(
             out = model(batch, logit_bound=logit_bound)
         out = {k: v.float() for k, v in out.items()}
         offroad = offroad_distances(out, batch, loss_cfg, crop)
-        loss, terms = tridentnet_loss(out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad)
+        loss, terms = tridentnet_loss(
+            out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad, batch.get(ROUTE_HIDDEN)
+        )
         terms["logit_bound"] = torch.tensor(logit_bound)
         if not torch.isfinite(loss):
             raise TridentnetError(f"epoch {epoch + 1} step {step}: loss is {loss.item()} (lower train.lr?)")

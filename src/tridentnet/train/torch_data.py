@@ -18,7 +18,7 @@ from torch.utils.data import BatchSampler, DataLoader, Dataset, DistributedSampl
 from tridentnet.batch import MODEL_INPUT_KEYS, SAMPLE_ID
 from tridentnet.data.store import SAMPLE_ID_STRIDE, DatasetReader, SplitView
 from tridentnet.errors import TridentnetError
-from tridentnet.evaluation.route_conditions import RouteConditions
+from tridentnet.evaluation.route_conditions import ROUTE_HIDDEN, RouteConditions
 from tridentnet.model.offroad import OFFROAD_FIELD, offroad_distance_field
 from tridentnet.train.config import DataConfig
 
@@ -65,6 +65,8 @@ class BatchDataset(Dataset):
             arrays = self.conditions.apply(arrays, arrays[SAMPLE_ID])
         out = {k: torch.from_numpy(arrays[k]) for k in MODEL_INPUT_KEYS}
         out[SAMPLE_ID] = torch.from_numpy(arrays[SAMPLE_ID])
+        if ROUTE_HIDDEN in arrays:  # route dropout: the loss may leave these samples' MSE out
+            out[ROUTE_HIDDEN] = torch.from_numpy(np.asarray(arrays[ROUTE_HIDDEN], dtype=np.bool_))
         if self.offroad_field_resolution_m_per_px is not None:
             out[OFFROAD_FIELD] = offroad_distance_field(arrays["semantic"], self.offroad_field_resolution_m_per_px)
         return out
