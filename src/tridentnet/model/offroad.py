@@ -69,7 +69,7 @@ def offroad_distance_field(
 ) -> torch.Tensor:
     """How far each point of each crop lies off the drivable classes, (B, 1, field_px, field_px) float32 metres.
 
-    The crop is area-averaged to ``field_px × field_px`` blocks; a block is off the road when most of it is not
+    The crop is area-averaged to ``field_px × field_px`` blocks; a block is off the road when at least half of it is not
     drivable; an off-road block holds the Euclidean distance from its centre to the nearest drivable block's
     centre less half a block (so ≈ the distance from its centre to the road's edge), a drivable block 0.
 

@@ -1,7 +1,7 @@
 """Distance fields of an ego-centric semantic crop to its drivable area (NumPy + OpenCV, no torch).
 
 A crop of class ids is reduced to square blocks (area averaging of the non-drivable mask;
-a block is off the road when most of it is not drivable: every class but
+a block is off the road when at least half of it is not drivable: every class but
 :data:`~tridentnet.scene.classes.DRIVABLE_CLASSES`, unknown included), then OpenCV's Euclidean distance transform
 gives, per block, the distance from its centre to the nearest block of the other kind, less half a block (≈ the
 distance from its centre to the road's edge). Blocks of 0.4 m (2 px at 0.2 m/px) keep
@@ -31,7 +31,7 @@ FloatArray32 = npt.NDArray[np.float32]
 
 
 def _offroad_blocks(ids: np.ndarray, rows: int, cols: int, drivable_classes: Sequence[int]) -> np.ndarray:
-    """(rows, cols) bool: blocks of the (h, w) uint8 crop that are mostly not drivable."""
+    """(rows, cols) bool: blocks of the (h, w) uint8 crop that are at least half not drivable."""
     lut = np.full(256, 255, dtype=np.uint8)
     lut[list(drivable_classes)] = 0
     off = cv2.resize(cv2.LUT(np.ascontiguousarray(ids), lut), (cols, rows), interpolation=cv2.INTER_AREA)
