@@ -76,8 +76,8 @@ def _write_bag(path, storage: str, world, drive) -> list[tuple[int, VehicleObser
     return expected
 
 
-def _direct_steps(run, goal, expected):
-    planner = OnlinePlanner.from_world(run.run, run.world, device="cpu", backend="onnx")
+def _direct_steps(run, goal, expected, refine=None):
+    planner = OnlinePlanner.from_world(run.run, run.world, device="cpu", backend="onnx", refine=refine)
     planner.set_destination_latlon(*goal)
     return [planner.plan(ob) for _t, ob in expected]
 
@@ -134,20 +134,24 @@ def test_plan_bag_mcap_read_back_with_the_mcap_reader(deploy_run, tmp_path):
         np.testing.assert_allclose(np.asarray(arr.data), step.result.mode_probs, atol=1e-7)
 
 
-@pytest.mark.parametrize("storage", ["sqlite3", "rosbag1"])
-def test_plan_bag_sqlite3_and_ros1_keep_their_format(deploy_run, tmp_path, storage):
+@pytest.mark.parametrize(("storage", "refine"), [("sqlite3", False), ("rosbag1", False), ("sqlite3", True)])
+def test_plan_bag_sqlite3_and_ros1_keep_their_format(deploy_run, tmp_path, storage, refine):
     from rosbags.highlevel import AnyReader
+
+    from tridentnet.refinement import RefineConfig
 
     world, drive, goal = _drive(deploy_run)
     suffix = ".bag" if storage == "rosbag1" else ""
     bag, out = tmp_path / f"drive{suffix}", tmp_path / f"planned{suffix}"
     expected = _write_bag(bag, storage, world, drive)
-    assert _cli(deploy_run, bag, out, goal, "--backend", "torch") == 0
+    assert _cli(deploy_run, bag, out, goal, "--backend", "torch", *(["--refine"] if refine else [])) == 0
     if storage == "sqlite3":
         assert len(list(out.glob("*.db3"))) == 1
     else:
         assert out.is_file() and out.read_bytes().startswith(b"#ROSBAG V2.0")
-    direct = _direct_steps(deploy_run, goal, expected)
+    direct = _direct_steps(deploy_run, goal, expected, RefineConfig() if refine else None)
+    if refine:  # the refined plans differ from the model's here, so the bag's paths show the flag took effect
+        assert any(step.refined.iterations > 0 for step in direct)
     with AnyReader([out]) as reader:
         conns = [c for c in reader.connections if c.topic == "/tridentnet/path"]
         paths = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=conns)]
