@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 
@@ -31,12 +33,22 @@ TINY = [
 ]
 
 
+#: What a rank prints when it aborts in gloo's teardown at process exit, after its work is done.
+TEARDOWN_ABORT = "terminate called without an active exception"
+
+
 def _torchrun_train(data, out, sets: list[str]) -> subprocess.CompletedProcess:
     """``tridentnet train`` under ``torchrun --nproc_per_node=2`` on the CPU (gloo), one thread per process."""
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
            "-m", "tridentnet", "train", "--data", str(data), "--out", str(out),
            *[a for s in sets for a in ("--set", s)]]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
+    if proc.returncode != 0 and TEARDOWN_ABORT in proc.stderr and re.search(r"epoch (\d+)/\1:", proc.stderr):
+        # The run finished (its last epoch's line is out) and a rank then aborted in gloo's teardown at exit; about
+        # one two-process run in twenty does on this 2-core machine. Run it once more, from scratch.
+        shutil.rmtree(out, ignore_errors=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 
