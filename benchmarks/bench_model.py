@@ -32,7 +32,7 @@ from tridentnet.model.cvae import TridentNet, covariance_from
 from tridentnet.model.loss import tridentnet_loss
 from tridentnet.train.config import resolve_config
 from tridentnet.train.host_memory import retain_freed_host_memory
-from tridentnet.train.loop import make_optimizer
+from tridentnet.train.loop import autocast_for, cpu_has_bfloat16, make_optimizer
 
 #: Sustained fp32 GEMM/conv rate of this 2-core machine, as measured by the lead (GFLOP/s).
 MACHINE_GFLOPS = 200.0
@@ -239,16 +239,19 @@ def compiled_latency(model: TridentNet, one: dict[str, torch.Tensor], calls: int
 def train_child(name: str, variant: str, steps: int, threads: int = 2) -> dict:
     """Training steps of one variant, in this process (a fresh child of :func:`train_rounds`), on ``threads``.
 
-    Variants: "new", the step as ``tridentnet train`` runs it (host memory kept, ``make_optimizer``'s fused AdamW,
-    ``forward`` with ``decode_training``); "baseline", the step before this change (glibc's default malloc, foreach
-    AdamW, ``forward`` with ``decode``'s GRUCell loop); "split", each part of the new step timed alone.
+    Variants: "new", the float32 step as ``tridentnet train --set train.amp=false`` runs it (host memory kept,
+    ``make_optimizer``'s fused AdamW, ``forward`` with ``decode_training``); "amp", the same step with
+    ``train.amp`` as ``tridentnet train`` runs it by default (the image encoders in bfloat16 on a CPU that computes
+    it natively; float32 elsewhere, and then the same step as "new"); "baseline", the step before the second pass
+    (glibc's default malloc, foreach AdamW, ``forward`` with ``decode``'s GRUCell loop); "split", each part of the
+    "new" step timed alone.
 
     Returns:
         "step_ms" (each timed step, wall clock), "step_cpu_ms" (the process's CPU time per step: on one thread the
         work itself, barely touched by other jobs' load), "minor_faults_per_step", "peak_rss_mb"; for "split" the
         per-part medians (ms).
     """
-    if variant in ("new", "split"):
+    if variant in ("new", "amp", "split"):
         retain_freed_host_memory()
     torch.set_num_threads(threads)
     cfg = resolve_config(name)
@@ -261,8 +264,11 @@ def train_child(name: str, variant: str, steps: int, threads: int = 2) -> dict:
     else:
         opt = make_optimizer(model, cfg.train)
 
+    autocast = autocast_for(torch.device("cpu"), variant == "amp")
+
     def step() -> None:
-        out = model(batch)
+        with autocast:
+            out = model(batch)
         loss, _ = tridentnet_loss(out, batch["waypoints"], cfg.loss, cfg.loss.kl_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -342,18 +348,18 @@ def train_split(model: TridentNet, batch: dict[str, torch.Tensor], cfg, step, ca
 
 
 def train_rounds(name: str, steps: int, rounds: int) -> dict:
-    """The "new" and "baseline" training steps of :func:`train_child`, each in a fresh child process, alternating
-    ``rounds`` times (so that both see the same load) on 2 threads and again on 1 thread (its CPU times), then
-    the "split" once."""
+    """The "new", "amp" and "baseline" training steps of :func:`train_child`, each in a fresh child process,
+    alternating ``rounds`` times (so that all see the same load) on 2 threads, "new" and "baseline" again on 1 thread
+    (its CPU times), then the "split" once."""
 
     def child(variant: str, threads: int = 2) -> dict:
         cmd = [sys.executable, __file__, "--train-child", name, variant, str(steps), str(threads)]
         done = subprocess.run(cmd, capture_output=True, text=True, check=True)
         return json.loads(done.stdout.strip().splitlines()[-1])
 
-    runs: dict = {"new": [], "baseline": [], "new_1_thread": [], "baseline_1_thread": []}
+    runs: dict = {"new": [], "amp": [], "baseline": [], "new_1_thread": [], "baseline_1_thread": []}
     for _ in range(rounds):
-        for variant in ("new", "baseline"):
+        for variant in ("new", "amp", "baseline"):
             runs[variant].append(child(variant))
     for _ in range(rounds):
         for variant in ("new", "baseline"):
@@ -375,7 +381,9 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
     runs = train_rounds(name, train_steps, rounds=2)
     step_ms = np.concatenate([r["step_ms"] for r in runs["new"]])
     base_ms = np.concatenate([r["step_ms"] for r in runs["baseline"]])
+    amp_ms = np.concatenate([r["step_ms"] for r in runs["amp"]])
     sps = BATCH / (np.median(step_ms) / 1e3)
+    amp_sps = BATCH / (np.median(amp_ms) / 1e3)
     best_sps = BATCH / (step_ms.min() / 1e3)
     bound_sps = MACHINE_GFLOPS * 1e9 / train_flops
     bound_sps_decode = MACHINE_GFLOPS * 1e9 / (3 * fwd_flops_decode)
@@ -413,6 +421,10 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
             k: summary_ms(np.concatenate([r["step_cpu_ms"] for r in runs[f"{k}_1_thread"]]))
             for k in ("new", "baseline")
         },
+        "train_amp_bfloat16_native": cpu_has_bfloat16(),
+        "train_amp_samples_per_s": round(float(amp_sps), 1),
+        "train_amp_step_ms": summary_ms(amp_ms) | {"best_ms": float(amp_ms.min())},
+        "train_amp_x_float32_bound": round(float(amp_sps / bound_sps), 3),
         "train_compute_bound_samples_per_s": round(bound_sps, 1),
         "train_fraction_of_bound": round(float(sps / bound_sps), 3),
         "train_fraction_of_bound_best_step": round(float(best_sps / bound_sps), 3),
@@ -455,7 +467,8 @@ def bench(name: str, train_steps: int, infer_calls: int) -> dict:
         f"[{name}] {n_params / 1e6:.2f} M params, {train_flops / 1e6:.0f} MFLOP/train sample: "
         f"{sps:.0f} samples/s, step {np.median(step_ms):.1f} ms (baseline {np.median(base_ms):.1f} ms; compute "
         f"bound {bound_sps:.0f}/s at {MACHINE_GFLOPS:.0f} GFLOP/s, {100 * sps / bound_sps:.0f}% of it; "
-        f"{100 * sps / bound_sps_decode:.0f}% of {bound_sps_decode:.0f}/s at decode's FLOPs); "
+        f"{100 * sps / bound_sps_decode:.0f}% of {bound_sps_decode:.0f}/s at decode's FLOPs); train.amp "
+        f"{amp_sps:.0f} samples/s ({amp_sps / bound_sps:.2f}x the float32 bound); "
         f"inference batch 1 median {infer['median_ms']:.2f} ms "
         f"p99 {infer['p99_ms']:.2f} ms best {infer['best_ms']:.2f} ms (bound {bound_ms:.2f} ms, "
         f"{infer['median_ms'] / bound_ms:.1f}x); onnxruntime median {onnx.get('median_ms', float('nan')):.2f} ms "

@@ -185,3 +185,39 @@ def test_inference_decoder_equals_the_training_decoder(position_mode):
     with torch.inference_mode():
         pred, out = model.predict(batch), model(batch)
     torch.testing.assert_close(pred["modes_xy_m"], out["modes_xy"], rtol=1e-5, atol=1e-5)
+
+
+def test_autocast_runs_only_the_image_encoders_in_bfloat16():
+    """Under CPU bfloat16 autocast (``train.amp``) the convolutions and their FCs run in bfloat16 and everything
+    from the fusion on in float32: the outputs are float32, the decoder is the training loop's own autograd node
+    (not its autocast fallback), and the outputs match float32's within bfloat16's rounding of the features."""
+    cfg = ModelConfig(num_modes=4, horizon=6, **TINY)
+    torch.manual_seed(3)
+    model = TridentNet(cfg)
+    batch = random_batch(4, 6, seed=2)
+    seen: dict[str, torch.dtype] = {}
+    hooks = [
+        model.semantic_encoder.register_forward_hook(lambda m, i, o: seen.__setitem__("semantic", o.dtype)),
+        model.fusion.register_forward_hook(lambda m, i, o: seen.__setitem__("fusion", o.dtype)),
+    ]
+    ref = model(batch)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = model(batch)
+    for h in hooks:
+        h.remove()
+    assert seen == {"semantic": torch.bfloat16, "fusion": torch.float32}
+    for key, value in out.items():
+        assert value.dtype == torch.float32, key
+        torch.testing.assert_close(value, ref[key], rtol=0.05, atol=0.05)
+    node, names = out["modes_sigma"].grad_fn, set()
+    stack = [node]
+    while stack:  # the autograd graph's node names, down to the leaves
+        n = stack.pop()
+        if n is None or type(n).__name__ in names:
+            continue
+        names.add(type(n).__name__)
+        stack += [nxt for nxt, _ in n.next_functions]
+    assert "GRUDecoderLoopBackward" in names
+    loss, _ = tridentnet_loss(out, batch["waypoints"], LossConfig(), 1.0)
+    loss.backward()
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in model.parameters() if p.requires_grad)

@@ -67,7 +67,11 @@ def test_two_process_gloo_run(fake_dataset, tmp_path):
     model, cfg, _ = load_checkpoint(out / "checkpoints" / "last.pt")
     _, val_ds = train_val_datasets(DatasetReader(fake_dataset), cfg.data)
     single = evaluate(
-        model, eval_loader(val_ds, cfg.train.batch_size), cfg.loss, DistContext(0, 1, 0, torch.device("cpu"))
+        model,
+        eval_loader(val_ds, cfg.train.batch_size),
+        cfg.loss,
+        DistContext(0, 1, 0, torch.device("cpu")),
+        amp=cfg.train.amp,  # the run validated with its own precision
     )
     assert history[-1]["val"]["ade_full_m"] == pytest.approx(single["ade_full_m"], rel=1e-5)
     assert history[-1]["val"]["fde_m"] == pytest.approx(single["fde_m"], rel=1e-5)

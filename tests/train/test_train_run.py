@@ -14,7 +14,7 @@ from tridentnet.errors import TridentnetError
 from tridentnet.inference import TrajectoryGenerator
 from tridentnet.train.checkpoint import check_compatible, load_checkpoint, read_checkpoint, save_checkpoint
 from tridentnet.train.config import resolve_config
-from tridentnet.train.loop import train_run
+from tridentnet.train.loop import autocast_for, cpu_has_bfloat16, train_run
 
 TINY = [
     "model.conv_channels=[8,8,8,8]",
@@ -51,11 +51,12 @@ def test_run_writes_everything(trained_run, fake_dataset):
     for key in ("loss", "nll", "kl", "mse", "mi", "kl_weight"):
         assert np.isfinite(history[-1]["train"][key])
     assert summary["val"]["ade_full_m"] > 0 and summary["val"]["fde_m"] >= 0
-    # validation reports evaluation's metric names, consistent with each other
+    # validation reports evaluation's metric names, consistent with each other (within the float32 rounding of
+    # means summed over batches: the last waypoint's error is never above the largest, per sample)
     val = history[-1]["val"]
-    assert (
-        val["min_ade_k_m"] <= val["ade_full_m"] <= val["mde_m"] and val["min_fde_k_m"] <= val["fde_m"] <= val["mde_m"]
-    )
+    tol = 1e-6 * val["mde_m"]
+    assert val["min_ade_k_m"] <= val["ade_full_m"] <= val["mde_m"] + tol
+    assert val["min_fde_k_m"] <= val["fde_m"] <= val["mde_m"] + tol
     assert np.isfinite(val["nll"]) and np.isfinite(val["loss_nll"]) and "ade" not in val
     # the dataset's horizon and spacing were adopted and stored
     _, cfg, meta = load_checkpoint(out)
@@ -143,3 +144,23 @@ def test_cli_train_and_errors(fake_dataset, tmp_path, capsys):
     assert "train.epoks: unknown key" in capsys.readouterr().err
     rc = cli_main(["train", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "y")])
     assert rc == 2
+
+
+@pytest.mark.skipif(not cpu_has_bfloat16(), reason="this CPU computes no bfloat16 natively (AVX-512 BF16 or AMX)")
+def test_amp_on_the_cpu_trains_the_image_encoders_in_bfloat16(trained_run, fake_dataset, tmp_path, caplog):
+    """``train.amp`` on a CPU with native bfloat16: the run says so, trains, and validates close to float32's."""
+    assert isinstance(autocast_for(torch.device("cpu"), True), torch.autocast)
+    with caplog.at_level("INFO", logger="tridentnet"):
+        summary = train_run(tiny_cfg("train.epochs=2", "train.amp=true"), fake_dataset, tmp_path / "amp")
+    assert "the image encoders run in bfloat16" in caplog.text
+    ade, ade_fp32 = summary["val"]["ade_full_m"], trained_run[1]["val"]["ade_full_m"]
+    assert np.isfinite(ade) and abs(ade - ade_fp32) < 0.25 * ade_fp32
+
+
+def test_amp_without_native_bfloat16_is_float32(monkeypatch):
+    """Emulated bfloat16 is slower than float32: there ``train.amp`` leaves the CPU in float32."""
+    import tridentnet.train.loop as loop
+
+    monkeypatch.setattr(loop, "cpu_has_bfloat16", lambda: False)
+    assert not isinstance(loop.autocast_for(torch.device("cpu"), True), torch.autocast)
+    assert not isinstance(loop.autocast_for(torch.device("cpu"), False), torch.autocast)

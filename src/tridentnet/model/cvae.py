@@ -50,6 +50,11 @@ def _autocast_enabled(device_type: str) -> bool:
         return torch.is_autocast_enabled() if device_type == "cuda" else False
 
 
+def _float32_region(device_type: str) -> torch.autocast:
+    """A region where autocast is off (float32 throughout), whatever the caller turned on."""
+    return torch.autocast(device_type, enabled=False)
+
+
 def covariance_from(sigma_m: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
     """Per-axis σ (..., 2) metres and correlation ρ (...) → covariance (..., 2, 2) m²."""
     sx, sy = sigma_m[..., 0], sigma_m[..., 1]
@@ -130,13 +135,19 @@ class TridentNet(nn.Module):
 
     # ------------------------------------------------------------------ encoders
     def encode_map(self, batch: ModelBatch) -> torch.Tensor:
-        """Map code h_m (B, map_code_dim) from the batch's images (and/or route points)."""
+        """Map code h_m (B, map_code_dim) float32 from the batch's images (and/or route points).
+
+        Under autocast (``train.amp``: mixed precision) only the image encoders, the convolutions and their FCs,
+        run in the lower precision; their features are cast back and the fusion runs in float32, as does everything
+        after it in :meth:`forward` (the waypoints' metres need float32's 24-bit mantissa, not bfloat16's 8).
+        """
         feats = [self.semantic_encoder(self.semantic_fractions(batch["semantic"]))]
         if self.plan_fractions is not None:
             feats.append(self.plan_encoder(self.plan_fractions(batch["plan"])))
         elif self.plan_encoder is not None:
             feats.append(self.plan_encoder(batch["route_points"].float()))
-        return self.fusion(torch.cat(feats, dim=-1))
+        with _float32_region(feats[0].device.type):
+            return self.fusion(torch.cat([f.float() for f in feats], dim=-1))
 
     def prior_logits(self, map_code: torch.Tensor, logit_bound: float | None = None) -> torch.Tensor:
         """log p(z | m) up to a constant, (B, K), bounded to ±logit_bound (None: the model's ``cfg.logit_bound``;
@@ -289,11 +300,12 @@ class TridentNet(nn.Module):
             (B, K, H, 2) ego metres; "modes_sigma" (B, K, H, 2) metres; "modes_rho" (B, K, H).
         """
         map_code = self.encode_map(batch)
-        mu, sigma, rho = self.decode_training(map_code)
-        prior = self.prior_logits(map_code, logit_bound)
-        out = {"prior_logits": prior, "modes_xy": mu, "modes_sigma": sigma, "modes_rho": rho}
-        if "waypoints" in batch:
-            out["posterior_logits"] = self.posterior_logits(map_code, batch["waypoints"].float(), logit_bound)
+        with _float32_region(map_code.device.type):  # autocast, if on, ends with the image encoders
+            mu, sigma, rho = self.decode_training(map_code)
+            prior = self.prior_logits(map_code, logit_bound)
+            out = {"prior_logits": prior, "modes_xy": mu, "modes_sigma": sigma, "modes_rho": rho}
+            if "waypoints" in batch:
+                out["posterior_logits"] = self.posterior_logits(map_code, batch["waypoints"].float(), logit_bound)
         return out
 
     @torch.inference_mode()

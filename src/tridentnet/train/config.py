@@ -82,7 +82,10 @@ class OptimConfig:
         grad_clip_norm: clip the global gradient norm; None = off.
         seed: seeds the weights, the shuffles and every RNG.
         device: "auto" (CUDA when present), "cpu", "cuda" or "cuda:N".
-        amp: bfloat16/float16 autocast on CUDA (ignored on the CPU).
+        amp: mixed precision for the image encoders (their convolutions and FCs; the rest stays float32), on
+            by default: bfloat16 (float16 where CUDA lacks it) on CUDA, bfloat16 on a CPU that computes it
+            natively (AVX-512 BF16 or AMX: 1.65x faster training steps on this project's 2-core machine,
+            docs/model-and-training.md); float32 on other CPUs.
         threads: torch intra-op threads on the CPU; 0 = leave torch's default.
         max_steps_per_epoch: cut each epoch short (smoke tests); None = full epochs.
     """
@@ -96,7 +99,7 @@ class OptimConfig:
     grad_clip_norm: float | None = 5.0
     seed: int = 0
     device: str = "auto"
-    amp: bool = False
+    amp: bool = True
     threads: int = 2
     max_steps_per_epoch: int | None = None
 

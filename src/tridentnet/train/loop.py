@@ -85,11 +85,24 @@ def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
 
+def cpu_has_bfloat16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX-512 BF16 or AMX, through oneDNN); without it bfloat16
+    convolutions are emulated and slower than float32."""
+    try:
+        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a torch without these probes
+        return False
+
+
 def autocast_for(device: torch.device, amp: bool) -> contextlib.AbstractContextManager:
-    """bfloat16 (or float16) autocast on CUDA when ``amp``; a no-op otherwise."""
+    """With ``amp``, the mixed-precision context of the model's forward: bfloat16 (float16 where CUDA lacks
+    bfloat16) on CUDA, bfloat16 on a CPU that computes it natively (:func:`cpu_has_bfloat16`); a no-op otherwise.
+    The model runs only its image encoders in it (:meth:`tridentnet.model.cvae.TridentNet.encode_map`)."""
     if amp and device.type == "cuda":
         dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
         return torch.autocast("cuda", dtype=dtype)
+    if amp and device.type == "cpu" and cpu_has_bfloat16():
+        return torch.autocast("cpu", dtype=torch.bfloat16)
     return contextlib.nullcontext()
 
 
@@ -548,6 +561,11 @@ def train_run(
             ctx.world_size,
             todo,
         )
+        if cfg.train.amp and ctx.device.type == "cpu":
+            if cpu_has_bfloat16():
+                log.info("train.amp: the image encoders run in bfloat16 (this CPU computes it natively)")
+            else:
+                log.warning("train.amp: this CPU has no native bfloat16 (AVX-512 BF16 or AMX); training in float32")
     meta_base = {
         "dataset": dataset_record(reader),
         "input_spec": reader.input_spec.to_dict(),
