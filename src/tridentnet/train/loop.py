@@ -565,7 +565,7 @@ def train_run(
             if cpu_has_bfloat16():
                 log.info("train.amp: the image encoders run in bfloat16 (this CPU computes it natively)")
             else:
-                log.warning("train.amp: this CPU has no native bfloat16 (AVX-512 BF16 or AMX); training in float32")
+                log.info("train.amp: this CPU has no native bfloat16 (AVX-512 BF16 or AMX); training in float32")
     meta_base = {
         "dataset": dataset_record(reader),
         "input_spec": reader.input_spec.to_dict(),
