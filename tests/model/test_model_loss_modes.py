@@ -4,6 +4,7 @@ best-of-K (winner-takes-all) error, the MSE-only control (nll_weight 0), and a s
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -126,3 +127,26 @@ def test_mse_can_leave_out_the_samples_whose_route_was_hidden():
     assert shown["nll"].item() == pytest.approx(default["nll"].item())  # only the MSE changes
     _, none = tridentnet_loss(out, y, LossConfig(mse_route_hidden=False), 1.0, route_hidden=torch.ones(b, dtype=bool))
     assert none["mse"].item() == 0.0  # every route hidden: no MSE at all
+
+
+def test_mse_on_the_prior_where_the_route_was_shown_and_the_posterior_where_hidden():
+    """``mse_mode="prior_where_shown"``: z* = argmax p(z|m) for the samples with the route shown, argmax q(z|m,y)
+    for those with it hidden; the two pickers disagree on every sample here, so each sample's term is known."""
+    b, k, h = 4, 3, 2
+    prior = torch.tensor([[5.0, 0, 0]] * b)  # the prior picks mode 0
+    post = torch.tensor([[0, 0, 5.0]] * b)  # the posterior mode 2
+    modes = torch.zeros(b, k, h, 2)
+    modes[:, 0] = 1.0  # mode 0: every coordinate 1 m off the truth (squared error 2 per waypoint)
+    modes[:, 2] = 3.0  # mode 2: 3 m (18 per waypoint)
+    y = torch.zeros(b, h, 2)
+    out = _out(prior, post, modes)
+    hidden = torch.tensor([True, False, False, True])
+    cfg = LossConfig(mse_mode="prior_where_shown")
+    _, terms = tridentnet_loss(out, y, cfg, 1.0, route_hidden=hidden)
+    assert terms["mse"].item() == pytest.approx((18 + 2 + 2 + 18) / 4)
+    _, terms = tridentnet_loss(out, y, cfg, 1.0)  # no route hidden: the prior's z* throughout
+    assert terms["mse"].item() == pytest.approx(2.0)
+    _, masked = tridentnet_loss(out, y, replace(cfg, mse_route_hidden=False), 1.0, route_hidden=hidden)
+    assert masked["mse"].item() == pytest.approx(2.0)  # the hidden samples left out altogether
+    with pytest.raises(ConfigError, match="mse_mode"):
+        LossConfig(mse_mode="likely")

@@ -44,8 +44,10 @@ class LossConfig:
         free_bits: floor of the batch-mean KL (nats); below it the KL exerts no pull (free bits).
         mi_weight: weight of the mutual information I(y; z) under q, subtracted (keeps modes in use).
         mse_weight: weight of the MSE of the most likely mode (paper eq. 7).
-        mse_mode: which distribution picks the most likely mode in training: "prior" p(z|m) (the paper's z*) or
-            "posterior" q(z|m,y).
+        mse_mode: which distribution picks the most likely mode in training: "prior" p(z|m) (the paper's z*),
+            "posterior" q(z|m,y), or "prior_where_shown": the prior's z* on the samples whose route was shown and
+            the posterior's mode on those whose route was hidden (route dropout), where the prior cannot know the
+            exit and the posterior names the mode that explains the drive.
         loglik_max: optional per-step upper clamp of the log-likelihood (the reference uses 6); None = off.
         mi_on: the distribution the MI term is computed on: "posterior", "prior" or "both" (see module doc).
         wta_weight: weight of the best-of-K (winner-takes-all) squared error of the mode nearest the truth.
@@ -74,7 +76,7 @@ class LossConfig:
     free_bits: float = 0.07
     mi_weight: float = 1.0
     mse_weight: float = 1.0
-    mse_mode: Literal["prior", "posterior"] = "prior"
+    mse_mode: Literal["prior", "posterior", "prior_where_shown"] = "prior"
     loglik_max: float | None = None
     mi_on: Literal["posterior", "prior", "both"] = "posterior"
     wta_weight: float = 0.0
@@ -88,6 +90,8 @@ class LossConfig:
     mse_route_hidden: bool = True
 
     def __post_init__(self) -> None:
+        if self.mse_mode not in ("prior", "posterior", "prior_where_shown"):
+            raise ConfigError(f"mse_mode: must be 'prior', 'posterior' or 'prior_where_shown', got {self.mse_mode!r}")
         if self.mi_on not in ("posterior", "prior", "both"):
             raise ConfigError(f"mi_on: must be 'posterior', 'prior' or 'both', got {self.mi_on!r}")
         if self.offroad_weighting not in ("posterior", "prior", "uniform"):
@@ -191,7 +195,8 @@ def tridentnet_loss(
         offroad: (B, K) how far (m) each mode's footprint lies off the road
             (:func:`tridentnet.model.offroad.offroad_per_mode`), needed when ``cfg.offroad_weight`` > 0.
         route_hidden: (B,) bool, the samples whose route was hidden (route dropout); with
-            ``cfg.mse_route_hidden`` False they are left out of the MSE (None: none hidden).
+            ``cfg.mse_route_hidden`` False they are left out of the MSE, with ``cfg.mse_mode``
+            "prior_where_shown" their MSE is on the posterior's mode (None: none hidden).
 
     Returns:
         (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
@@ -213,8 +218,12 @@ def tridentnet_loss(
     mi_q, h_q = mutual_information(log_q, q)
     mi_p, h_p = mutual_information(log_p)
     mi = {"posterior": mi_q, "prior": mi_p, "both": mi_q + mi_p}[cfg.mi_on]
-    picker = out["prior_logits"] if cfg.mse_mode == "prior" else out["posterior_logits"]
-    best = picker.argmax(-1)
+    if cfg.mse_mode == "prior_where_shown":
+        best = out["prior_logits"].argmax(-1)
+        if route_hidden is not None:
+            best = torch.where(route_hidden.bool(), out["posterior_logits"].argmax(-1), best)
+    else:
+        best = (out["prior_logits"] if cfg.mse_mode == "prior" else out["posterior_logits"]).argmax(-1)
     best_xy = out["modes_xy"][torch.arange(len(best), device=best.device), best]  # (B, H, 2)
     sq_err = ((best_xy - waypoints_xy_m) ** 2).sum(-1).mean(-1)  # (B,)
     if not cfg.mse_route_hidden and route_hidden is not None:
