@@ -1,7 +1,7 @@
 # The default TridentNet run (the values of the built-in defaults, spelled out).
 # Fast CPU model: both image encoders read 100 x 100 class fractions (the 400 x 400 semantic crop
 # area-averaged 4 x 4, the 200 x 200 plan 2 x 2); ~300 training samples/s at batch 32 on 2 cores in
-# float32, ~500 with the image encoders in bfloat16 (train.amp) on a CPU with AMX.
+# float32, 350-520 with the image encoders in bfloat16 (train.amp) on a CPU with AMX.
 model:
   semantic_input_px: 100
   plan_encoder: raster

@@ -15,6 +15,7 @@ A run folder::
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import random
@@ -85,6 +86,7 @@ def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
 
+@functools.cache
 def cpu_has_bfloat16() -> bool:
     """Whether this CPU computes bfloat16 natively (AVX-512 BF16 or AMX, through oneDNN); without it bfloat16
     convolutions are emulated and slower than float32."""
@@ -199,8 +201,7 @@ def train_one_epoch(
         kl_weight = loss_cfg.kl_weight_at(step)
         logit_bound = loss_cfg.logit_bound_at(step, cfg.model.logit_bound)
         with autocast_for(ctx.device, cfg.train.amp):
-            out = model(batch, logit_bound=logit_bound)
-        out = {k: v.float() for k, v in out.items()}
+            out = model(batch, logit_bound=logit_bound)  # float32 outputs: autocast ends with the image encoders
         offroad = offroad_distances(out, batch, loss_cfg, crop)
         loss, terms = tridentnet_loss(
             out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad, batch.get(ROUTE_HIDDEN)
@@ -272,7 +273,6 @@ def evaluate(
         y = batch["waypoints"].float()
         with autocast_for(ctx.device, amp):
             out = net(batch)
-        out = {k: v.float() for k, v in out.items()}
         _, terms = tridentnet_loss(out, y, loss_cfg, loss_cfg.kl_weight, offroad_distances(out, batch, loss_cfg, crop))
         log_p = torch.log_softmax(out["prior_logits"], -1)
         best = log_p.argmax(-1)
