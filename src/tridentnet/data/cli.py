@@ -1,9 +1,10 @@
-"""``tridentnet dataset build | info | export | import | merge``."""
+"""``tridentnet dataset build | info | export | import | merge | alternatives``."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -110,8 +111,35 @@ def _cmd_merge(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_alternatives(args: argparse.Namespace) -> int:
+    from tridentnet.data.alternatives import (
+        ALTERNATIVES_FILE,
+        AlternativesConfig,
+        alternatives_figure,
+        write_alternatives,
+    )
+
+    cfg = AlternativesConfig(max_fit_m=args.max_fit_m, max_heading_deg=args.max_heading_deg)
+    summaries = write_alternatives(args.data, args.world, cfg, progress=not args.quiet)
+    for name, s in summaries.items():
+        print(
+            f"{name}: {s['n_with_alternatives']} of {s['n_samples']} samples with {s['n_alternatives']} alternative "
+            f"futures ({s['n_approaching']} approach a junction; the taken exit's path drawn the same way lies "
+            f"{s['taken_fit_median_m']:.2f} m (median) / {s['taken_fit_p90_m']:.2f} m (90th percentile) from the drive)"
+        )
+    log = logging.getLogger(__name__)
+    log.info("wrote %s", Path(args.data) / ALTERNATIVES_FILE)
+    if args.png is not None:
+        from tridentnet.data.store import DatasetReader
+        from tridentnet.viz.figures import write_png
+
+        write_png(args.png, alternatives_figure(DatasetReader(args.data), "train"))
+        log.info("wrote figure: %s", args.png)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``dataset build``, ``dataset info DATASET``, ``dataset export DATASET`` and ``dataset import SOURCE``."""
+    """Add ``dataset build``, ``info``, ``export``, ``merge``, ``alternatives`` and ``import``."""
     p = subparsers.add_parser("dataset", help="build, inspect, export and import training datasets")
     sub = p.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
@@ -184,6 +212,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--out", required=True, type=Path, metavar="DIR", help="merged dataset folder to write")
     add_quiet(g)
     g.set_defaults(func=_cmd_merge)
+
+    a = sub.add_parser(
+        "alternatives",
+        help="the futures into each junction's other legal exits, for training (data.alternatives)",
+        description="For every sample approaching a junction, the paths into the legal exits the drive did not "
+        "take, drawn from the world's junctions (its true road network for a synthetic world, else its road "
+        "graph); written to DATA/alternatives.npz (docs/multimodality.md).",
+    )
+    a.add_argument("--data", required=True, type=Path, metavar="DIR", help="dataset folder")
+    a.add_argument("--world", required=True, type=Path, metavar="DIR", help="the world folder it was built from")
+    a.add_argument(
+        "--max-fit-m",
+        type=positive_float,
+        default=1.5,
+        help="skip samples whose taken exit, drawn the same way, lies farther from the drive (ADE, default 1.5 m)",
+    )
+    a.add_argument(
+        "--max-heading-deg",
+        type=positive_float,
+        default=10.0,
+        help="only samples heading within this angle of the approach road (not yet turning; default 10)",
+    )
+    a.add_argument(
+        "--png", type=Path, metavar="FILE", help="also draw 8 training samples with their alternatives (a figure)"
+    )
+    add_quiet(a)
+    a.set_defaults(func=_cmd_alternatives)
 
     m = sub.add_parser(
         "import",

@@ -63,6 +63,11 @@ SPLITS = ("train", "test")
 
 def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write an uncompressed ``.npz`` (readable by ``np.load``) with fixed zip metadata: same arrays, same bytes."""
+    Path(path).write_bytes(npz_bytes(arrays))
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """The bytes of an uncompressed ``.npz`` of ``arrays`` with fixed zip metadata (same arrays, same bytes)."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
         for name in sorted(arrays):
@@ -71,7 +76,7 @@ def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
             arr_buf = io.BytesIO()
             np.save(arr_buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
             zf.writestr(info, arr_buf.getvalue())
-    Path(path).write_bytes(buf.getvalue())
+    return buf.getvalue()
 
 
 def shard_files_of(shard_dir: Path) -> tuple[str, ...]:
@@ -157,6 +162,12 @@ class SplitView:
         if not self._shards:
             return np.zeros(0)
         return np.concatenate([np.asarray(s.frames[key]) for s in self._shards])
+
+    def waypoints_all(self) -> np.ndarray:
+        """(N, H, 2) float32 ground-truth waypoints of the whole split, ego frame metres (no images read)."""
+        if not self._shards:
+            return np.zeros((0, self.horizon, 2), dtype=np.float32)
+        return np.concatenate([np.asarray(s.arrays["waypoints"], dtype=np.float32) for s in self._shards])
 
     def get(self, indices) -> dict[str, np.ndarray]:
         """Samples at ``indices`` (B,) (ints in [0, len)) as a dict of numpy arrays, in the order given.

@@ -7,10 +7,20 @@
            + wta_weight · min_z (1/H) Σ_t ‖y_t − μ_{z,t}‖²              best-of-K (winner takes all)
            + prior_nll_weight · −(1/H) log Σ_z p(z|m) Π_t N(y_t; μ_{z,t}, Σ_{z,t})   the prior mixture's NLL
            + offroad_weight · Σ_z w_z · offroad(μ_z)                    footprints off the crop's road (offroad.py)
+           + alt_wta_weight · Σ_a min_z (1/H) Σ_t ‖y^a_t − μ_{z,t}‖²    best-of-K on each alternative future y^a
+           + alt_prior_weight · Σ_a max(0, log floor − log p(z^a | m))   route hidden: z^a the mode nearest y^a
 
 The mutual information is computed as Trajectron++ does (``mutual_inf_mc``: the entropy of the batch-mean
 distribution minus the mean entropy) on the posterior q(z|m,y) (``mi_on="posterior"``), on the prior p(z|m)
 (``"prior"``, Trajectron++'s choice) or on both (``"both"``, their sum).
+
+The alternative futures (:mod:`tridentnet.data.alternatives`) are the paths into a junction's other legal exits: the
+best-of-K term on them teaches the decoder a mode for each exit whatever the route shows, and where the route was
+hidden the prior term gives the mode nearest each one mass: with the KL term (β = 1) pulling the prior to q of the
+exit driven, the prior's optimum with floor 1 (plain −log p) is p(z) ∝ q(z) + alt_prior_weight · [z is an
+alternative's mode], so an exit no training drive takes from this approach still gets about w / (1 + w) of the
+mass, and every exit's share moves toward uniform; a floor below 1 (``alt_prior_floor``) pushes only the exits
+given less than it, leaving the split rates of exits the data does take to the data.
 
 The prior mixture's NLL scores the distribution the model predicts at inference (the prior's weights on the
 decoded modes) as a proper scoring rule: its gradient on the prior's logits is p(z|m) − r_z, r_z the share of
@@ -69,6 +79,13 @@ class LossConfig:
         offroad_weighting: the weights w_z of the off-road term: "posterior" q(z|m,y) (the modes that explain
             the ground truth), "prior" p(z|m) (the modes the planner would execute or sample) or "uniform" 1/K
             (every mode).
+        alt_wta_weight: weight of the best-of-K squared error of the mode nearest each of the sample's alternative
+            futures (the paths into a junction's other legal exits, ``data.alternatives``); 0 = off.
+        alt_prior_weight: weight of −log p(z^a|m) of the mode z^a nearest each alternative future, on the samples
+            whose route was hidden (route dropout); 0 = off.
+        alt_prior_floor: the term is max(0, log floor − log p(z^a|m)): it pushes an alternative's mode only while
+            its probability lies below the floor, so an exit the data already gives that much is left to the data
+            (its split rates stay calibrated); 1 = plain −log p(z^a|m).
     """
 
     kl_weight: float = 1.0
@@ -88,6 +105,9 @@ class LossConfig:
     offroad_weight: float = 0.0
     offroad_weighting: Literal["posterior", "prior", "uniform"] = "posterior"
     mse_route_hidden: bool = True
+    alt_wta_weight: float = 0.0
+    alt_prior_weight: float = 0.0
+    alt_prior_floor: float = 1.0
 
     def __post_init__(self) -> None:
         if self.mse_mode not in ("prior", "posterior", "prior_where_shown"):
@@ -107,10 +127,14 @@ class LossConfig:
             "nll_weight",
             "prior_nll_weight",
             "offroad_weight",
+            "alt_wta_weight",
+            "alt_prior_weight",
         )
         for name in names:
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: must be ≥ 0, got {getattr(self, name)}")
+        if not 0 < self.alt_prior_floor <= 1:
+            raise ConfigError(f"alt_prior_floor: must be in (0, 1], got {self.alt_prior_floor}")
         if self.kl_anneal_steps < 0:
             raise ConfigError(f"kl_anneal_steps: must be ≥ 0, got {self.kl_anneal_steps}")
         if self.logit_bound_start is not None and not self.logit_bound_start > 0:
@@ -183,6 +207,7 @@ def tridentnet_loss(
     kl_weight: float,
     offroad: torch.Tensor | None = None,
     route_hidden: torch.Tensor | None = None,
+    alternatives: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one batch.
 
@@ -197,12 +222,16 @@ def tridentnet_loss(
         route_hidden: (B,) bool, the samples whose route was hidden (route dropout); with
             ``cfg.mse_route_hidden`` False they are left out of the MSE, with ``cfg.mse_mode``
             "prior_where_shown" their MSE is on the posterior's mode (None: none hidden).
+        alternatives: (xy (B, A, H, 2) ego metres, valid (B, A) bool), the alternative futures
+            (:mod:`tridentnet.data.alternatives`; training batches carry them with ``data.alternatives``), scored
+            when ``cfg.alt_wta_weight`` or ``cfg.alt_prior_weight`` > 0; None (validation): no such terms.
 
     Returns:
         (total loss, terms) with terms "loss", "nll", "kl", "mse", "mi" (of the distribution ``cfg.mi_on`` names),
         "wta", "kl_weight", "modes_used" (the perplexity exp(H(E_b q)) of the batch's mean posterior, 1 … K),
         "prior_modes_used" (the same of the prior), "prior_nll" where ``cfg.prior_nll_weight`` > 0 and "offroad"
-        where ``cfg.offroad_weight`` > 0, all detached scalars.
+        where ``cfg.offroad_weight`` > 0, "alt_wta" / "alt_prior" where their weights are > 0 and the batch has
+        alternatives, all detached scalars.
     """
     y = waypoints_xy_m.unsqueeze(1)  # (B, 1, H, 2)
     ll = gaussian_log_prob(y, out["modes_xy"], out["modes_sigma"], out["modes_rho"])  # (B, K, H)
@@ -264,4 +293,18 @@ def tridentnet_loss(
         total = total + cfg.offroad_weight * offroad_term
         terms["loss"] = total.detach()
         terms["offroad"] = offroad_term.detach()
+    if (cfg.alt_wta_weight > 0 or cfg.alt_prior_weight > 0) and alternatives is not None:
+        alt_xy, alt_valid = alternatives
+        valid = alt_valid.to(out["modes_xy"].dtype)  # (B, A)
+        err = ((out["modes_xy"].unsqueeze(1) - alt_xy.unsqueeze(2)) ** 2).sum(-1).mean(-1)  # (B, A, K)
+        nearest = err.min(-1)
+        # Sums over the alternatives, means over the batch: each alternative weighs as much as a sample's own term.
+        alt_wta = (nearest.values * valid).sum() / len(valid)
+        hidden = route_hidden.to(valid.dtype).unsqueeze(1) if route_hidden is not None else torch.zeros_like(valid)
+        below = (math.log(cfg.alt_prior_floor) - log_p.gather(1, nearest.indices)).clamp(min=0.0)
+        alt_prior = (below * valid * hidden).sum() / len(valid)
+        total = total + cfg.alt_wta_weight * alt_wta + cfg.alt_prior_weight * alt_prior
+        terms["loss"] = total.detach()
+        terms["alt_wta"] = alt_wta.detach()
+        terms["alt_prior"] = alt_prior.detach()
     return total, terms

@@ -37,6 +37,9 @@ class DataConfig:
             are, with replacement, sample i with probability ∝ n(m_i)^−α (n(m) the training samples of
             manoeuvre m: straight, left, right, U-turn, curve), so manoeuvre m takes a share ∝ n(m)^(1−α) of
             the epoch; 0 = every sample once per epoch (shuffled), 1 = every manoeuvre equally often.
+        alternatives: the training batches carry each sample's alternative futures at junctions (the paths into
+            the other legal exits, :mod:`tridentnet.data.alternatives`; ``tridentnet dataset alternatives`` writes
+            them beside the dataset), for ``loss.alt_wta_weight`` and ``loss.alt_prior_weight``.
     """
 
     val_split: Literal["holdout", "test"] = "holdout"
@@ -48,6 +51,7 @@ class DataConfig:
     route_shift_p: float = 0.0
     route_shift_m: float = 0.0
     manoeuvre_balance: float = 0.0
+    alternatives: bool = False
 
     def __post_init__(self) -> None:
         if not 0 <= self.manoeuvre_balance <= 1:

@@ -30,6 +30,7 @@ from torch import nn
 from torch.torch_version import TorchVersion
 
 from tridentnet.config import apply_overrides, dump_yaml, from_dict
+from tridentnet.data.alternatives import ALT_VALID, ALT_XY_M
 from tridentnet.data.store import DatasetReader
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.metrics import half_horizon
@@ -203,8 +204,9 @@ def train_one_epoch(
         with autocast_for(ctx.device, cfg.train.amp):
             out = model(batch, logit_bound=logit_bound)  # float32 outputs: autocast ends with the image encoders
         offroad = offroad_distances(out, batch, loss_cfg, crop)
+        alternatives = (batch[ALT_XY_M], batch[ALT_VALID]) if ALT_XY_M in batch else None
         loss, terms = tridentnet_loss(
-            out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad, batch.get(ROUTE_HIDDEN)
+            out, batch["waypoints"].float(), loss_cfg, kl_weight, offroad, batch.get(ROUTE_HIDDEN), alternatives
         )
         terms["logit_bound"] = torch.tensor(logit_bound)
         if not torch.isfinite(loss):
@@ -328,7 +330,11 @@ def remove_stray_temp_files(out_dir: Path) -> list[Path]:
 
 def _prepare_config(cfg: TrainConfig, reader: DatasetReader, data_dir: Path) -> TrainConfig:
     """Adopt the dataset's horizon and spacing (as the decoder's step scale); refuse input sizes the model cannot
-    read (the dataset's input spec)."""
+    read (the dataset's input spec) and alternative-future loss terms without the alternatives."""
+    if (cfg.loss.alt_wta_weight > 0 or cfg.loss.alt_prior_weight > 0) and not cfg.data.alternatives:
+        raise TridentnetError(
+            "loss.alt_wta_weight / loss.alt_prior_weight > 0 need the alternative futures: set data.alternatives=true"
+        )
     m = cfg.model
     if m.horizon != reader.horizon or m.step_scale_m != reader.spacing_m:
         m = replace(m, horizon=int(reader.horizon), step_scale_m=float(reader.spacing_m))

@@ -16,6 +16,7 @@ import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset, DistributedSampler, Sampler
 
 from tridentnet.batch import MODEL_INPUT_KEYS, SAMPLE_ID
+from tridentnet.data.alternatives import ALT_VALID, ALT_XY_M, load_alternatives
 from tridentnet.data.store import SAMPLE_ID_STRIDE, DatasetReader, SplitView
 from tridentnet.errors import TridentnetError
 from tridentnet.evaluation.route_conditions import ROUTE_HIDDEN, RouteConditions
@@ -42,6 +43,8 @@ class BatchDataset(Dataset):
         offroad_field_resolution_m_per_px: when set (the crops' resolution), each batch also holds
             :data:`OFFROAD_FIELD` (B, 1, F, F) float32, the distance (m) off the drivable area of each sample's crop
             (:func:`tridentnet.model.offroad.offroad_distance_field`), for the off-road loss term.
+        alternatives: (xy (N_split, A, H, 2) float32, valid (N_split, A) bool) over the whole split, indexed like
+            ``view``: each batch also holds :data:`ALT_XY_M` and :data:`ALT_VALID` of its samples.
     """
 
     def __init__(
@@ -50,17 +53,20 @@ class BatchDataset(Dataset):
         indices: np.ndarray,
         conditions: RouteConditions | None = None,
         offroad_field_resolution_m_per_px: float | None = None,
+        alternatives: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         self.view = view
         self.indices = np.asarray(indices, dtype=np.int64)
         self.conditions = conditions
         self.offroad_field_resolution_m_per_px = offroad_field_resolution_m_per_px
+        self.alternatives = alternatives
 
     def __len__(self) -> int:
         return len(self.indices)
 
     def __getitem__(self, positions: Sequence[int]) -> dict[str, torch.Tensor]:
-        arrays = self.view.get(self.indices[np.asarray(positions, dtype=np.int64)])
+        split_idx = self.indices[np.asarray(positions, dtype=np.int64)]
+        arrays = self.view.get(split_idx)
         if self.conditions is not None:
             arrays = self.conditions.apply(arrays, arrays[SAMPLE_ID])
         out = {k: torch.from_numpy(arrays[k]) for k in MODEL_INPUT_KEYS}
@@ -69,6 +75,9 @@ class BatchDataset(Dataset):
             out[ROUTE_HIDDEN] = torch.from_numpy(np.asarray(arrays[ROUTE_HIDDEN], dtype=np.bool_))
         if self.offroad_field_resolution_m_per_px is not None:
             out[OFFROAD_FIELD] = offroad_distance_field(arrays["semantic"], self.offroad_field_resolution_m_per_px)
+        if self.alternatives is not None:
+            out[ALT_XY_M] = torch.from_numpy(np.ascontiguousarray(self.alternatives[0][split_idx]))
+            out[ALT_VALID] = torch.from_numpy(np.ascontiguousarray(self.alternatives[1][split_idx]))
         return out
 
 
@@ -122,7 +131,9 @@ def train_val_datasets(
 ) -> tuple[BatchDataset, BatchDataset]:
     """The training and validation datasets of a run (held-out drives or the test split, see DataConfig); the
     training one applies the route conditions of ``cfg`` (drawn with ``seed``), validation sees the samples as
-    built. With ``offroad_field`` both batch the crops' off-road distance fields too (:class:`BatchDataset`)."""
+    built. With ``offroad_field`` both batch the crops' off-road distance fields too (:class:`BatchDataset`); with
+    ``cfg.alternatives`` the training batches carry the alternative futures (read from the dataset's
+    ``alternatives.npz``)."""
     train = reader.split("train")
     all_idx = np.arange(len(train), dtype=np.int64)
     if cfg.val_split == "test":
@@ -153,8 +164,9 @@ def train_val_datasets(
         seed,
     )
     res = reader.input_spec.semantic_resolution_m_per_px if offroad_field else None
+    alternatives = load_alternatives(reader, "train") if cfg.alternatives else None
     return (
-        BatchDataset(train, train_idx, conditions if conditions.active else None, res),
+        BatchDataset(train, train_idx, conditions if conditions.active else None, res, alternatives),
         BatchDataset(val_view, val_idx, None, res),
     )
 
