@@ -71,8 +71,10 @@ def test_presets_load(name):
     if name == "default":
         assert cfg == from_dict(TrainConfig, {})  # the preset spells out the built-in defaults
     if name == "modes":
-        assert cfg.data.route_dropout_p == 0.5 and cfg.loss.wta_weight == 1.0 and cfg.loss.mi_on == "posterior"
-        assert cfg.loss.free_bits == 0.0
+        assert cfg.data.route_dropout_p == 0.5 and cfg.data.alternatives and not cfg.loss.mse_route_hidden
+        assert cfg.loss.alt_wta_weight == 1.0 and cfg.loss.alt_prior_floor == 0.15
+        assert cfg.loss.offroad_weight == 30.0 and cfg.loss.offroad_weighting == "prior"
+        assert cfg.model == resolve_config("default").model
     if name == "closedloop":
         assert cfg.loss.offroad_weight == 30.0 and cfg.data.manoeuvre_balance == 0.5
         assert cfg.model == resolve_config("default").model

@@ -36,7 +36,9 @@ class DemoPlan:
     #: manoeuvre-balanced sampling (``data.manoeuvre_balance``): turns and U-turns drawn more often than their
     #: share of the campus's drives (docs/closed-loop.md: U-turn ADE halved, overall ADE no worse).
     manoeuvre_balance: float = 0.5
-    train_config: str = "default"
+    #: ``--config modes`` (docs/multimodality.md): route dropout and the alternative futures at junctions, so
+    #: that with the route hidden the modes cover the exits; on the campus as good with the route shown.
+    train_config: str = "modes"
     train_overrides: tuple[str, ...] = ()
     seed: int = 0
     robustness_samples: int = 1000
@@ -92,12 +94,15 @@ def _world(out: Path, plan: DemoPlan) -> Path:
 
 
 def _dataset(out: Path, world_dir: Path, plan: DemoPlan) -> Path:
+    from tridentnet.data.alternatives import alternatives_current, write_alternatives
     from tridentnet.data.build import build_dataset, resolve_config
 
     data_dir = out / "dataset"
     build_dataset(
         world_dir, data_dir, resolve_config(plan.dataset_preset, None, None, perturb_fraction=plan.perturb_fraction)
     )
+    if not alternatives_current(data_dir):  # the futures into the other exits, for data.alternatives
+        write_alternatives(data_dir, world_dir)
     return data_dir
 
 
@@ -136,6 +141,7 @@ def _evaluate(out: Path, data_dir: Path, plan: DemoPlan):
         out / "run",
         data_dir,
         EvalConfig(split="test", robustness_samples=plan.robustness_samples),
+        world_dir=out / "world",  # the junction-exit metrics: do the modes cover the exits with the route hidden?
         out_path=out / "metrics.json",
         predictions_path=out / "predictions.npz",
         markdown_path=out / "metrics.md",
@@ -281,11 +287,12 @@ probability, the rear axle in the red box; the global plan beside it.
 
 def train_campus_model(out_dir: str | Path, seed: int = 0, overrides: tuple[str, ...] = ()) -> Path:
     """The demo's first three steps into ``out_dir`` (``world/``, ``dataset/``, ``run/``; each resumed or
-    reused): a model trained on the synthetic campus with the demo's configuration plus ``overrides`` (e.g.
-    ``train.threads=1``). Returns the run folder. ``tridentnet benchmark real`` pre-trains with it."""
+    reused): a model trained on the synthetic campus with the demo's world, dataset and manoeuvre balance, the
+    default training configuration (the one the real benchmark's figures were measured with) plus ``overrides``
+    (e.g. ``train.threads=1``). Returns the run folder. ``tridentnet benchmark real`` pre-trains with it."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plan = replace(DemoPlan.make(False, seed), train_overrides=tuple(overrides))
+    plan = replace(DemoPlan.make(False, seed), train_config="default", train_overrides=tuple(overrides))
     data_dir = _dataset(out, _world(out, plan), plan)
     _train(out, data_dir, plan)
     return out / "run"

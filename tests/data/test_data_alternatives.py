@@ -17,6 +17,7 @@ from tridentnet.data.alternatives import (
     ALTERNATIVES_FILE,
     AlternativesConfig,
     alternative_futures,
+    alternatives_current,
     bezier,
     load_alternatives,
 )
@@ -172,6 +173,7 @@ def test_dataset_alternatives_cli_and_training_with_them(small_world, built_data
 
     figure = cv2.imread(str(png))
     assert figure is not None and figure.shape[0] >= 400 and figure.shape[1] >= 400
+    assert alternatives_current(data)
     xy, valid = load_alternatives(reader, "train")
     n = len(reader.split("train"))
     assert xy.shape == (n, 3, reader.horizon, 2) and valid.shape == (n, 3)
@@ -208,3 +210,4 @@ def test_dataset_alternatives_cli_and_training_with_them(small_world, built_data
     (data / ALTERNATIVES_FILE).write_bytes(npz_bytes(arrays))
     with pytest.raises(InputFileError, match="content hash"):
         load_alternatives(reader, "train")
+    assert not alternatives_current(data)  # the demo writes them again

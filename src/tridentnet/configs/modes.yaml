@@ -1,20 +1,20 @@
-# Training that keeps modes apart (docs/multimodality.md): half the training samples with the route hidden,
-# the MSE on the posterior's mode (the prior's z* would be pulled between the exits), Trajectron++'s mutual
-# information on the posterior only (on the prior it sharpens each sample's p(z|m) against a 50/50 split), a
-# best-of-K (winner-takes-all) term, and no free-bits floor (below the floor the prior gets no gradient at all,
-# and the few junction samples with the route hidden are where it must learn the split rates). The logit bound
-# is 5 (2.5 elsewhere) and training runs 16 epochs: on the fork world (world version 2) both met more of the
-# issue's goals than 2.5 and 8 epochs, over 2–3 seeds each (docs/multimodality.md, "The logit bound").
-# Measured on the fork world only; the campus default (default.yaml) is unchanged until it is measured there.
-model:
-  logit_bound: 5.0
+# Training that keeps modes apart (docs/multimodality.md, "Alternative futures at junctions"). Needs the dataset's
+# alternative futures: `tridentnet dataset alternatives --data DATA --world WORLD` writes them.
+# - Half the training samples see the route hidden (the roads-only plan raster), and their MSE is left out: the
+#   prior cannot know which exit a hidden-route drive took.
+# - The paths into every junction's other legal exits are extra best-of-K targets, so some mode learns each exit.
+# - Where the route is hidden, the prior gives each of those modes at least 0.15. Exits the data already takes
+#   that often are left to the data, so split rates stay calibrated.
+# - The off-road term (weight 30) acts on the modes the prior gives mass to.
+# Measured on the fork world, the campus and the campus with 3.5x the drives (docs/multimodality.md). The previous
+# modes config (logit bound 5, WTA 1, free bits 0, MSE on the posterior's mode, 16 epochs) is documented there.
 data:
   route_dropout_p: 0.5
+  alternatives: true
 loss:
-  mse_mode: posterior
-  mi_on: posterior
-  mi_weight: 1.0
-  wta_weight: 1.0
-  free_bits: 0.0
-train:
-  epochs: 16
+  mse_route_hidden: false
+  alt_wta_weight: 1.0
+  alt_prior_weight: 1.0
+  alt_prior_floor: 0.15
+  offroad_weight: 30.0
+  offroad_weighting: prior

@@ -313,6 +313,22 @@ def write_alternatives(
     return summaries
 
 
+def alternatives_current(dataset_dir: str | Path) -> bool:
+    """Whether ``dataset_dir/alternatives.npz`` exists and was written for the dataset's current build (its content
+    hash)."""
+    path = Path(dataset_dir) / ALTERNATIVES_FILE
+    manifest = Path(dataset_dir) / "manifest.json"
+    if not path.is_file() or not manifest.is_file():
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            record = json.loads(bytes(z["record_json"]).decode("utf-8"))
+        content = json.loads(manifest.read_text(encoding="utf-8")).get("content_sha256", "")
+    except (OSError, ValueError, KeyError, json.JSONDecodeError):
+        return False
+    return record.get("format") == FORMAT_NAME and record.get("content_sha256") == str(content)
+
+
 def load_alternatives(reader, split: str) -> tuple[np.ndarray, np.ndarray]:
     """(xy_m (N, A, H, 2) float32 ego metres, valid (N, A) bool) of ``split`` of the dataset ``reader`` reads.
 
