@@ -153,6 +153,7 @@ def test_evaluate_with_world_writes_exit_metrics_and_figures(tiny_run, tmp_path,
     assert mean_coverage == pytest.approx(mm["exit_coverage"])
     assert mm["route_hidden"]["min_ade_at_1_m"] > 0
     assert 0.0 <= mm["route_hidden"]["modes_fully_compliant"] <= mm["route_hidden"]["mode_compliance"] <= 1.0
+    assert 0.5 < mm["route_hidden"]["ground_truth_fully_compliant"] <= 1.0  # the drives keep to the road
     assert (tmp_path / "metrics_mode_fans.png").stat().st_size > 10_000
     assert "Junction exits" in out.with_suffix(".md").read_text()
     # another world than the dataset's: one line, exit 2

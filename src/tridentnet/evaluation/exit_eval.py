@@ -67,10 +67,11 @@ def predict_route_hidden(
 ) -> dict[str, np.ndarray]:
     """The model's modes (n, K, H, 2) ego metres and probabilities (n, K) on ``indices`` with the route hidden,
     and with an ``input_spec`` "modes_compliance" (n, K): each mode's share of waypoints on drivable classes of
-    the sample's semantic crop (:func:`tridentnet.evaluation.metrics.per_sample_compliance`)."""
+    the sample's semantic crop (:func:`tridentnet.evaluation.metrics.per_sample_compliance`), and
+    "gt_compliance" (n,): the same of the ground truth (the crops' own noise bounds what a mode can score)."""
     from tridentnet.evaluation.metrics import per_sample_compliance
 
-    modes, probs, comp = [], [], []
+    modes, probs, comp, gt_comp = [], [], [], []
     for chunk in progress_bar(
         batch_indices(len(indices), batch_size), desc="route hidden", unit="batch", disable=not progress, leave=False
     ):
@@ -82,6 +83,7 @@ def predict_route_hidden(
         if input_spec is not None:
             res, uv = input_spec.semantic_resolution_m_per_px, input_spec.semantic_ego_pixel_uv
             sem = batch["semantic"]
+            gt_comp.append(per_sample_compliance(batch["waypoints"], sem, res, uv))
             comp.append(
                 np.stack(
                     [per_sample_compliance(out[MODES_XY_M][:, k], sem, res, uv) for k in range(len(probs[-1][0]))], 1
@@ -94,6 +96,7 @@ def predict_route_hidden(
     }
     if comp:
         out_arrays["modes_compliance"] = np.concatenate(comp)
+        out_arrays["gt_compliance"] = np.concatenate(gt_comp)
     return out_arrays
 
 
@@ -120,7 +123,8 @@ def evaluate_exits(
         (and no-exit shares), and ``route_hidden``: minADE_K and the other mixture metrics of the junction
         samples with the route hidden, and with ``input_spec`` the road compliance of their modes with
         p ≥ 0.05 (``mode_compliance``: mean share of waypoints on drivable classes; ``modes_fully_compliant``:
-        share of those modes with every waypoint on them);
+        share of those modes with every waypoint on them; ``ground_truth_fully_compliant``: the share of these
+        samples' ground truths with every waypoint on them, the ceiling the crops' noise sets);
         the figure data: junctions, samples, world-frame modes and probabilities in both conditions).
     """
     world, graph, junctions, rates, source = load_world_junctions(world_dir, dataset_world_id, lane_offset_m)
@@ -190,6 +194,7 @@ def evaluate_exits(
         c = hidden["modes_compliance"][likely]
         doc["route_hidden"]["mode_compliance"] = float(c.mean())
         doc["route_hidden"]["modes_fully_compliant"] = float(np.mean(c >= 1.0))
+        doc["route_hidden"]["ground_truth_fully_compliant"] = float(np.mean(hidden["gt_compliance"] >= 1.0))
     figure = {
         "graph": graph,
         "junctions": junctions,

@@ -182,7 +182,12 @@ def exits_markdown(mm: Mapping) -> str:
     if "mode_compliance" in rh:
         lines.append(
             f"\nRoute hidden, modes with p ≥ 0.05: {100 * rh['mode_compliance']:.1f} % of their waypoints on drivable "
-            f"classes, {100 * rh['modes_fully_compliant']:.1f} % of them entirely."
+            f"classes, {100 * rh['modes_fully_compliant']:.1f} % of them entirely"
+            + (
+                f" (the ground truth of these samples: {100 * rh['ground_truth_fully_compliant']:.1f} % entirely)."
+                if "ground_truth_fully_compliant" in rh
+                else "."
+            )
         )
     if mm.get("exit_calibration_error") is not None:
         lines.append(
