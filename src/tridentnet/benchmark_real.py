@@ -586,9 +586,7 @@ def run_benchmark(
 
         threads = tuple(o for o in overrides if o.startswith("train.threads="))
         campus_run = timed("campus model", train_campus_model, out / "campus", overrides=threads)
-        notes.append(
-            "synthetic campus model: `make demo`'s world and dataset, the default training configuration (DIR/campus)"
-        )
+        notes.append("synthetic campus model: `make demo`'s world, dataset and training configuration (DIR/campus)")
     elif campus_run is not None:
         notes.append(f"synthetic campus model: {campus_run}")
     results: dict[str, dict[str, dict]] = {p: {} for p in presets}

@@ -36,9 +36,7 @@ class DemoPlan:
     #: manoeuvre-balanced sampling (``data.manoeuvre_balance``): turns and U-turns drawn more often than their
     #: share of the campus's drives (docs/closed-loop.md: U-turn ADE halved, overall ADE no worse).
     manoeuvre_balance: float = 0.5
-    #: ``--config modes`` (docs/multimodality.md): route dropout and the alternative futures at junctions, so
-    #: that with the route hidden the modes cover the exits; on the campus as good with the route shown.
-    train_config: str = "modes"
+    train_config: str = "default"
     train_overrides: tuple[str, ...] = ()
     seed: int = 0
     robustness_samples: int = 1000
@@ -101,7 +99,7 @@ def _dataset(out: Path, world_dir: Path, plan: DemoPlan) -> Path:
     build_dataset(
         world_dir, data_dir, resolve_config(plan.dataset_preset, None, None, perturb_fraction=plan.perturb_fraction)
     )
-    if not alternatives_current(data_dir):  # the futures into the other exits, for data.alternatives
+    if not alternatives_current(data_dir):  # the futures into the other exits: `--config modes` trains on them
         write_alternatives(data_dir, world_dir)
     return data_dir
 
@@ -287,12 +285,11 @@ probability, the rear axle in the red box; the global plan beside it.
 
 def train_campus_model(out_dir: str | Path, seed: int = 0, overrides: tuple[str, ...] = ()) -> Path:
     """The demo's first three steps into ``out_dir`` (``world/``, ``dataset/``, ``run/``; each resumed or
-    reused): a model trained on the synthetic campus with the demo's world, dataset and manoeuvre balance, the
-    default training configuration (the one the real benchmark's figures were measured with) plus ``overrides``
-    (e.g. ``train.threads=1``). Returns the run folder. ``tridentnet benchmark real`` pre-trains with it."""
+    reused): a model trained on the synthetic campus with the demo's configuration plus ``overrides`` (e.g.
+    ``train.threads=1``). Returns the run folder. ``tridentnet benchmark real`` pre-trains with it."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plan = replace(DemoPlan.make(False, seed), train_config="default", train_overrides=tuple(overrides))
+    plan = replace(DemoPlan.make(False, seed), train_overrides=tuple(overrides))
     data_dir = _dataset(out, _world(out, plan), plan)
     _train(out, data_dir, plan)
     return out / "run"
