@@ -4,8 +4,8 @@ A drive takes one exit at a junction; with the route hidden the model should pro
 ``exit_coverage``), but each sample's ground truth shows only the exit taken, and on a world with few drives many
 (junction, approach) pairs are driven one way only. For each training sample whose horizon crosses a junction
 decision, this module builds the future into every *other* legal exit from the map, and training scores the
-decoded modes against them (``loss.alt_wta_weight``) and gives the prior's mode for each a little mass where the
-route is hidden (``loss.alt_prior_weight``).
+decoded modes against them (``loss.alt_wta_weight``) and, where the route is hidden, holds the prior's mass on
+the mode nearest each at least at a floor (``loss.alt_prior_weight``, ``loss.alt_prior_floor``).
 
 **Which samples** (the decision still open, as the exit metrics define it, :mod:`tridentnet.evaluation.exits`,
 with a looser heading test): the ground truth passes within ``pass_radius_m`` of a junction node, the vehicle is
@@ -25,8 +25,8 @@ the ground truth (ADE, ``taken_fit_m``); samples where it is off by more than ``
 
 Stored beside the dataset's manifest as ``alternatives.npz`` (:func:`write_alternatives`), per split:
 ``<split>_xy_m`` (N, A, H, 2) float32 ego frame (x forward, y left) metres and ``<split>_valid`` (N, A) bool,
-A = :data:`MAX_ALTERNATIVES`, with the dataset's content hash and the world's id (:func:`load_alternatives`
-checks both).
+A = :data:`MAX_ALTERNATIVES`, with a record of the dataset's content hash (:func:`load_alternatives` checks it),
+the world's id, where the junctions came from, the configuration and the counts.
 """
 
 from __future__ import annotations
@@ -89,8 +89,8 @@ class Alternatives:
     Attributes:
         xy_m: (N, A, H, 2) float32, ego frame (x forward, y left), metres; zeros where not valid.
         valid: (N, A) bool.
-        taken_fit_m: (N,) float32 ADE of the taken exit's constructed path against the ground truth (NaN where
-            the sample approaches no junction).
+        taken_fit_m: (N,) float32 ADE (m) of the taken exit's constructed path against the ground truth (NaN
+            where the sample approaches no junction or that path cannot be drawn).
         junction: (N,) int64 index of the junction approached (−1: none).
     """
 

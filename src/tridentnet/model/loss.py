@@ -81,8 +81,8 @@ class LossConfig:
             (every mode).
         alt_wta_weight: weight of the best-of-K squared error of the mode nearest each of the sample's alternative
             futures (the paths into a junction's other legal exits, ``data.alternatives``); 0 = off.
-        alt_prior_weight: weight of −log p(z^a|m) of the mode z^a nearest each alternative future, on the samples
-            whose route was hidden (route dropout); 0 = off.
+        alt_prior_weight: weight of max(0, log alt_prior_floor − log p(z^a|m)) of the mode z^a nearest each
+            alternative future, on the samples whose route was hidden (route dropout); 0 = off.
         alt_prior_floor: the term is max(0, log floor − log p(z^a|m)): it pushes an alternative's mode only while
             its probability lies below the floor, so an exit the data already gives that much is left to the data
             (its split rates stay calibrated); 1 = plain −log p(z^a|m).
