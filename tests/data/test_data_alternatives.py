@@ -59,12 +59,6 @@ def _right_turn_truth(start_y: float, spacing_m: float = 3.0, horizon: int = 10)
     return path[kept]
 
 
-def _ego(xy: np.ndarray, pose: np.ndarray, yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    d = xy - pose
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
-
-
 def test_bezier_ends_on_its_points_with_its_tangents():
     a, b = np.array([1.75, -8.0]), np.array([8.0, -1.75])
     c = bezier(a, np.array([0.0, 1.0]), b, np.array([1.0, 0.0]), 0.2)
