@@ -67,7 +67,7 @@ def test_only_samples_whose_exit_decision_is_open_and_observable_approach():
     tight = np.vstack(
         [np.column_stack([np.full(5, 1.7), np.linspace(-13.5, -6, 5)]), np.linspace([1.7, -6], [12, -1.7], 6)[1:]]
     )
-    assert ex._exit_of(tight[-1], j[0], [0, 1], 2.0, 4.0) == 1
+    assert ex.exit_of(tight[-1], j[0], [0, 1], 2.0, 4.0) == 1
     assert len(ex.find_junction_samples(j, tight[None], np.array([[1.7, -16.0]])).index) == 0
     # a margin of 0: the horizon need only reach the exits' start
     assert len(ex.find_junction_samples(j, _approach_sample((14.0, -1.7)), north, decision_margin_m=0.0).index) == 1

@@ -41,6 +41,7 @@ from scipy.spatial import cKDTree
 from tridentnet.data.waypoints import DENSIFY_STEP_M, select_spaced
 from tridentnet.errors import InputFileError, TridentnetError
 from tridentnet.evaluation import exits as ex
+from tridentnet.geometry.se2 import Pose2
 from tridentnet.io import atomic_write_bytes
 from tridentnet.progress import progress as progress_bar
 
@@ -178,10 +179,21 @@ def exit_path(
     return _densify(np.vstack([pose_xy_m[None], approach_part, curve[1:], tail[1:]]))
 
 
-def _to_ego(xy_m: np.ndarray, pose_xy_m: np.ndarray, yaw_rad: float) -> np.ndarray:
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    d = xy_m - pose_xy_m
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+def _waypoints_into(
+    junction: ex.Junction,
+    approach: int,
+    exit_index: int,
+    ego_from_local: Pose2,
+    turn_start_m: float,
+    horizon: int,
+    spacing_m: float,
+    cfg: AlternativesConfig,
+) -> np.ndarray | None:
+    """(H, 2) ego-frame waypoints (the dataset's spacing rule) of :func:`exit_path` from the vehicle's pose, or
+    None where the path cannot be drawn or is too short for H waypoints."""
+    path = exit_path(junction, approach, exit_index, ego_from_local.xy, turn_start_m, cfg)
+    kept = None if path is None else select_spaced(path, horizon, spacing_m)
+    return None if path is None or kept is None else ego_from_local.to_body(path[kept])
 
 
 def alternative_futures(
@@ -213,48 +225,38 @@ def alternative_futures(
     if not junctions or n == 0:
         return Alternatives(out_xy, valid, fit, which)
     tree = cKDTree(np.array([j.xy_m for j in junctions]))
-    cos_back = np.cos(np.deg2rad(ex.BACK_ANGLE_DEG))
-    cos_heading = np.cos(np.deg2rad(cfg.max_heading_deg))
     for i in progress_bar(range(n), desc="alternatives", unit="sample", disable=not progress, leave=False):
-        path = np.vstack([pose_xy_m[i][None], gt_world_xy[i]])
-        cands = sorted({j for h in tree.query_ball_point(path, cfg.pass_radius_m) for j in h})
+        gt_path = np.vstack([pose_xy_m[i][None], gt_world_xy[i]])
+        cands = sorted({j for h in tree.query_ball_point(gt_path, cfg.pass_radius_m) for j in h})
         heading = np.array([np.cos(yaw_rad[i]), np.sin(yaw_rad[i])])
+        ego_from_local = Pose2(float(pose_xy_m[i, 0]), float(pose_xy_m[i, 1]), float(yaw_rad[i]))
         for j in cands:
             J = junctions[j]
-            back = J.xy_m - pose_xy_m[i]
-            dist = float(np.hypot(*back))
-            if dist < cfg.min_approach_m or float(back @ (gt_world_xy[i, -1] - pose_xy_m[i])) <= 0:
+            opened = ex.open_approach(
+                J, pose_xy_m[i], heading, gt_world_xy[i, -1], cfg.min_approach_m, cfg.max_heading_deg
+            )
+            if opened is None:
                 continue
-            cosang = J.directions @ (-back / dist)
-            legal = [e for e in range(len(J.exits)) if cosang[e] < cos_back]
-            if len(legal) < 2:
-                continue
-            approach = int(np.argmax(cosang))
-            if float(heading @ ex._approach_direction(J, approach, pose_xy_m[i])) < cos_heading:
-                continue
-            taken = ex._exit_of(gt_world_xy[i, -1], J, legal, cfg.exit_radius_m)
+            legal, approach, _ = opened
+            taken = ex.exit_of(gt_world_xy[i, -1], J, legal, cfg.exit_radius_m)
             if taken < 0:
                 continue
             which[i] = j
-            gt_ego = _to_ego(gt_world_xy[i], pose_xy_m[i], float(yaw_rad[i]))
+            gt_ego = ego_from_local.to_body(gt_world_xy[i])
 
-            def drawn(e: int, turn_start_m: float, i: int = i, J: ex.Junction = J, approach: int = approach):
-                p = exit_path(J, approach, e, pose_xy_m[i], turn_start_m, cfg)
-                kept = None if p is None else select_spaced(p, horizon, spacing_m)
-                return None if p is None or kept is None else _to_ego(p[kept], pose_xy_m[i], float(yaw_rad[i]))
-
+            rule = (horizon, spacing_m, cfg)
             fits = {}
             for ts in cfg.turn_start_m:
-                path = drawn(taken, ts)
-                if path is not None:
-                    fits[ts] = float(np.hypot(*(path - gt_ego).T).mean())
+                drawn = _waypoints_into(J, approach, taken, ego_from_local, ts, *rule)
+                if drawn is not None:
+                    fits[ts] = float(np.hypot(*(drawn - gt_ego).T).mean())
             if not fits:
                 break
             best_ts = min(fits, key=lambda ts: fits[ts])
             fit[i] = fits[best_ts]
             if fit[i] > cfg.max_fit_m:
                 break
-            ego = {e: drawn(e, best_ts) for e in legal if e != taken}
+            ego = {e: _waypoints_into(J, approach, e, ego_from_local, best_ts, *rule) for e in legal if e != taken}
             ego = {e: p for e, p in ego.items() if p is not None}
             others = [e for e in legal if e in ego][:MAX_ALTERNATIVES]
             for a, e in enumerate(others):
@@ -313,6 +315,11 @@ def write_alternatives(
     return summaries
 
 
+def _read_record(z) -> dict:
+    """The record of an open ``alternatives.npz`` (np.load's NpzFile)."""
+    return json.loads(bytes(z["record_json"]).decode("utf-8"))
+
+
 def alternatives_current(dataset_dir: str | Path) -> bool:
     """Whether ``dataset_dir/alternatives.npz`` exists and was written for the dataset's current build (its content
     hash)."""
@@ -322,7 +329,7 @@ def alternatives_current(dataset_dir: str | Path) -> bool:
         return False
     try:
         with np.load(path, allow_pickle=False) as z:
-            record = json.loads(bytes(z["record_json"]).decode("utf-8"))
+            record = _read_record(z)
         content = json.loads(manifest.read_text(encoding="utf-8")).get("content_sha256", "")
     except (OSError, ValueError, KeyError, json.JSONDecodeError):
         return False
@@ -344,7 +351,7 @@ def load_alternatives(reader, split: str) -> tuple[np.ndarray, np.ndarray]:
         )
     try:
         with np.load(path, allow_pickle=False) as z:
-            record = json.loads(bytes(z["record_json"]).decode("utf-8"))
+            record = _read_record(z)
             if record.get("format") != FORMAT_NAME or int(record.get("version", 0)) > FORMAT_VERSION:
                 raise InputFileError(path, f"is not a {FORMAT_NAME} file of version ≤ {FORMAT_VERSION}")
             if record.get("content_sha256") != str(reader.manifest.get("content_sha256", "")):

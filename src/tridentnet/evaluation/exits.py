@@ -200,7 +200,7 @@ class JunctionSamples:
     taken: np.ndarray
 
 
-def _exit_of(point: np.ndarray, junction: Junction, legal: list[int], radius_m: float, margin_m: float = 0.0) -> int:
+def exit_of(point: np.ndarray, junction: Junction, legal: list[int], radius_m: float, margin_m: float = 0.0) -> int:
     """The legal exit whose centre line is nearest to ``point`` within ``radius_m``, else −1; with ``margin_m`` > 0
     the point must also lie at least that far along the line past its start (its nearest line point; the lines
     are sampled every metre), else −1."""
@@ -228,6 +228,37 @@ def _approach_direction(junction: Junction, approach: int, xy_m: np.ndarray) -> 
     a, b = line[max(i - 1, 0)], line[min(i + 1, len(line) - 1)]
     t = b - a
     return -t / max(float(np.hypot(*t)), 1e-9)
+
+
+def open_approach(
+    junction: Junction,
+    pose_xy_m: np.ndarray,
+    heading: np.ndarray,
+    gt_last_xy_m: np.ndarray,
+    min_approach_m: float = MIN_APPROACH_M,
+    max_heading_deg: float = MAX_HEADING_DEG,
+) -> tuple[list[int], int, float] | None:
+    """Whether a vehicle at ``pose_xy_m`` (2,) heading along the unit vector ``heading`` (2,), whose ground truth
+    ends at ``gt_last_xy_m`` (2,), approaches ``junction`` with its exit decision open (module doc, all but the
+    horizon and taken-exit tests): at least ``min_approach_m`` from the node with the node ahead, ≥ 2 legal exits
+    (no U-turn), on the approach road within ``max_heading_deg`` of its direction of travel.
+
+    Returns:
+        (the legal exits' indices, the index of the outgoing edge back to the vehicle, the distance to the node in
+        metres), or None.
+    """
+    back = junction.xy_m - pose_xy_m
+    dist = float(np.hypot(*back))
+    if dist < min_approach_m or float(back @ (gt_last_xy_m - pose_xy_m)) <= 0:
+        return None  # inside the junction area, or the junction is behind the vehicle
+    cosang = junction.directions @ (-back / dist)
+    legal = [e for e in range(len(junction.exits)) if cosang[e] < np.cos(np.deg2rad(BACK_ANGLE_DEG))]
+    if len(legal) < 2:
+        return None
+    approach = int(np.argmax(cosang))
+    if float(heading @ _approach_direction(junction, approach, pose_xy_m)) < np.cos(np.deg2rad(max_heading_deg)):
+        return None  # already turning (or not on the approach road)
+    return legal, approach, dist
 
 
 def find_junction_samples(
@@ -262,8 +293,6 @@ def find_junction_samples(
     if not junctions:
         return JunctionSamples(np.zeros(0, np.int64), np.zeros(0, np.int64), [], np.zeros(0, np.int64))
     tree = cKDTree(np.array([j.xy_m for j in junctions]))
-    cos_back = np.cos(np.deg2rad(BACK_ANGLE_DEG))
-    cos_heading = np.cos(np.deg2rad(max_heading_deg))
     for i in range(len(gt_world_xy)):
         path = np.vstack([pose_xy_m[i][None], gt_world_xy[i]])
         reach_m = float(np.hypot(*np.diff(path, axis=0).T).sum())
@@ -276,23 +305,13 @@ def find_junction_samples(
             heading = h / max(float(np.hypot(*h)), 1e-9)
         for j in cands:
             J = junctions[j]
-            back = J.xy_m - pose_xy_m[i]
-            dist = float(np.hypot(*back))
-            if dist < min_approach_m:
+            opened = open_approach(J, pose_xy_m[i], heading, gt_world_xy[i, -1], min_approach_m, max_heading_deg)
+            if opened is None:
                 continue
-            if float(back @ (gt_world_xy[i, -1] - pose_xy_m[i])) <= 0:
-                continue  # behind the vehicle
-            to_vehicle = -back / dist
-            cosang = J.directions @ to_vehicle
-            legal = [e for e in range(len(J.exits)) if cosang[e] < cos_back]
-            if len(legal) < 2:
-                continue
+            legal, _, dist = opened
             if dist + exit_clearance_m + decision_margin_m > reach_m:
                 continue  # the horizon may end before some exit: the decision is not observable
-            approach = int(np.argmax(cosang))
-            if float(heading @ _approach_direction(J, approach, pose_xy_m[i])) < cos_heading:
-                continue  # already turning (or not on the approach road)
-            e = _exit_of(gt_world_xy[i, -1], J, legal, exit_radius_m, decision_margin_m)
+            e = exit_of(gt_world_xy[i, -1], J, legal, exit_radius_m, decision_margin_m)
             if e < 0:
                 continue
             idx.append(i)
@@ -319,7 +338,7 @@ def mode_exits(
     for s in range(n):
         J = junctions[js.junction[s]]
         for m in range(k):
-            out[s, m] = _exit_of(modes_world_xy[s, m, -1], J, js.legal[s], exit_radius_m)
+            out[s, m] = exit_of(modes_world_xy[s, m, -1], J, js.legal[s], exit_radius_m)
     return out
 
 
